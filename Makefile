@@ -1,0 +1,22 @@
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+# The paper's terrain images live outside the repository; use them when present.
+BIPEDNAV_TERRAIN_PATH ?= $(if $(wildcard ../shared/terrains),$(abspath ../shared/terrains),)
+export BIPEDNAV_TERRAIN_PATH
+
+.PHONY: setup test bench clean
+
+setup:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --upgrade pip
+	$(BIN)/pip install -e '.[dev]'
+
+test:
+	$(BIN)/python -m pytest -q
+
+bench:
+	$(BIN)/python benchmarks/bench_gp.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

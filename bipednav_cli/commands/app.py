@@ -1,0 +1,69 @@
+"""The `bipednav` command: a thin typer shell over the library, with one error boundary."""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated, Optional
+
+import typer
+
+from .. import __version__
+from ..errors import BipednavError
+
+app = typer.Typer(
+    name="bipednav",
+    help="Compare terrain-mapping Gaussian processes and locomotion-aware planners for a biped.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"bipednav {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        Optional[bool],
+        typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit."),
+    ] = None,
+) -> None:
+    """Compare terrain-mapping Gaussian processes and locomotion-aware planners for a biped."""
+
+
+def _register() -> None:
+    from . import map_cmd, terrains
+
+    app.add_typer(terrains.app, name="terrains")
+    app.command("map")(map_cmd.map_command)
+
+
+_register()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: domain errors become `error: ...` on stderr and exit code 1."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except BipednavError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        sys.exit(1)
+    except KeyboardInterrupt:
+        typer.echo("error: interrupted", err=True)
+        sys.exit(130)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        typer.echo("error: aborted", err=True)
+        sys.exit(1)
+    except Exception as exc:  # click usage errors arrive here in non-standalone mode
+        import click
+
+        if isinstance(exc, click.exceptions.ClickException):
+            exc.show()
+            sys.exit(exc.exit_code)
+        raise

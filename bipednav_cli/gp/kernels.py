@@ -1,0 +1,217 @@
+"""Covariance kernels as small immutable pytrees with one pointwise formula each.
+
+Every kernel implements `embed(x)` (per-point features, the identity unless the kernel has
+input-dependent parts) and `evaluate(e1, e2)` (the covariance of two embedded points). The one
+helper `gram(kernel, X1, X2)` vmaps that formula into a matrix, so a new kernel is a formula, not
+a matrix routine. Positive hyperparameters are listed in `positive`; `fit` optimises them through
+a softplus (see `transforms.py`).
+
+Inputs are the scaled coordinates of `scaling.InputScaler` (world metres divided by the half-span
+of the terrain), outputs standardised; `regressor.py` converts hyperparameters back to metres.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, ClassVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..registry import Registry
+
+
+class Kernel:
+    """Base class: `evaluate(embed(x1), embed(x2))` is k(x1, x2)."""
+
+    positive: ClassVar[tuple[str, ...]] = ()
+
+    def embed(self, x: jax.Array) -> Any:
+        """Per-point features that `evaluate` consumes; the identity by default."""
+        return x
+
+    def evaluate(self, e1: Any, e2: Any) -> jax.Array:
+        """k(x1, x2) for one pair of embedded points."""
+        raise NotImplementedError
+
+    def __add__(self, other: "Kernel") -> "Sum":
+        return Sum(self, other)
+
+    def __mul__(self, other: "Kernel") -> "Product":
+        return Product(self, other)
+
+
+def gram(kernel: Kernel, X1: jax.Array, X2: jax.Array) -> jax.Array:
+    """K[i, j] = k(X1[i], X2[j]) for X1 (n1, d) and X2 (n2, d)."""
+    E1 = jax.vmap(kernel.embed)(X1)
+    E2 = jax.vmap(kernel.embed)(X2)
+    row = jax.vmap(kernel.evaluate, in_axes=(None, 0))
+    return jax.vmap(row, in_axes=(0, None))(E1, E2)
+
+
+def diagonal(kernel: Kernel, X: jax.Array) -> jax.Array:
+    """k(X[i], X[i]) for each row of X (n, d)."""
+    E = jax.vmap(kernel.embed)(X)
+    return jax.vmap(kernel.evaluate)(E, E)
+
+
+def _sqdist(x1: jax.Array, x2: jax.Array) -> jax.Array:
+    d = x1 - x2
+    return jnp.dot(d, d)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class RBF(Kernel):
+    """k(x, x') = signal_variance * exp(-|x - x'|^2 / (2 lengthscale^2))."""
+
+    lengthscale: jax.Array
+    signal_variance: jax.Array
+    positive: ClassVar[tuple[str, ...]] = ("lengthscale", "signal_variance")
+
+    def evaluate(self, e1, e2):
+        return self.signal_variance * jnp.exp(-0.5 * _sqdist(e1, e2) / self.lengthscale**2)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class NeuralNetwork(Kernel):
+    """The arcsin (neural-network) kernel of Williams (1998) as the paper writes it:
+
+        k(x, x') = signal_variance * asin( (bias + 2 x^T S x')
+                                   / sqrt((1 + bias + 2 x^T S x) (1 + bias + 2 x'^T S x')) ),
+        S = diag(lengthscale_x, lengthscale_y)^-2.
+
+    This numerator form is Williams' augmented-input kernel (x~ = (1, x), covariance
+    diag(sigma0^2, S)) with bias = 2 sigma0^2, hence positive semi-definite for bias >= 0. The
+    argument stays below 1 on the diagonal, so k(x, x) < signal_variance * pi / 2.
+    """
+
+    lengthscale_x: jax.Array
+    lengthscale_y: jax.Array
+    bias: jax.Array
+    signal_variance: jax.Array
+    positive: ClassVar[tuple[str, ...]] = ("lengthscale_x", "lengthscale_y", "bias", "signal_variance")
+
+    def embed(self, x):
+        return x / jnp.stack([self.lengthscale_x, self.lengthscale_y])
+
+    def evaluate(self, e1, e2):
+        num = self.bias + 2.0 * jnp.dot(e1, e2)
+        den = jnp.sqrt((1.0 + self.bias + 2.0 * jnp.dot(e1, e1)) * (1.0 + self.bias + 2.0 * jnp.dot(e2, e2)))
+        return self.signal_variance * jnp.arcsin(num / den)
+
+
+def mlp_init(key: jax.Array, sizes: tuple[int, ...]) -> tuple[tuple[jax.Array, jax.Array], ...]:
+    """Weights (W, b) per layer, uniform in +-1/sqrt(fan_in) like PyTorch's Linear default."""
+    layers = []
+    for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+        key, kw, kb = jax.random.split(key, 3)
+        bound = 1.0 / np.sqrt(fan_in)
+        W = jax.random.uniform(kw, (fan_in, fan_out), jnp.float64, -bound, bound)
+        b = jax.random.uniform(kb, (fan_out,), jnp.float64, -bound, bound)
+        layers.append((W, b))
+    return tuple(layers)
+
+
+def attentive_features(mlp: tuple, x: jax.Array) -> jax.Array:
+    """r(x) = q(x) / |q(x)|_2 with q = softmax(W3 tanh(W2 tanh(W1 x + b1) + b2) + b3)."""
+    h = x
+    for W, b in mlp[:-1]:
+        h = jnp.tanh(h @ W + b)
+    W, b = mlp[-1]
+    q = jax.nn.softmax(h @ W + b)
+    return q / jnp.linalg.norm(q)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Attentive(Kernel):
+    """The Attentive Kernel (Chen, Khardon and Liu, RSS 2022), as its authors implement it:
+
+        k(x, x') = amplitude * <r(x), r(x')> * sum_m r_m(x) r_m(x') exp(-|x - x'|^2 / (2 l_m^2)),
+
+    r(x) the L2-normalised softmax output of one tanh MLP 2-10-10-M serving both as the mixture
+    weights and as the membership vector, l_1..l_M fixed. k(x, x) = amplitude.
+    """
+
+    amplitude: jax.Array
+    mlp: tuple
+    lengthscales: tuple[float, ...] = dataclasses.field(metadata=dict(static=True))
+    positive: ClassVar[tuple[str, ...]] = ("amplitude",)
+
+    def embed(self, x):
+        return x, attentive_features(self.mlp, x)
+
+    def evaluate(self, e1, e2):
+        (x1, r1), (x2, r2) = e1, e2
+        inv2l2 = 0.5 / jnp.asarray(self.lengthscales) ** 2
+        base = jnp.exp(-_sqdist(x1, x2) * inv2l2)
+        return self.amplitude * jnp.dot(r1, r2) * jnp.sum(r1 * r2 * base)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Sum(Kernel):
+    """k(x, x') = k1(x, x') + k2(x, x')."""
+
+    k1: Kernel
+    k2: Kernel
+
+    def embed(self, x):
+        return self.k1.embed(x), self.k2.embed(x)
+
+    def evaluate(self, e1, e2):
+        return self.k1.evaluate(e1[0], e2[0]) + self.k2.evaluate(e1[1], e2[1])
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Product(Kernel):
+    """k(x, x') = k1(x, x') * k2(x, x')."""
+
+    k1: Kernel
+    k2: Kernel
+
+    def embed(self, x):
+        return self.k1.embed(x), self.k2.embed(x)
+
+    def evaluate(self, e1, e2):
+        return self.k1.evaluate(e1[0], e2[0]) * self.k2.evaluate(e1[1], e2[1])
+
+
+@dataclasses.dataclass(frozen=True)
+class KernelSpec:
+    """How to build a kernel's initial state; `make(key, **options)` returns the kernel."""
+
+    name: str
+    description: str
+    make: Any
+
+
+def _make_rbf(key, *, lengthscale=0.1, signal_variance=1.0, **_):
+    return RBF(jnp.asarray(lengthscale, jnp.float64), jnp.asarray(signal_variance, jnp.float64))
+
+
+def _make_nn(key, *, lengthscale=0.1, bias=1.0, signal_variance=1.0, **_):
+    f = lambda v: jnp.asarray(v, jnp.float64)
+    return NeuralNetwork(f(lengthscale), f(lengthscale), f(bias), f(signal_variance))
+
+
+def _make_ak(key, *, ak_lengthscales=(0.1, 0.5), ak_num_lengthscales=10, ak_hidden=(10, 10), **_):
+    lo, hi = ak_lengthscales
+    lengthscales = tuple(float(v) for v in np.linspace(lo, hi, ak_num_lengthscales))
+    mlp = mlp_init(key, (2, *ak_hidden, ak_num_lengthscales))
+    return Attentive(jnp.asarray(1.0, jnp.float64), mlp, lengthscales)
+
+
+KERNELS: Registry[KernelSpec] = Registry("kernel")
+KERNELS.register("rbf", KernelSpec("rbf", "squared-exponential (stationary)", _make_rbf))
+KERNELS.register("nn", KernelSpec("nn", "neural-network arcsin kernel (non-stationary), local approximation", _make_nn))
+KERNELS.register("ak", KernelSpec("ak", "Attentive Kernel (non-stationary, learned MLP)", _make_ak))
+
+
+def make_kernel(name: str, key: jax.Array, **options) -> Kernel:
+    """The initial kernel registered as `name`, with MLP weights (if any) drawn from `key`."""
+    return KERNELS.get(name).make(key, **options)
