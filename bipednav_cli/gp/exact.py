@@ -63,7 +63,7 @@ def extend_factor(L: np.ndarray, n_old: int, K_cross: np.ndarray, K_new: np.ndar
     k = K_new.shape[0]
     L = np.array(L, copy=True)
     B = solve_triangular(L[:n_old, :n_old], K_cross, lower=True, check_finite=False)
-    C, _ = cholesky_np(K_new - B.T @ B)
+    C = cholesky_np(K_new - B.T @ B)
     L[n_old:n_old + k, :n_old] = B.T
     L[n_old:n_old + k, n_old:n_old + k] = C
     return L

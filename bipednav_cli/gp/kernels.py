@@ -13,6 +13,7 @@ of the terrain), outputs standardised; `regressor.py` converts hyperparameters b
 from __future__ import annotations
 
 import dataclasses
+from functools import partial
 from typing import Any, ClassVar
 
 import jax
@@ -35,6 +36,16 @@ class Kernel:
         """k(x1, x2) for one pair of embedded points."""
         raise NotImplementedError
 
+    def gram_matrix(self, X1: jax.Array, X2: jax.Array) -> jax.Array:
+        """K[i, j] = evaluate(embed(X1[i]), embed(X2[j])), by vmapping the pointwise formula.
+
+        A kernel may override this with a vectorised form of the same formula when XLA cannot
+        fuse the vmapped one well; tests hold the two equal."""
+        E1 = jax.vmap(self.embed)(X1)
+        E2 = jax.vmap(self.embed)(X2)
+        row = jax.vmap(self.evaluate, in_axes=(None, 0))
+        return jax.vmap(row, in_axes=(0, None))(E1, E2)
+
     def __add__(self, other: "Kernel") -> "Sum":
         return Sum(self, other)
 
@@ -44,10 +55,7 @@ class Kernel:
 
 def gram(kernel: Kernel, X1: jax.Array, X2: jax.Array) -> jax.Array:
     """K[i, j] = k(X1[i], X2[j]) for X1 (n1, d) and X2 (n2, d)."""
-    E1 = jax.vmap(kernel.embed)(X1)
-    E2 = jax.vmap(kernel.embed)(X2)
-    row = jax.vmap(kernel.evaluate, in_axes=(None, 0))
-    return jax.vmap(row, in_axes=(0, None))(E1, E2)
+    return kernel.gram_matrix(X1, X2)
 
 
 def diagonal(kernel: Kernel, X: jax.Array) -> jax.Array:
@@ -125,6 +133,37 @@ def attentive_features(mlp: tuple, x: jax.Array) -> jax.Array:
     return q / jnp.linalg.norm(q)
 
 
+def _attentive_mix(R1, R2, D, inv2l2):
+    return sum(jnp.outer(R1[:, m], R2[:, m]) * jnp.exp(-c * D) for m, c in enumerate(inv2l2))
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(4,))
+def _attentive_gram(amplitude, R1, R2, D, inv2l2):
+    """a (R1 R2^T) * S,  S = sum_m r1_m r2_m^T * exp(-c_m D); D (squared distances) is data."""
+    return amplitude * (R1 @ R2.T) * _attentive_mix(R1, R2, D, inv2l2)
+
+
+def _attentive_gram_fwd(amplitude, R1, R2, D, inv2l2):
+    P = R1 @ R2.T
+    S = _attentive_mix(R1, R2, D, inv2l2)
+    return amplitude * P * S, (amplitude, R1, R2, D, P, S)
+
+
+def _attentive_gram_bwd(inv2l2, res, G):
+    # <G, dK> with K = a P * S, P = R1 R2^T, S = sum_m r1_m r2_m^T * E_m, E_m = exp(-c_m D):
+    #   da = <G, P * S>;  dR1 = a (G * S) R2 + [sum_j a (G * P)_ij E_m,ij R2_jm]_im;  dR2 alike.
+    amplitude, R1, R2, D, P, S = res
+    c = jnp.asarray(inv2l2)[:, None, None]
+    GS = amplitude * G * S
+    H = amplitude * G * P
+    via_s1 = jnp.sum(H[None] * jnp.exp(-c * D[None]) * R2.T[:, None, :], axis=2).T
+    via_s2 = jnp.sum(H.T[None] * jnp.exp(-c * D.T[None]) * R1.T[:, None, :], axis=2).T
+    return (jnp.sum(G * P * S), GS @ R2 + via_s1, GS.T @ R1 + via_s2, None)
+
+
+_attentive_gram.defvjp(_attentive_gram_fwd, _attentive_gram_bwd)
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Attentive(Kernel):
@@ -149,6 +188,18 @@ class Attentive(Kernel):
         inv2l2 = 0.5 / jnp.asarray(self.lengthscales) ** 2
         base = jnp.exp(-_sqdist(x1, x2) * inv2l2)
         return self.amplitude * jnp.dot(r1, r2) * jnp.sum(r1 * r2 * base)
+
+    def gram_matrix(self, X1, X2):
+        """The same formula over whole matrices: a (R1 R2^T) * sum_m r1_m r2_m^T * exp(-D / 2 l_m^2).
+
+        Written over matrices (with a hand-written gradient, `_attentive_gram`) because the
+        vmapped pointwise form leaves XLA an (n1, n2, M) intermediate to store and re-read."""
+        R1 = jax.vmap(lambda x: attentive_features(self.mlp, x))(X1)
+        R2 = jax.vmap(lambda x: attentive_features(self.mlp, x))(X2)
+        D = jnp.sum(X1**2, 1)[:, None] + jnp.sum(X2**2, 1)[None, :] - 2.0 * X1 @ X2.T
+        D = jax.lax.stop_gradient(jnp.maximum(D, 0.0))
+        inv2l2 = tuple(0.5 / l**2 for l in self.lengthscales)
+        return _attentive_gram(self.amplitude, R1, R2, D, inv2l2)
 
 
 @jax.tree_util.register_dataclass

@@ -1,0 +1,42 @@
+"""Configuration of the terrain GP (defaults: the bipedal paper's research code)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+
+@dataclasses.dataclass(frozen=True)
+class GPConfig:
+    """Kernel, fitting schedule, sparse and local-approximation settings of the terrain GP."""
+
+    kernel: Literal["rbf", "nn", "ak"] = "ak"
+    iterations_initial: int = 450
+    iterations_retrain: int = 25
+    lr_hyper: float = 0.01
+    lr_mlp: float = 0.001
+    init_lengthscale: float = 0.1
+    init_noise_variance: float = 1.0
+    nn_bias: float = 1.0
+    ak_lengthscales: tuple[float, float] = (0.1, 0.5)
+    ak_num_lengthscales: int = 10
+    sparse: bool = False
+    num_inducing: int = 512
+    nn_local: bool = True
+    nn_clusters: int = 200
+    nn_neighbours: int = 100
+    buckets_per_octave: int = 8
+
+    def __post_init__(self) -> None:
+        for name in ("iterations_initial", "num_inducing", "nn_clusters", "nn_neighbours",
+                     "buckets_per_octave", "ak_num_lengthscales"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1")
+        if self.iterations_retrain < 0:
+            raise ValueError("iterations_retrain must be non-negative")
+        for name in ("lr_hyper", "lr_mlp", "init_lengthscale", "init_noise_variance", "nn_bias"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive")
+        lo, hi = self.ak_lengthscales
+        if not 0 < lo <= hi:
+            raise ValueError("ak_lengthscales must be (low, high) with 0 < low <= high")

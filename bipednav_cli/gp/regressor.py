@@ -1,0 +1,282 @@
+"""`TerrainGP`: the terrain map as the robot uses it, in world units, over growing data.
+
+It composes the pure core (kernels, `fit`, exact / sparse posteriors, local approximation)
+with the bookkeeping of a run: scalers fitted on the prior data, padding to a few bucket sizes
+so a whole run compiles a handful of times, warm-started retrains, the O(n^2 k) factor update
+between retrains, and separate fit / predict / compile timings.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..seeding import jax_key, rng
+from .config import GPConfig
+from .exact import ExactPosterior, condition, extend_factor, predict, weights_from_factor
+from .fit import fit
+from .kernels import Attentive, NeuralNetwork, RBF, gram, make_kernel
+from .local import Clusters, cluster_queries, predict_local
+from .model import GPModel, Prediction, TrainData, bucket_size, pad_data
+from .scaling import InputScaler, OutputScaler
+from .sparse import condition_sparse, predict_sparse
+
+_gram_jit = jax.jit(gram)
+_condition_jit = jax.jit(condition)
+_condition_sparse_jit = jax.jit(condition_sparse)
+_predict_jit = jax.jit(predict, static_argnames=("include_noise",))
+_predict_sparse_jit = jax.jit(predict_sparse, static_argnames=("include_noise",))
+
+
+class Timings(NamedTuple):
+    """Cumulative wall seconds spent by a TerrainGP, compilation counted apart."""
+
+    fit_s: float
+    predict_s: float
+    compile_s: float
+    compiles: int
+
+
+class _Compiled:
+    """Ahead-of-time compiled executables keyed by function, shapes and static arguments."""
+
+    def __init__(self) -> None:
+        self._cache: dict[Any, Any] = {}
+        self.seconds = 0.0
+
+    def __len__(self) -> int:
+        return len(self._cache)
+
+    def __call__(self, fn: Callable, *args, **static):
+        leaves, tree = jax.tree_util.tree_flatten(args)
+        key = (fn, tree, tuple((np.shape(x), np.result_type(x)) for x in leaves),
+               tuple(sorted(static.items())))
+        exe = self._cache.get(key)
+        if exe is None:
+            t0 = time.perf_counter()
+            exe = fn.lower(*args, **static).compile()
+            self.seconds += time.perf_counter() - t0
+            self._cache[key] = exe
+        return exe(*args)
+
+
+class TerrainGP:
+    """A GP over terrain height z(x, y), trained online. All public arrays are in metres."""
+
+    def __init__(self, config: GPConfig, extent_m: tuple[float, float, float, float], seed: int):
+        self.config = config
+        self.seed = int(seed)
+        self.input_scaler = InputScaler.from_extent(extent_m)
+        self.output_scaler: OutputScaler | None = None
+        self._rng = rng(seed, "gp_fit")
+        kernel = make_kernel(
+            config.kernel, jax_key(seed, "gp_fit"),
+            lengthscale=config.init_lengthscale, bias=config.nn_bias,
+            ak_lengthscales=config.ak_lengthscales, ak_num_lengthscales=config.ak_num_lengthscales,
+        )
+        self.model = GPModel(kernel, jnp.asarray(config.init_noise_variance, jnp.float64))
+        self._X = np.empty((0, 2))
+        self._y = np.empty(0)
+        self._data: TrainData | None = None
+        self._post: Any = None
+        self._L: np.ndarray | None = None
+        self._Z: np.ndarray | None = None
+        self._clusters: dict[bytes, Clusters] = {}
+        self._compiled = _Compiled()
+        self._fit_s = 0.0
+        self._predict_s = 0.0
+        self.losses: list[float] = []
+
+    # ------------------------------------------------------------------ data
+    @property
+    def n_train(self) -> int:
+        """Number of observations the posterior is conditioned on."""
+        return len(self._y)
+
+    @property
+    def timings(self) -> Timings:
+        c = self._compiled
+        return Timings(self._fit_s, self._predict_s, c.seconds, len(c))
+
+    @property
+    def training_data_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """(X_m (n, 2), z_m (n,)) the GP is conditioned on."""
+        return self._X.copy(), self._y.copy()
+
+    def _bucket(self, n: int) -> int:
+        return bucket_size(n, self.config.buckets_per_octave)
+
+    def _padded(self) -> TrainData:
+        return pad_data(self._X, self._y, self._bucket(len(self._y)))
+
+    @property
+    def _uses_local(self) -> bool:
+        return self.config.kernel == "nn" and self.config.nn_local and not self.config.sparse
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, X_m: np.ndarray, z_m: np.ndarray, iterations: int | None = None) -> None:
+        """First fit on prior data: scalers from it, then `iterations_initial` Adam steps."""
+        X_m, z_m = _check_xy(X_m, z_m)
+        if len(z_m) < 2:
+            raise ValueError("the GP needs at least 2 observations")
+        self.output_scaler = OutputScaler.fit(z_m)
+        self._X = self.input_scaler(X_m)
+        self._y = self.output_scaler(z_m)
+        self._train(self.config.iterations_initial if iterations is None else iterations)
+
+    def retrain(self, iterations: int | None = None) -> None:
+        """Warm-started refit on all data so far (`iterations_retrain` steps by default)."""
+        self._require_fitted()
+        self._train(self.config.iterations_retrain if iterations is None else iterations)
+
+    def _train(self, iterations: int) -> None:
+        data = self._padded()
+        Z = self._choose_inducing() if self.config.sparse else None
+        t0 = time.perf_counter()
+        c0 = self._compiled.seconds
+        if iterations > 0:
+            result = self._compiled(fit, self.model, data, Z, iterations=iterations,
+                                    lr_hyper=self.config.lr_hyper, lr_mlp=self.config.lr_mlp)
+            self.model = result.model
+            self.losses.extend(np.asarray(result.losses).tolist())
+        self._data = data
+        self._condition()
+        jax.block_until_ready(self._post)
+        self._fit_s += time.perf_counter() - t0 - (self._compiled.seconds - c0)
+
+    def _choose_inducing(self) -> np.ndarray:
+        n, m = len(self._y), self.config.num_inducing
+        if n <= m:
+            idx = np.concatenate([np.arange(n), np.zeros(m - n, dtype=int)])
+        else:
+            idx = np.sort(self._rng.choice(n, size=m, replace=False))
+        self._Z = self._X[idx]
+        return jnp.asarray(self._Z)
+
+    def _condition(self) -> None:
+        if self.config.sparse:
+            self._post = self._compiled(_condition_sparse_jit, self.model, self._data, jnp.asarray(self._Z))
+            self._L = None
+        else:
+            self._post = self._compiled(_condition_jit, self.model, self._data)
+            self._L = np.asarray(self._post.L)
+
+    # ------------------------------------------------------------------ online update
+    def add(self, X_m: np.ndarray, z_m: np.ndarray) -> None:
+        """Condition on new observations without changing hyperparameters.
+
+        Exact: the Cholesky factor is extended in O(n^2 k) (see `exact.extend_factor`).
+        Sparse: the O(n m^2) SGPR factors are recomputed."""
+        self._require_fitted()
+        X_m, z_m = _check_xy(X_m, z_m)
+        k = len(z_m)
+        if k == 0:
+            return
+        t0 = time.perf_counter()
+        c0 = self._compiled.seconds
+        Xs, ys = self.input_scaler(X_m), self.output_scaler(z_m)
+        n_old = len(self._y)
+        self._X = np.concatenate([self._X, Xs])
+        self._y = np.concatenate([self._y, ys])
+        if self.config.sparse:
+            self._data = self._padded()
+            self._condition()
+        else:
+            self._extend_exact(n_old, Xs)
+        self._fit_s += time.perf_counter() - t0 - (self._compiled.seconds - c0)
+
+    def _extend_exact(self, n_old: int, Xs: np.ndarray) -> None:
+        k = len(Xs)
+        size = self._bucket(len(self._y))
+        L = self._L
+        if size != L.shape[0]:
+            grown = np.eye(size)
+            grown[: L.shape[0], : L.shape[0]] = L
+            L = grown
+        data = pad_data(self._X, self._y, size)
+        kb = bucket_size(k, self.config.buckets_per_octave, minimum=16)
+        X_new = np.concatenate([Xs, np.repeat(Xs[:1], kb - k, axis=0)])
+        K_cross = np.asarray(self._compiled(_gram_jit, self.model.kernel, data.X, jnp.asarray(X_new)))
+        K_new = np.asarray(self._compiled(_gram_jit, self.model.kernel, jnp.asarray(X_new), jnp.asarray(X_new)))
+        noise = float(self.model.noise_variance)
+        L = extend_factor(L, n_old, K_cross[:n_old, :k], K_new[:k, :k] + noise * np.eye(k))
+        alpha = weights_from_factor(L, np.asarray(data.y))
+        self._L = L
+        self._data = data
+        self._post = ExactPosterior(jnp.asarray(L), jnp.asarray(alpha))
+
+    # ------------------------------------------------------------------ prediction
+    def predict(self, X_m: np.ndarray, include_noise: bool = False) -> Prediction:
+        """Posterior mean (m) and variance (m^2) of the terrain height at X_m (m, 2).
+
+        The NN kernel uses the clustered local approximation unless `nn_local` is off."""
+        self._require_fitted()
+        X_m = np.asarray(X_m, np.float64).reshape(-1, 2)
+        Xq = self.input_scaler(X_m)
+        t0 = time.perf_counter()
+        c0 = self._compiled.seconds
+        if self.config.sparse:
+            p = self._compiled(_predict_sparse_jit, self.model, self._post, jnp.asarray(Xq),
+                               include_noise=include_noise)
+        elif self._uses_local:
+            p = predict_local(self.model, self._X, self._y, Xq, self._clusters_for(Xq),
+                              self.config.nn_neighbours)
+            if include_noise:
+                p = Prediction(p.mean, p.var + float(self.model.noise_variance))
+        else:
+            p = self._compiled(_predict_jit, self.model, self._data, self._post, jnp.asarray(Xq),
+                               include_noise=include_noise)
+        mean = np.asarray(p.mean) * self.output_scaler.std_m + self.output_scaler.mean_m
+        var = np.asarray(p.var) * self.output_scaler.std_m ** 2
+        self._predict_s += time.perf_counter() - t0 - (self._compiled.seconds - c0)
+        return Prediction(mean, var)
+
+    def _clusters_for(self, Xq: np.ndarray) -> Clusters:
+        key = Xq.tobytes()
+        if key not in self._clusters:
+            self._clusters[key] = cluster_queries(Xq, self.config.nn_clusters, self.seed)
+        return self._clusters[key]
+
+    # ------------------------------------------------------------------ reporting
+    def hyperparameters(self) -> dict[str, Any]:
+        """Fitted hyperparameters in world units (inputs in metres, outputs in metres).
+
+        With x_s = (x - c) / h and y_s = (z - mu) / s: an RBF lengthscale l_s is l_s * h metres,
+        a variance v_s is v_s * s^2 square metres, and the constant mean is mu."""
+        self._require_fitted()
+        h = self.input_scaler.half_span_m
+        s2 = self.output_scaler.std_m ** 2
+        k = self.model.kernel
+        out: dict[str, Any] = {"kernel": self.config.kernel}
+        if isinstance(k, RBF):
+            out |= {"lengthscale_m": float(k.lengthscale) * h,
+                    "signal_variance_m2": float(k.signal_variance) * s2}
+        elif isinstance(k, NeuralNetwork):
+            out |= {"lengthscale_x_m": float(k.lengthscale_x) * h,
+                    "lengthscale_y_m": float(k.lengthscale_y) * h,
+                    "bias": float(k.bias), "signal_variance_m2": float(k.signal_variance) * s2,
+                    "origin_m": self.input_scaler.centre_m.tolist()}
+        elif isinstance(k, Attentive):
+            out |= {"amplitude_m2": float(k.amplitude) * s2,
+                    "lengthscales_m": [l * h for l in k.lengthscales]}
+        out |= {"noise_variance_m2": float(self.model.noise_variance) * s2,
+                "mean_m": self.output_scaler.mean_m}
+        return out
+
+    def _require_fitted(self) -> None:
+        if self.output_scaler is None:
+            raise RuntimeError("fit the TerrainGP on prior data first")
+
+
+def _check_xy(X_m: np.ndarray, z_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    X_m = np.asarray(X_m, np.float64).reshape(-1, 2)
+    z_m = np.asarray(z_m, np.float64).reshape(-1)
+    if len(X_m) != len(z_m):
+        raise ValueError("X_m and z_m must have the same number of rows")
+    if not (np.all(np.isfinite(X_m)) and np.all(np.isfinite(z_m))):
+        raise ValueError("observations must be finite")
+    return X_m, z_m

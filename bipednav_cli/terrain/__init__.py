@@ -1,0 +1,14 @@
+"""Elevation grids, the files they are read from, and the named-terrain registry."""
+
+from .grid import Terrain
+from .loaders import load_terrain
+from .registry import DEFAULT_TERRAIN, EMBEDDED_TERRAINS, available, load_named
+
+__all__ = [
+    "DEFAULT_TERRAIN",
+    "EMBEDDED_TERRAINS",
+    "Terrain",
+    "available",
+    "load_named",
+    "load_terrain",
+]

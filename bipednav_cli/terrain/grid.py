@@ -1,0 +1,176 @@
+"""The elevation grid every other stage reads: `Terrain`, a frozen 2-D height field in metres.
+
+Layout. `elevation_m[iy, ix]` is the height of the node at
+`x_m[ix] = linspace(x_min, x_max, nx)[ix]`, `y_m[iy] = linspace(y_min, y_max, ny)[iy]`:
+row 0 is the southern edge (y = y_min), column 0 the western edge (x = x_min), and the nodes
+include both edges, so the paper's 50 x 50 grid spans [-10, 10] m inclusive with a node spacing
+of 20 / 49 m. Flat node index `k = iy * nx + ix` (`grid_points`, `grid_heights`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..errors import RegistryError, TerrainError
+
+Extent = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True, eq=False)
+class Terrain:
+    """A named elevation grid over a rectangle (compared by identity; the array is read-only).
+
+    Fields:
+        name: the terrain's name, e.g. "hills" or "N17E102".
+        elevation_m: (ny, nx) float64 heights in metres, row 0 = south, column 0 = west.
+        extent_m: (x_min, x_max, y_min, y_max) in metres; the outermost nodes lie on it.
+        source: where the grid came from, a file path or e.g. "synthetic:hills seed=0".
+        default_start: (x m, y m, heading rad) of the robot when a run names none.
+        default_goal: (x m, y m) of the goal when a run names none.
+    """
+
+    name: str
+    elevation_m: np.ndarray
+    extent_m: Extent = (-10.0, 10.0, -10.0, 10.0)
+    source: str = "array"
+    default_start: tuple[float, float, float] = (-5.0, -6.0, math.pi / 4)
+    default_goal: tuple[float, float] = (6.0, 6.0)
+
+    def __post_init__(self) -> None:
+        try:
+            z = np.array(self.elevation_m, dtype=np.float64, copy=True)
+        except (TypeError, ValueError):
+            raise TerrainError(f"terrain {self.name!r}: elevation is not a numeric array") from None
+        if z.ndim != 2:
+            raise TerrainError(f"terrain {self.name!r}: elevation must be 2-D, got {z.ndim}-D")
+        if z.shape[0] < 2 or z.shape[1] < 2:
+            raise TerrainError(f"terrain {self.name!r}: elevation must be at least 2x2, got {z.shape}")
+        if not np.all(np.isfinite(z)):
+            raise TerrainError(f"terrain {self.name!r}: elevation has NaN or infinite values")
+        z.setflags(write=False)
+        try:
+            extent = tuple(float(v) for v in self.extent_m)
+        except (TypeError, ValueError):
+            raise TerrainError(f"terrain {self.name!r}: extent must be four numbers") from None
+        if len(extent) != 4 or not all(math.isfinite(v) for v in extent):
+            raise TerrainError(f"terrain {self.name!r}: extent must be four finite numbers")
+        x_min, x_max, y_min, y_max = extent
+        if not (x_min < x_max and y_min < y_max):
+            raise TerrainError(
+                f"terrain {self.name!r}: extent must be ordered (x_min < x_max, y_min < y_max), "
+                f"got {extent}"
+            )
+        object.__setattr__(self, "elevation_m", z)
+        object.__setattr__(self, "extent_m", extent)
+        object.__setattr__(self, "default_start", tuple(float(v) for v in self.default_start))
+        object.__setattr__(self, "default_goal", tuple(float(v) for v in self.default_goal))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(ny, nx): the number of node rows (south to north) and columns (west to east)."""
+        return self.elevation_m.shape  # type: ignore[return-value]
+
+    @property
+    def x_m(self) -> np.ndarray:
+        """Node x coordinates, `linspace(x_min, x_max, nx)`."""
+        return np.linspace(self.extent_m[0], self.extent_m[1], self.shape[1])
+
+    @property
+    def y_m(self) -> np.ndarray:
+        """Node y coordinates, `linspace(y_min, y_max, ny)`."""
+        return np.linspace(self.extent_m[2], self.extent_m[3], self.shape[0])
+
+    @property
+    def cell_size_m(self) -> tuple[float, float]:
+        """(dx, dy) node spacing: dx = (x_max - x_min) / (nx - 1), dy = (y_max - y_min) / (ny - 1)."""
+        ny, nx = self.shape
+        x_min, x_max, y_min, y_max = self.extent_m
+        return ((x_max - x_min) / (nx - 1), (y_max - y_min) / (ny - 1))
+
+    def grid_points(self) -> np.ndarray:
+        """(ny*nx, 2) node coordinates (x, y); row k = iy * nx + ix is node (iy, ix)."""
+        xx, yy = np.meshgrid(self.x_m, self.y_m, indexing="xy")
+        return np.column_stack([xx.ravel(), yy.ravel()])
+
+    def grid_heights(self) -> np.ndarray:
+        """(ny*nx,) node heights in metres, in the order of `grid_points`."""
+        return self.elevation_m.ravel().copy()
+
+    def height(self, xy: np.ndarray, method: str = "bilinear") -> np.ndarray:
+        """Elevation in metres at points `xy` of shape (..., 2); returns shape (...).
+
+        Points outside the extent are clamped to its edge. With fractional node indices
+        u = (x - x_min) / dx, v = (y - y_min) / dy, i = floor(u), j = floor(v), s = u - i, t = v - j:
+          bilinear: z = (1-s)(1-t) z[j,i] + s(1-t) z[j,i+1] + (1-s)t z[j+1,i] + s t z[j+1,i+1];
+          nearest:  z = z[floor(v + 1/2), floor(u + 1/2)] (ties go to the north-east node).
+        """
+        try:
+            lookup = _LOOKUPS[method]
+        except KeyError:
+            raise RegistryError(
+                f"unknown height lookup {method!r}; valid: {', '.join(_LOOKUPS)}"
+            ) from None
+        u, v = self._fractional_index(xy)
+        return lookup(self.elevation_m, u, v)
+
+    def contains(self, xy: np.ndarray) -> np.ndarray:
+        """Bool array of shape (...): x_min <= x <= x_max and y_min <= y <= y_max, for xy (..., 2)."""
+        p = _as_points(xy)
+        x_min, x_max, y_min, y_max = self.extent_m
+        x, y = p[..., 0], p[..., 1]
+        return (x >= x_min) & (x <= x_max) & (y >= y_min) & (y <= y_max)
+
+    def untraversable(self, z_safe: float = 0.15) -> np.ndarray:
+        """(ny, nx) bool grid of nodes the robot must not step on: elevation_m > z_safe."""
+        return self.elevation_m > z_safe
+
+    def untraversable_fraction(self, z_safe: float = 0.15) -> float:
+        """Fraction of nodes with elevation_m > z_safe, in [0, 1]."""
+        return float(np.mean(self.untraversable(z_safe)))
+
+    def _fractional_index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = _as_points(xy)
+        ny, nx = self.shape
+        x_min, x_max, y_min, y_max = self.extent_m
+        u = (p[..., 0] - x_min) / (x_max - x_min) * (nx - 1)
+        v = (p[..., 1] - y_min) / (y_max - y_min) * (ny - 1)
+        return np.clip(u, 0.0, nx - 1), np.clip(v, 0.0, ny - 1)
+
+
+def _as_points(xy: np.ndarray) -> np.ndarray:
+    p = np.asarray(xy, dtype=np.float64)
+    if p.ndim == 0 or p.shape[-1] != 2:
+        raise ValueError(f"points must have shape (..., 2), got {p.shape}")
+    return p
+
+
+def _bilinear(z: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    ny, nx = z.shape
+    # the last cell's lower corner is nx - 2, so u = nx - 1 lands on its far edge with s = 1
+    i = np.minimum(np.floor(u).astype(np.intp), nx - 2)
+    j = np.minimum(np.floor(v).astype(np.intp), ny - 2)
+    s = u - i
+    t = v - j
+    return (
+        (1 - s) * (1 - t) * z[j, i]
+        + s * (1 - t) * z[j, i + 1]
+        + (1 - s) * t * z[j + 1, i]
+        + s * t * z[j + 1, i + 1]
+    )
+
+
+def _nearest(z: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    ny, nx = z.shape
+    i = np.minimum(np.floor(u + 0.5).astype(np.intp), nx - 1)
+    j = np.minimum(np.floor(v + 0.5).astype(np.intp), ny - 1)
+    return z[j, i]
+
+
+_LOOKUPS: dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]] = {
+    "bilinear": _bilinear,
+    "nearest": _nearest,
+}

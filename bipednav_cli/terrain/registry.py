@@ -1,0 +1,101 @@
+"""Named terrains: files found on a search path, looked up by name.
+
+The search path is the shipped folder (the synthetic `hills`, `rolling`, `ridge`), then every
+folder of the environment variable BIPEDNAV_TERRAIN_PATH (separated by `os.pathsep`; missing
+folders are skipped). A terrain's name is its file name without the terrain suffix
+("N17E102.png" -> "N17E102", "N37W112.hgt.gz" -> "N37W112"). When two files share a name the one
+in the earlier folder wins; within one folder, the first in sorted file-name order.
+
+The shipped folder is the repository's top-level terrains/. A wheel carries it as the package
+data `bipednav_cli._terrains`; a source checkout or editable install reaches it through that
+package or, failing that, as <repository>/terrains beside the package.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from pathlib import Path
+
+from ..errors import TerrainError
+from .grid import Terrain
+from .loaders import load_terrain, terrain_stem, terrain_suffix
+
+ENV_VAR = "BIPEDNAV_TERRAIN_PATH"
+DEFAULT_TERRAIN = "hills"
+EMBEDDED_TERRAINS = ("hills", "rolling", "ridge")
+_SHIPPED_PACKAGE = "bipednav_cli._terrains"
+
+
+def shipped_folder() -> Path | None:
+    """The folder of the terrains that ship with bipednav, or None if it cannot be found."""
+    try:
+        spec = importlib.util.find_spec(_SHIPPED_PACKAGE)
+    except (ImportError, ValueError):
+        spec = None
+    for location in (spec.submodule_search_locations or []) if spec else []:
+        if Path(location).is_dir():
+            return Path(location).resolve()
+    checkout = Path(__file__).resolve().parents[2] / "terrains"
+    return checkout if checkout.is_dir() else None
+
+
+def search_path() -> list[Path]:
+    """The shipped folder, then each existing folder of $BIPEDNAV_TERRAIN_PATH, in order."""
+    folders = []
+    shipped = shipped_folder()
+    if shipped is not None:
+        folders.append(shipped)
+    for entry in os.environ.get(ENV_VAR, "").split(os.pathsep):
+        if entry and Path(entry).expanduser().is_dir():
+            folders.append(Path(entry).expanduser())
+    return folders
+
+
+def available() -> dict[str, Path]:
+    """Every named terrain on the search path, name -> file; earlier folders win.
+
+    Hidden files (a leading ".", such as a half-written ".x.npy.partial-...") are skipped.
+    """
+    found: dict[str, Path] = {}
+    for folder in search_path():
+        try:
+            entries = sorted(folder.iterdir())
+        except OSError:
+            continue
+        for path in entries:
+            if not path.name.startswith(".") and path.is_file() and terrain_suffix(path):
+                found.setdefault(terrain_stem(path), path)
+    return found
+
+
+def resolve(name_or_path: str | Path) -> Path:
+    """The file of terrain `name_or_path`: an existing file as is, else the named terrain.
+
+    Names match exactly, or else case-insensitively when that match is unique.
+    """
+    candidate = Path(name_or_path).expanduser()
+    if candidate.is_file() and terrain_suffix(candidate) is not None:
+        return candidate
+    name = str(name_or_path)
+    names = available()
+    if name in names:
+        return names[name]
+    folded = [n for n in names if n.lower() == name.lower()]
+    if len(folded) == 1:
+        return names[folded[0]]
+    if candidate.is_file():
+        return candidate  # load_terrain names the file and the suffixes it supports
+    if os.sep in name or (os.altsep and os.altsep in name) or terrain_suffix(candidate):
+        raise TerrainError(f"no such terrain file: {name}")
+    raise TerrainError(
+        f"unknown terrain {name!r}; available: {', '.join(names) or 'none'} "
+        f"(set {ENV_VAR} to a folder of terrain files to add more)"
+    )
+
+
+def load_named(name_or_path: str | Path, **kwargs) -> Terrain:
+    """`load_terrain(resolve(name_or_path), name=..., **kwargs)`, named after the registry entry."""
+    path = resolve(name_or_path)
+    kwargs.setdefault("name", terrain_stem(path))
+    return load_terrain(path, **kwargs)

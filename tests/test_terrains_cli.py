@@ -1,0 +1,132 @@
+"""`bipednav terrains list|show`: the sub-app directly, and through the top-level entry point."""
+
+from __future__ import annotations
+
+import importlib
+import os
+
+import numpy as np
+import pytest
+from PIL import Image
+from typer.testing import CliRunner
+
+from bipednav_cli.commands import terrains
+from bipednav_cli.errors import OutputError, TerrainError
+from bipednav_cli.terrain import EMBEDDED_TERRAINS
+
+runner = CliRunner()
+
+
+def invoke(*args: str):
+    return runner.invoke(terrains.app, list(args), terminal_width=240)
+
+
+def top_level_main():
+    try:
+        return importlib.import_module("bipednav_cli.commands.app").main
+    except ImportError as exc:  # the lead's app also wires commands that may not exist yet
+        pytest.skip(f"bipednav_cli.commands.app does not import yet: {exc}")
+
+
+def test_list_shows_the_embedded_terrains(monkeypatch, tmp_path):
+    np.save(tmp_path / "crater.npy", np.linspace(0, 1, 16).reshape(4, 4))
+    monkeypatch.setenv("BIPEDNAV_TERRAIN_PATH", str(tmp_path))
+    result = invoke("list")
+    assert result.exit_code == 0, result.output
+    for name in (*EMBEDDED_TERRAINS, "crater"):
+        assert name in result.output
+    assert "50x50" in result.output
+    assert "0.000 to 0.500" in result.output
+    assert "0.000 to 1.000" in result.output  # .npy is taken as metres, not rescaled
+    assert "18.6" in result.output  # hills: 18.6 % above 0.15 m
+
+
+def test_list_reports_an_unreadable_file_and_goes_on(monkeypatch, tmp_path):
+    (tmp_path / "broken.png").write_bytes(b"not a png")
+    monkeypatch.setenv("BIPEDNAV_TERRAIN_PATH", str(tmp_path))
+    result = invoke("list")
+    assert result.exit_code == 0, result.output
+    assert "broken" in result.output and "unreadable" in result.output
+    assert "hills" in result.output
+
+
+def test_list_z_safe_option(monkeypatch):
+    monkeypatch.delenv("BIPEDNAV_TERRAIN_PATH", raising=False)
+    result = invoke("list", "--z-safe", "0.6")
+    assert result.exit_code == 0, result.output
+    assert "above 0.6 m" in result.output and "0.0" in result.output
+
+
+def test_show_writes_a_png(tmp_path):
+    out = tmp_path / "figs" / "hills.png"
+    result = invoke("show", "hills", "--out", str(out))
+    assert result.exit_code == 0, result.output
+    assert str(out) in result.output
+    with Image.open(out) as image:
+        assert image.format == "PNG"
+        image.verify()
+    assert os.listdir(out.parent) == ["hills.png"]  # no temporary file left behind
+
+
+def test_show_accepts_a_file_and_z_safe(tmp_path):
+    path = tmp_path / "flat.npy"
+    np.save(path, np.zeros((5, 5)))
+    out = tmp_path / "flat.png"
+    result = invoke("show", str(path), "--out", str(out), "--z-safe", "0.3")
+    assert result.exit_code == 0, result.output
+    assert out.stat().st_size > 0
+
+
+def test_show_unknown_terrain_raises_a_domain_error(tmp_path):
+    result = invoke("show", "atlantis", "--out", str(tmp_path / "x.png"))
+    assert result.exit_code != 0
+    assert isinstance(result.exception, TerrainError)
+    assert "unknown terrain 'atlantis'" in str(result.exception)
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_show_into_an_unwritable_folder_is_an_output_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("a file, not a folder")
+    result = invoke("show", "hills", "--out", str(blocker / "sub" / "x.png"))
+    assert isinstance(result.exception, OutputError)
+    result = invoke("show", "hills", "--out", str(tmp_path))
+    assert isinstance(result.exception, OutputError)
+
+
+def test_show_requires_out():
+    result = invoke("show", "hills")
+    assert result.exit_code == 2
+    assert "--out" in result.output
+
+
+def test_no_arguments_prints_help():
+    result = invoke()
+    assert "list" in result.output and "show" in result.output
+
+
+def run_main(argv: list[str]) -> int:
+    """The exit status of `bipednav ARGV` run in-process (main returns normally on success)."""
+    main = top_level_main()
+    try:
+        main(argv)
+    except SystemExit as exc:
+        return 0 if exc.code is None else int(exc.code)
+    return 0
+
+
+def test_through_bipednav_main(tmp_path, capsys):
+    assert run_main(["terrains", "list"]) == 0
+    assert "hills" in capsys.readouterr().out
+    out = tmp_path / "ridge.png"
+    assert run_main(["terrains", "show", "ridge", "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_unknown_name_through_main_is_one_error_line(tmp_path, capsys):
+    assert run_main(["terrains", "show", "atlantis", "--out", str(tmp_path / "x.png")]) == 1
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("error: unknown terrain 'atlantis'; available: ")
+    assert "BIPEDNAV_TERRAIN_PATH" in lines[0]
