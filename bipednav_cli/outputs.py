@@ -32,6 +32,10 @@ def staged_dir(out_dir: Path) -> Iterator[Path]:
     If the body raises, the staging folder is removed and `out_dir` is left as it was.
     """
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"{out_dir} exists and is not a folder")
+    if out_dir.exists():
+        ensure_writable_dir(out_dir)
     parent = out_dir.resolve().parent
     ensure_writable_dir(parent)
     stage = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=parent))

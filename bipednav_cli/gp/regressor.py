@@ -121,8 +121,8 @@ class TerrainGP:
     def fit(self, X_m: np.ndarray, z_m: np.ndarray, iterations: int | None = None) -> None:
         """First fit on prior data: scalers from it, then `iterations_initial` Adam steps."""
         X_m, z_m = _check_xy(X_m, z_m)
-        if len(z_m) < 2:
-            raise ValueError("the GP needs at least 2 observations")
+        if len(z_m) < 1:
+            raise ValueError("the GP needs at least one observation")
         self.output_scaler = OutputScaler.fit(z_m)
         self._X = self.input_scaler(X_m)
         self._y = self.output_scaler(z_m)

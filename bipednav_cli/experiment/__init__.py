@@ -1,0 +1,1 @@
+"""Jobs that compose the library into runs: terrain mapping, (later) episodes and sweeps."""

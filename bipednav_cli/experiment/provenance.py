@@ -1,0 +1,45 @@
+"""What every result records about where it came from: versions, git revision, host."""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+_PACKAGES = ("bipednav", "jax", "jaxlib", "numpy", "scipy", "optax", "scikit-learn", "mujoco")
+
+
+def package_versions() -> dict[str, str]:
+    """Installed versions of bipednav and the libraries its numbers depend on."""
+    out = {"python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def git_revision() -> str | None:
+    """The commit of the source tree bipednav runs from (with '-dirty' if modified), or None."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return f"{rev}-dirty" if dirty else rev
+
+
+def provenance() -> dict[str, Any]:
+    """versions, git revision and host of this process, for a result's JSON record."""
+    return {
+        "versions": package_versions(),
+        "git_revision": git_revision(),
+        "host": {"name": platform.node(), "machine": platform.machine(), "cpu_count": os.cpu_count()},
+    }
