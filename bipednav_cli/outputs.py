@@ -25,6 +25,25 @@ def ensure_writable_dir(path: Path) -> Path:
     return path
 
 
+def check_writable(out_dir: Path) -> None:
+    """Fail early, creating nothing, if `out_dir` could not be created and written.
+
+    Probes the folder itself if it exists, else its nearest existing ancestor."""
+    target = Path(out_dir).resolve()
+    if target.exists() and not target.is_dir():
+        raise OutputError(f"{out_dir} exists and is not a folder")
+    probe = target
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise OutputError(f"cannot write to {out_dir}: {probe} is not a folder")
+    try:
+        with tempfile.NamedTemporaryFile(dir=probe, prefix=".probe-", delete=True):
+            pass
+    except OSError as exc:
+        raise OutputError(f"cannot write to {out_dir}: {exc.strerror or exc}") from None
+
+
 @contextlib.contextmanager
 def staged_dir(out_dir: Path) -> Iterator[Path]:
     """Yield a hidden staging folder beside `out_dir`; on success move its files into `out_dir`.

@@ -27,6 +27,7 @@ def map_command(
     from ..config import merge
     from ..experiment.mapping import MapConfig, run_map, write_map
     from ..gp.kernels import KERNELS
+    from ..outputs import check_writable
     from ..terrain import load_named
 
     flags: list[str] = list(overrides or [])
@@ -44,6 +45,7 @@ def map_command(
         from ..errors import ConfigError
 
         raise ConfigError(f"--samples must be at most the {terr.grid_points().shape[0]} grid points of {terr.name}")
+    check_writable(out)
     console = Console(stderr=True)
     with console.status(f"fitting {cfg.gp.kernel} GP to {cfg.sampling.samples} samples of {terr.name}"):
         result = run_map(terr, cfg, seed)

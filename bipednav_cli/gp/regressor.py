@@ -53,7 +53,7 @@ class _Compiled:
 
     def __call__(self, fn: Callable, *args, **static):
         leaves, tree = jax.tree_util.tree_flatten(args)
-        key = (fn, tree, tuple((np.shape(x), np.result_type(x)) for x in leaves),
+        key = (fn, tree, tuple((np.shape(x), str(getattr(x, "dtype", type(x)))) for x in leaves),
                tuple(sorted(static.items())))
         exe = self._cache.get(key)
         if exe is None:

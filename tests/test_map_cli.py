@@ -1,0 +1,162 @@
+"""`bipednav map` through the real entry point: outputs, reproducibility and bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bipednav_cli.commands.app import main
+from bipednav_cli.experiment.mapping import MapConfig, SamplingConfig, map_metrics, prior_samples, run_map
+from bipednav_cli.gp.config import GPConfig
+from bipednav_cli.terrain import load_named
+
+FAST = ["--set", "gp.iterations_initial=60", "--set", "gp.lr_hyper=0.1"]
+
+
+def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+        raise SystemExit(0)
+    out = capsys.readouterr()
+    return exc.value.code or 0, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def rbf_map(tmp_path_factory):
+    out = tmp_path_factory.mktemp("map") / "rbf"
+    with pytest.raises(SystemExit) as exc:
+        main(["map", "--terrain", "hills", "--kernel", "rbf", "--samples", "500", "--seed", "3",
+              "--out", str(out), *FAST])
+        raise SystemExit(0)
+    assert (exc.value.code or 0) == 0
+    return out
+
+
+def test_map_writes_the_three_outputs(rbf_map: Path):
+    record = json.loads((rbf_map / "map.json").read_text())
+    for key in ("rmse_m", "mae_m", "env_error_sum_m", "mean_std_m", "nlpd"):
+        assert np.isfinite(record[key])
+    assert record["kernel"] == "rbf" and record["seed"] == 3 and record["samples"] == 500
+    hp = record["hyperparameters"]
+    assert {"lengthscale_m", "signal_variance_m2", "noise_variance_m2", "mean_m"} <= set(hp)
+    assert record["config"]["gp"]["iterations_initial"] == 60
+    assert set(record["timings"]) >= {"fit_s", "predict_s", "compile_s"}
+    assert "jax" in record["versions"]
+    data = np.load(rbf_map / "predictions.npz")
+    assert data["X_train"].shape == (500, 2) and data["X_test"].shape == (2500, 2)
+    assert np.all(data["var"] >= 0)
+    # The metrics in the record are those of the saved arrays.
+    err = data["mean"] - data["z_true"]
+    assert record["env_error_sum_m"] == pytest.approx(np.abs(err).sum())
+    assert record["rmse_m"] == pytest.approx(np.sqrt(np.mean(err**2)))
+    assert (rbf_map / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(rbf_map.parent.glob(".*partial*"))
+
+
+def test_map_beats_the_prior_mean(rbf_map: Path):
+    data = np.load(rbf_map / "predictions.npz")
+    rmse = np.sqrt(np.mean((data["mean"] - data["z_true"]) ** 2))
+    assert rmse < 0.5 * np.std(data["z_true"])
+
+
+def test_same_seed_same_map_different_seed_different_samples():
+    terrain = load_named("rolling")
+    cfg = MapConfig(SamplingConfig(samples=60), GPConfig(kernel="rbf", iterations_initial=5))
+    a, b = run_map(terrain, cfg, 7), run_map(terrain, cfg, 7)
+    np.testing.assert_array_equal(a.X_train, b.X_train)
+    np.testing.assert_array_equal(a.mean, b.mean)
+    X_other, _ = prior_samples(terrain, 60, 0.015, 8)
+    assert not np.array_equal(a.X_train, X_other)
+
+
+def test_prior_samples_are_distinct_grid_nodes():
+    terrain = load_named("ridge")
+    X, y = prior_samples(terrain, 500, 0.0, 0)
+    assert len({tuple(p) for p in X}) == 500
+    np.testing.assert_allclose(y, terrain.height(X, method="nearest"))
+
+
+def test_map_metrics_by_hand():
+    z = np.array([0.0, 1.0]); mu = np.array([0.5, 1.0]); var = np.array([0.25, 0.25])
+    m = map_metrics(z, mu, var, 0.0)
+    assert m["env_error_sum_m"] == pytest.approx(0.5)
+    assert m["mae_m"] == pytest.approx(0.25)
+    assert m["rmse_m"] == pytest.approx(np.sqrt(0.125))
+    assert m["mean_std_m"] == pytest.approx(0.5)
+    expected_nlpd = np.mean(0.5 * np.log(2 * np.pi * 0.25) + 0.5 * np.array([0.25, 0.0]) / 0.25)
+    assert m["nlpd"] == pytest.approx(expected_nlpd)
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--kernel", "matern"], "unknown kernel 'matern'"),
+        (["--samples", "0"], "samples must be at least 1"),
+        (["--samples", "2501"], "at most the 2500 grid points"),
+        (["--terrain", "atlantis"], "unknown terrain 'atlantis'"),
+        (["--set", "gp.nope=1"], "unknown config key 'gp.nope'"),
+    ],
+)
+def test_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, argv, needle):
+    out = tmp_path / "out"
+    code, _, err = run_cli(["map", "--out", str(out), *argv], capsys)
+    assert code == 1
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0]
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_corrupt_terrain_file(tmp_path, capsys):
+    bad = tmp_path / "broken.png"
+    bad.write_bytes(b"not a png at all")
+    code, _, err = run_cli(["map", "--terrain", str(bad), "--out", str(tmp_path / "o")], capsys)
+    assert code == 1 and err.startswith("error: ") and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_unwritable_output_folder(tmp_path, capsys):
+    if os.geteuid() == 0:
+        target = Path("/proc/bipednav-cannot-write-here")
+    else:
+        locked = tmp_path / "locked"
+        locked.mkdir(mode=0o500)
+        target = locked / "out"
+    code, _, err = run_cli(["map", "--samples", "10", "--out", str(target), *FAST], capsys)
+    assert code == 1 and err.startswith("error: cannot write")
+
+
+def test_malformed_yaml(tmp_path, capsys):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("gp: [unclosed\n")
+    code, _, err = run_cli(["map", "--config", str(cfg), "--out", str(tmp_path / "o")], capsys)
+    assert code == 1 and "malformed YAML" in err
+
+
+def test_usage_error_exits_2(capsys):
+    code, _, _ = run_cli(["map", "--samples", "many"], capsys)
+    assert code == 2
+
+
+def test_version(capsys):
+    code, out, _ = run_cli(["--version"], capsys)
+    assert code == 0 and out.startswith("bipednav ")
+
+
+PAPER_TERRAINS = ("N37W112", "N24W102", "N17E102")
+
+
+@pytest.mark.parametrize("name", PAPER_TERRAINS)
+def test_map_of_each_paper_terrain(name, tmp_path):
+    from bipednav_cli.terrain import available
+
+    if name not in available():
+        pytest.skip(f"{name} is not on BIPEDNAV_TERRAIN_PATH ({os.environ.get('BIPEDNAV_TERRAIN_PATH', 'unset')})")
+    terrain = load_named(name)
+    result = run_map(terrain, MapConfig(SamplingConfig(samples=500), GPConfig(kernel="rbf", iterations_initial=60)), 0)
+    assert result.metrics["rmse_m"] < np.std(terrain.grid_heights())
+    assert np.all(np.isfinite(result.mean)) and np.all(result.var >= 0)
