@@ -384,6 +384,7 @@ def run_size(n: int, args, Xq, clusters, gpt_prev: dict, say) -> dict:
         if m.key.startswith("gpytorch_fit/"):
             gpt_prev[m.key.split("/")[1]] = (n, m.median)
     info["median_s"] = {m.key: m.median for m in measures}
+    info["min_s"] = {m.key: min(m.samples) for m in measures}
     info["samples_s"] = {m.key: m.samples for m in measures}
     return info
 
@@ -493,7 +494,8 @@ def report(rows, targets, meta) -> str:
         "Ratios peer/ours > 1 mean we are faster. Medians of interleaved repeats.")
     return "\n".join([
         f"bipednav GP benchmark  {meta['date']}  git {meta['git']}  cpu_count={meta['cpu_count']}  "
-        f"torch threads={meta['torch_threads']}  float64",
+        f"torch threads={meta['torch_threads']}  float64  load avg {meta['loadavg_start'][0]:.1f} -> "
+        f"{os.getloadavg()[0]:.1f}",
         f"jax {meta['versions'].get('jax')}  scipy {meta['versions'].get('scipy')}  sklearn "
         f"{meta['versions'].get('sklearn')}  torch {meta['versions'].get('torch', '-')}  "
         f"gpytorch {meta['versions'].get('gpytorch', '-')}",
@@ -520,7 +522,7 @@ def meta_info(args) -> dict:
         git = "unknown"
     return {"date": datetime.datetime.now().isoformat(timespec="seconds"), "git": git,
             "host": platform.node(), "platform": platform.platform(), "cpu_count": os.cpu_count(),
-            "torch_threads": torch_threads, "versions": versions, "jax_devices": [str(d) for d in jax.devices()],
+            "torch_threads": torch_threads, "loadavg_start": os.getloadavg(), "versions": versions, "jax_devices": [str(d) for d in jax.devices()],
             "args": {k: v for k, v in vars(args).items()}}
 
 
@@ -612,6 +614,8 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=None, help="samples per figure (default 5 / 3)")
     p.add_argument("--quick", action="store_true", help="smoke run: N = 200, 400, 2 repeats")
     p.add_argument("--threads", type=int, default=2, help="torch threads")
+    p.add_argument("--blas-threads", type=int, default=None,
+                   help="limit OpenBLAS threads (threadpoolctl) for scipy, sklearn and our LAPACK callbacks")
     p.add_argument("--gpytorch-budget", type=float, default=30.0,
                    help="skip GPyTorch at a size whose step is estimated above this (s)")
     p.add_argument("--no-gpytorch", action="store_true")
@@ -630,9 +634,13 @@ def main(argv=None) -> int:
     if gpytorch_available() is None and not args.no_gpytorch:
         import torch
         torch.set_num_threads(args.threads)
+    if args.blas_threads:
+        from threadpoolctl import threadpool_limits
+        threadpool_limits(limits=args.blas_threads, user_api="blas")
     say = lambda s: print(s, flush=True)
     t_start = time.perf_counter()
     meta = meta_info(args)
+    say(f"load average at start {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
 
     if args.breakdown:
         result = {"meta": meta, "breakdown": breakdown(args, say)}
@@ -651,6 +659,7 @@ def main(argv=None) -> int:
         result = {"meta": meta, "rows": rows, "targets": targets, "sizes": infos}
     elapsed = time.perf_counter() - t_start
     result["meta"]["wall_s"] = elapsed
+    result["meta"]["loadavg_end"] = os.getloadavg()
     say(f"\nwall time {elapsed:.0f} s")
     if args.json:
         tmp = args.json.with_suffix(args.json.suffix + ".tmp")

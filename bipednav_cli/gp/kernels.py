@@ -46,6 +46,10 @@ class Kernel:
         row = jax.vmap(self.evaluate, in_axes=(None, 0))
         return jax.vmap(row, in_axes=(0, None))(E1, E2)
 
+    def gram_symmetric(self, X: jax.Array) -> jax.Array:
+        """K = gram_matrix(X, X)."""
+        return self.gram_matrix(X, X)
+
     def __add__(self, other: "Kernel") -> "Sum":
         return Sum(self, other)
 
@@ -53,8 +57,12 @@ class Kernel:
         return Product(self, other)
 
 
-def gram(kernel: Kernel, X1: jax.Array, X2: jax.Array) -> jax.Array:
-    """K[i, j] = k(X1[i], X2[j]) for X1 (n1, d) and X2 (n2, d)."""
+def gram(kernel: Kernel, X1: jax.Array, X2: jax.Array | None = None) -> jax.Array:
+    """K[i, j] = k(X1[i], X2[j]) for X1 (n1, d) and X2 (n2, d); K = k(X1, X1) if X2 is None.
+
+    The symmetric form lets a kernel exploit K = K^T (the Attentive Kernel halves its gradient)."""
+    if X2 is None:
+        return kernel.gram_symmetric(X1)
     return kernel.gram_matrix(X1, X2)
 
 
@@ -155,13 +163,40 @@ def _attentive_gram_bwd(inv2l2, res, G):
     amplitude, R1, R2, D, P, S = res
     c = jnp.asarray(inv2l2)[:, None, None]
     GS = amplitude * G * S
-    H = amplitude * G * P
+    H = jax.lax.optimization_barrier(amplitude * G * P)
     via_s1 = jnp.sum(H[None] * jnp.exp(-c * D[None]) * R2.T[:, None, :], axis=2).T
     via_s2 = jnp.sum(H.T[None] * jnp.exp(-c * D.T[None]) * R1.T[:, None, :], axis=2).T
     return (jnp.sum(G * P * S), GS @ R2 + via_s1, GS.T @ R1 + via_s2, None)
 
 
 _attentive_gram.defvjp(_attentive_gram_fwd, _attentive_gram_bwd)
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(3,))
+def _attentive_gram_sym(amplitude, R, D, inv2l2):
+    """`_attentive_gram(amplitude, R, R, D, inv2l2)` for a symmetric D."""
+    return amplitude * (R @ R.T) * _attentive_mix(R, R, D, inv2l2)
+
+
+def _attentive_gram_sym_fwd(amplitude, R, D, inv2l2):
+    P = R @ R.T
+    S = _attentive_mix(R, R, D, inv2l2)
+    return amplitude * P * S, (amplitude, R, D, P, S)
+
+
+def _attentive_gram_sym_bwd(inv2l2, res, G):
+    # K(R) is symmetric, so <G, dK> = <Gs, dK> with Gs = (G + G^T) / 2, and the two halves of
+    # the general gradient coincide: dR = 2 a (Gs * S) R + 2 [sum_j a (Gs * P)_ij E_m,ij R_jm]_im.
+    amplitude, R, D, P, S = res
+    Gs = 0.5 * (G + G.T)
+    c = jnp.asarray(inv2l2)[:, None, None]
+    # Materialise H: fused into the reduction below, XLA would re-read G^T once per lengthscale.
+    H = jax.lax.optimization_barrier(amplitude * Gs * P)
+    via_s = jnp.sum(H[None] * jnp.exp(-c * D[None]) * R.T[:, None, :], axis=2).T
+    return (jnp.sum(G * P * S), 2.0 * (amplitude * (Gs * S) @ R + via_s), None)
+
+
+_attentive_gram_sym.defvjp(_attentive_gram_sym_fwd, _attentive_gram_sym_bwd)
 
 
 @jax.tree_util.register_dataclass
@@ -200,6 +235,14 @@ class Attentive(Kernel):
         D = jax.lax.stop_gradient(jnp.maximum(D, 0.0))
         inv2l2 = tuple(0.5 / l**2 for l in self.lengthscales)
         return _attentive_gram(self.amplitude, R1, R2, D, inv2l2)
+
+    def gram_symmetric(self, X):
+        """gram_matrix(X, X) with the cheaper symmetric gradient `_attentive_gram_sym`."""
+        R = jax.vmap(lambda x: attentive_features(self.mlp, x))(X)
+        sq = jnp.sum(X**2, 1)
+        D = jax.lax.stop_gradient(jnp.maximum(sq[:, None] + sq[None, :] - 2.0 * X @ X.T, 0.0))
+        inv2l2 = tuple(0.5 / l**2 for l in self.lengthscales)
+        return _attentive_gram_sym(self.amplitude, R, D, inv2l2)
 
 
 @jax.tree_util.register_dataclass

@@ -75,7 +75,7 @@ def pad_data(X: np.ndarray, y: np.ndarray, size: int) -> TrainData:
 
 def masked_gram(model: GPModel, data: TrainData) -> jax.Array:
     """K + noise_variance I on real rows; the identity on padded rows and columns."""
-    K = gram(model.kernel, data.X, data.X)
+    K = gram(model.kernel, data.X)
     m = data.mask
     K = K * jnp.outer(m, m)
     return K + jnp.diag(m * model.noise_variance + (1.0 - m))
