@@ -6,8 +6,6 @@ widens them by an explicit `factor`, so every loosening is visible at the call s
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -19,10 +17,11 @@ import bipednav_cli.gp  # noqa: F401  (enables float64)
 from bipednav_cli.gp.kernels import KERNELS, make_kernel
 from bipednav_cli.gp.transforms import constrain, unconstrain
 
-# The core reaches LAPACK from inside XLA through `jax.pure_callback`. On a busy 2-core machine
-# a multi-threaded OpenBLAS called from XLA's thread pool slows a 10-step fit from milliseconds
-# to seconds (see the test-suite report); one BLAS thread keeps the suite's wall time stable.
-# Results do not depend on it.
+# The core reaches LAPACK from inside XLA through `jax.pure_callback`. With another process
+# competing for a 2-core machine, a multi-threaded OpenBLAS called from XLA's thread pool took a
+# 10-step fit on 64 points from about 5 ms to 1.6-30 s. One BLAS thread (for the whole pytest
+# process, once this module is imported) keeps the suite's wall time stable; results agree to
+# rounding either way.
 threadpoolctl.threadpool_limits(limits=1, user_api="blas")
 
 KERNEL_NAMES = tuple(KERNELS.names())
@@ -103,6 +102,7 @@ def terrain_height_m(X_m: np.ndarray) -> np.ndarray:
     return 0.5 * np.sin(x / 3.0) + 0.3 * np.cos(y / 4.0) + 0.02 * x + 0.1 * np.sin((x + y) / 5.0)
 
 
-def replace(obj, **changes):
-    """dataclasses.replace, for frozen kernel / model pytrees."""
-    return dataclasses.replace(obj, **changes)
+def f64(value) -> jax.Array:
+    """A strongly typed float64 array. Mixing weakly typed leaves (jnp.asarray(0.1)) with the
+    strongly typed ones `fit` returns would make jit compile the same function twice."""
+    return jnp.asarray(value, jnp.float64)

@@ -45,7 +45,11 @@ def _gram_traced(kernel, X1, X2):
 
 _gram_jit = jax.jit(gram)
 _diagonal_jit = jax.jit(diagonal)
+_gram_sym_jit = jax.jit(lambda k, X: gram(k, X))
 _sum_grad = jax.jit(jax.grad(lambda k, X: jnp.sum(gram(k, X, X))))
+_sum_sym_grad = jax.jit(jax.grad(lambda k, X: jnp.sum(gram(k, X))))
+_weighted_grad = jax.jit(jax.grad(lambda k, X, G: jnp.sum(G * gram(k, X, X))))
+_weighted_sym_grad = jax.jit(jax.grad(lambda k, X, G: jnp.sum(G * gram(k, X))))
 
 
 def _finite_leaves(tree) -> bool:
@@ -69,12 +73,12 @@ def test_registry_lists_the_paper_kernels_and_rejects_unknown_names():
 def test_gram_is_symmetric_and_positive_semidefinite(name, seed, n, scale):
     k = perturbed_kernel(name, seed, scale)
     X = inputs(seed, n, -1.2, 1.2, duplicates=2)
-    G = np.asarray(_gram_jit(k, X, X))
-    assert G.shape == (len(X), len(X))
-    assert np.all(np.isfinite(G))
-    assert_allclose(G, G.T, err_msg="gram not symmetric")
-    w = np.linalg.eigvalsh(0.5 * (G + G.T))
-    assert w.min() >= -1e-9 * np.abs(w).max(), f"min eigenvalue {w.min()} of max {w.max()}"
+    for G in (np.asarray(_gram_jit(k, X, X)), np.asarray(_gram_sym_jit(k, X))):
+        assert G.shape == (len(X), len(X))
+        assert np.all(np.isfinite(G))
+        assert_allclose(G, G.T, err_msg="gram not symmetric")
+        w = np.linalg.eigvalsh(0.5 * (G + G.T))
+        assert w.min() >= -1e-9 * np.abs(w).max(), f"min eigenvalue {w.min()} of max {w.max()}"
 
 
 @pytest.mark.parametrize("name", KERNEL_NAMES)
@@ -84,6 +88,18 @@ def test_cross_gram_transposes(name, seed, scale):
     k = perturbed_kernel(name, seed, scale)
     X1, X2 = inputs(seed, 5), inputs(seed + 1, 8)
     assert_allclose(_gram_jit(k, X1, X2), np.asarray(_gram_jit(k, X2, X1)).T)
+
+
+@pytest.mark.parametrize("name", KERNEL_NAMES)
+@PROPERTY_SETTINGS
+@given(seed=seeds, scale=scales)
+def test_symmetric_form_equals_the_general_form(name, seed, scale):
+    """gram(k, X) (a kernel may specialise it) is gram(k, X, X), value and gradient."""
+    k = perturbed_kernel(name, seed, scale)
+    X = inputs(seed, 6, duplicates=2)
+    assert_allclose(_gram_sym_jit(k, X), _gram_jit(k, X, X), factor=10)
+    G = jnp.asarray(np.random.default_rng(seed).standard_normal((len(X), len(X))))  # not symmetric
+    assert_trees_allclose(_weighted_sym_grad(k, X, G), _weighted_grad(k, X, G), factor=1e3)
 
 
 @pytest.mark.parametrize("name", KERNEL_NAMES)
@@ -109,8 +125,10 @@ def test_new_hyperparameter_values_do_not_retrace(name):
     X = inputs(0, 6)
     _TRACES.clear()
     first = _gram_traced(perturbed_kernel(name, 1), X, X)
+    traced = len(_TRACES)
+    assert traced <= 1
     second = _gram_traced(perturbed_kernel(name, 2), X, X)
-    assert len(_TRACES) == 1
+    assert len(_TRACES) == traced
     assert not np.allclose(first, second)
 
 
@@ -123,8 +141,10 @@ def test_finite_gradients_including_duplicate_inputs(name, seed, scale):
     g = _sum_grad(k, X)
     assert jax.tree_util.tree_structure(g) == jax.tree_util.tree_structure(k)
     assert _finite_leaves(g)
-    # the gradient is not identically zero: every hyperparameter matters
-    assert any(np.any(np.asarray(v) != 0) for v in jax.tree_util.tree_leaves(g))
+    assert _finite_leaves(_sum_sym_grad(k, X))
+    # and not trivially zero: every positive hyperparameter moves the Gram matrix
+    for field in type(k).positive:
+        assert float(getattr(g, field)) != 0.0, field
 
 
 @pytest.mark.parametrize("name", KERNEL_NAMES)
@@ -263,6 +283,32 @@ def test_attentive_custom_vjp_equals_autodiff_of_pointwise_form(seed, scale):
         slow = _ak_vjp_pointwise(k, A, B, G)
         assert_trees_allclose(fast, slow, factor=1e3, err_msg="AK gradient")
         assert any(np.any(np.asarray(v) != 0) for v in jax.tree_util.tree_leaves(fast.mlp))
+    # the symmetric form's own gradient (`_attentive_gram_sym`), for a non-symmetric cotangent
+    G = jnp.asarray(np.random.default_rng(seed + 1).standard_normal((len(X1), len(X1))))
+    assert_trees_allclose(_weighted_sym_grad(k, X1, G), _ak_vjp_pointwise(k, X1, X1, G), factor=1e3,
+                          err_msg="AK symmetric gradient")
+
+
+@pytest.mark.parametrize("name", KERNEL_NAMES)
+def test_gradient_with_respect_to_inputs_matches_the_pointwise_form(name):
+    """d sum(G * K) / dX through `gram` (symmetric and general forms) equals autodiff of the
+    vmapped pointwise formula: no kernel may silently block the gradient in its inputs."""
+    k = perturbed_kernel(name, 5, 0.3)
+    X1, X2 = inputs(5, 6), inputs(9, 4)
+
+    def pointwise(A, B):
+        E1, E2 = jax.vmap(k.embed)(A), jax.vmap(k.embed)(B)
+        return jax.vmap(jax.vmap(k.evaluate, (None, 0)), (0, None))(E1, E2)
+
+    rng = np.random.default_rng(2)
+    G, G2 = jnp.asarray(rng.standard_normal((6, 6))), jnp.asarray(rng.standard_normal((6, 4)))
+    fast = jax.grad(lambda A: jnp.sum(G * gram(k, A)))(X1)
+    slow = jax.grad(lambda A: jnp.sum(G * pointwise(A, A)))(X1)
+    assert float(jnp.max(jnp.abs(slow))) > 0
+    assert_allclose(fast, slow, factor=1e3)
+    fast = jax.grad(lambda A: jnp.sum(G2 * gram(k, A, X2)))(X1)
+    slow = jax.grad(lambda A: jnp.sum(G2 * pointwise(A, X2)))(X1)
+    assert_allclose(fast, slow, factor=1e3)
 
 
 # ----- NN and RBF against their formulas ---------------------------------------------------------
@@ -330,11 +376,11 @@ def test_rbf_matches_its_formula_and_sklearn(seed, scale):
 def test_sum_and_product_compose_pointwise():
     k1 = perturbed_kernel("rbf", 1)
     k2 = perturbed_kernel("nn", 2)
-    X1, X2 = inputs(0, 5), inputs(1, 4)
-    G1, G2 = np.asarray(gram(k1, X1, X2)), np.asarray(gram(k2, X1, X2))
-    assert_allclose(gram(k1 + k2, X1, X2), G1 + G2)
-    assert_allclose(gram(k1 * k2, X1, X2), G1 * G2)
-    assert_allclose(diagonal(k1 * k2, X1), np.diag(np.asarray(gram(k1 * k2, X1, X1))))
+    X1, X2 = inputs(0, 5), inputs(1, 8)
+    G1, G2 = np.asarray(_gram_jit(k1, X1, X2)), np.asarray(_gram_jit(k2, X1, X2))
+    assert_allclose(_gram_jit(k1 + k2, X1, X2), G1 + G2)
+    assert_allclose(_gram_jit(k1 * k2, X1, X2), G1 * G2)
+    assert_allclose(_diagonal_jit(k1 * k2, X2), np.diag(np.asarray(_gram_jit(k1 * k2, X2, X2))))
     # composed kernels are pytrees too
     rebuilt = jax.tree_util.tree_unflatten(*reversed(jax.tree_util.tree_flatten(k1 + k2)))
     assert trees_identical(rebuilt, k1 + k2)

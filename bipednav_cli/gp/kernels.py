@@ -145,6 +145,12 @@ def _attentive_mix(R1, R2, D, inv2l2):
     return sum(jnp.outer(R1[:, m], R2[:, m]) * jnp.exp(-c * D) for m, c in enumerate(inv2l2))
 
 
+def _distance_cotangent(H, R1, R2, D, c):
+    """d<G, K>/dD = -sum_m c_m H * r1_m r2_m^T * E_m with H = a G * P; dropped by XLA when the
+    inputs are not differentiated (as in fitting)."""
+    return -jnp.sum(c * H[None] * R1.T[:, :, None] * R2.T[:, None, :] * jnp.exp(-c * D[None]), axis=0)
+
+
 @partial(jax.custom_vjp, nondiff_argnums=(4,))
 def _attentive_gram(amplitude, R1, R2, D, inv2l2):
     """a (R1 R2^T) * S,  S = sum_m r1_m r2_m^T * exp(-c_m D); D (squared distances) is data."""
@@ -166,7 +172,8 @@ def _attentive_gram_bwd(inv2l2, res, G):
     H = jax.lax.optimization_barrier(amplitude * G * P)
     via_s1 = jnp.sum(H[None] * jnp.exp(-c * D[None]) * R2.T[:, None, :], axis=2).T
     via_s2 = jnp.sum(H.T[None] * jnp.exp(-c * D.T[None]) * R1.T[:, None, :], axis=2).T
-    return (jnp.sum(G * P * S), GS @ R2 + via_s1, GS.T @ R1 + via_s2, None)
+    gD = _distance_cotangent(H, R1, R2, D, c)
+    return (jnp.sum(G * P * S), GS @ R2 + via_s1, GS.T @ R1 + via_s2, gD)
 
 
 _attentive_gram.defvjp(_attentive_gram_fwd, _attentive_gram_bwd)
@@ -193,7 +200,8 @@ def _attentive_gram_sym_bwd(inv2l2, res, G):
     # Materialise H: fused into the reduction below, XLA would re-read G^T once per lengthscale.
     H = jax.lax.optimization_barrier(amplitude * Gs * P)
     via_s = jnp.sum(H[None] * jnp.exp(-c * D[None]) * R.T[:, None, :], axis=2).T
-    return (jnp.sum(G * P * S), 2.0 * (amplitude * (Gs * S) @ R + via_s), None)
+    gD = _distance_cotangent(amplitude * G * P, R, R, D, c)
+    return (jnp.sum(G * P * S), 2.0 * (amplitude * (Gs * S) @ R + via_s), gD)
 
 
 _attentive_gram_sym.defvjp(_attentive_gram_sym_fwd, _attentive_gram_sym_bwd)
@@ -232,7 +240,7 @@ class Attentive(Kernel):
         R1 = jax.vmap(lambda x: attentive_features(self.mlp, x))(X1)
         R2 = jax.vmap(lambda x: attentive_features(self.mlp, x))(X2)
         D = jnp.sum(X1**2, 1)[:, None] + jnp.sum(X2**2, 1)[None, :] - 2.0 * X1 @ X2.T
-        D = jax.lax.stop_gradient(jnp.maximum(D, 0.0))
+        D = jnp.maximum(D, 0.0)
         inv2l2 = tuple(0.5 / l**2 for l in self.lengthscales)
         return _attentive_gram(self.amplitude, R1, R2, D, inv2l2)
 
@@ -240,7 +248,7 @@ class Attentive(Kernel):
         """gram_matrix(X, X) with the cheaper symmetric gradient `_attentive_gram_sym`."""
         R = jax.vmap(lambda x: attentive_features(self.mlp, x))(X)
         sq = jnp.sum(X**2, 1)
-        D = jax.lax.stop_gradient(jnp.maximum(sq[:, None] + sq[None, :] - 2.0 * X @ X.T, 0.0))
+        D = jnp.maximum(sq[:, None] + sq[None, :] - 2.0 * X @ X.T, 0.0)
         inv2l2 = tuple(0.5 / l**2 for l in self.lengthscales)
         return _attentive_gram_sym(self.amplitude, R, D, inv2l2)
 

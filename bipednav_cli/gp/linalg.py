@@ -19,6 +19,8 @@ instead of returning NaNs.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
 
 import jax
@@ -27,6 +29,23 @@ import numpy as np
 from scipy.linalg import lapack
 
 JITTER_LADDER = (0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
+SINGLE_THREAD_BELOW = 1024
+"""Matrices smaller than this are factorised on one BLAS thread: threading buys nothing there,
+and OpenBLAS threads that spin while XLA's own threads (or another process) hold the cores can
+turn a millisecond call into seconds."""
+
+
+@functools.cache
+def _blas_controller():
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def _blas_threads_for(n: int):
+    if n >= SINGLE_THREAD_BELOW:
+        return contextlib.nullcontext()
+    return _blas_controller().limit(limits=1, user_api="blas")
 
 
 def _upper_factor(K: np.ndarray) -> np.ndarray:
@@ -56,7 +75,8 @@ def _upper_factor(K: np.ndarray) -> np.ndarray:
 
 def cholesky_np(K: np.ndarray) -> np.ndarray:
     """Lower Cholesky factor L (K = L L^T, jitter escalated as needed), C-ordered."""
-    return _upper_factor(K).T
+    with _blas_threads_for(np.shape(K)[0]):
+        return _upper_factor(K).T
 
 
 def cholesky(K: jax.Array) -> jax.Array:
@@ -72,16 +92,18 @@ def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
 
 
 def _solve_host(K, y):
-    U = _upper_factor(K)
-    a, _ = lapack.dpotrs(U, np.asarray(y, np.float64), lower=0)
+    with _blas_threads_for(K.shape[0]):
+        U = _upper_factor(K)
+        a, _ = lapack.dpotrs(U, np.asarray(y, np.float64), lower=0)
     return np.sum(np.log(np.diag(U))), a
 
 
 def _solve_and_invert_host(K, y):
-    U = _upper_factor(K)
-    a, _ = lapack.dpotrs(U, np.asarray(y, np.float64), lower=0)
-    half_logdet = np.sum(np.log(np.diag(U)))
-    inv, _ = lapack.dpotri(U, lower=0, overwrite_c=1)
+    with _blas_threads_for(K.shape[0]):
+        U = _upper_factor(K)
+        a, _ = lapack.dpotrs(U, np.asarray(y, np.float64), lower=0)
+        half_logdet = np.sum(np.log(np.diag(U)))
+        inv, _ = lapack.dpotri(U, lower=0, overwrite_c=1)  # overwrites U
     return half_logdet, a, inv.T  # C-ordered; its lower triangle holds K^-1
 
 

@@ -105,7 +105,10 @@ class TerrainGP:
     @property
     def training_data_m(self) -> tuple[np.ndarray, np.ndarray]:
         """(X_m (n, 2), z_m (n,)) the GP is conditioned on."""
-        return self._X.copy(), self._y.copy()
+        if self.output_scaler is None:
+            return self._X.copy(), self._y.copy()
+        X_m = self._X * self.input_scaler.half_span_m + self.input_scaler.centre_m
+        return X_m, self._y * self.output_scaler.std_m + self.output_scaler.mean_m
 
     def _bucket(self, n: int) -> int:
         return bucket_size(n, self.config.buckets_per_octave)

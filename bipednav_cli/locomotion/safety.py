@@ -1,0 +1,162 @@
+"""Step-safety limits d_safe, dtheta_safe, z_safe and the locomotion stage's config.
+
+The paper takes d_safe and dtheta_safe from two theorems of Shamsah et al. (TRO 2023, Thm IV.1
+and IV.2) that it does not restate. This module derives conservative limits from the PIPM
+(`pipm`) for the configured apex-velocity range and foot-placement range instead.
+
+z_safe (the largest foothold height change per step, 0.15 m) is taken as given and also sets
+the band of pendulum heights the limits allow for. In `psp.plan_steps` the CoM plane of a step
+rises along the path and the apex lies over the stance foot in that direction, so
+z_apex = h exactly; the limits nevertheless admit any z_apex in [h - z_safe, h + z_safe] (a
+CoM plane that tilts the height above the foot by up to one step's height change), that is
+
+    omega_min = sqrt(g / (h + z_safe)),   omega_max = sqrt(g / (h - z_safe)).
+
+d_safe, a step length at which every admissible step has a foot switch. In the phase-space
+plan (`psp.sagittal_switch`) the switch s solves v1^2 + w1^2 (s - f1)^2 = v2^2 + w2^2 (s - f2)^2.
+The difference of the two sides increases monotonically on [f1, f2], so a switch strictly
+between the feet exists if and only if
+
+    v2^2 - v1^2 < w1^2 d^2   and   v1^2 - v2^2 < w2^2 d^2,   d = f2 - f1.
+
+Over the admissible pairs, v1, v2 in [v_min, v_max] with |v2 - v1| <= dv (dv clipped to the
+range's width), |v2^2 - v1^2| = |v2 - v1| (v2 + v1) is largest at the top of the range,
+dv (2 v_max - dv). With the smallest omega, every admissible step of length d is feasible once
+
+    d > d_min = sqrt(dv (2 v_max - dv)) / omega_min,
+
+and d_safe = (1 + margin) d_min, which must not exceed the foot-placement range's longest step,
+max_step_length_m. d_safe grows with v_max and with dv. With the defaults, d_min = 0.133 m and
+d_safe = 0.140 m (the research code used 0.118 m in MuJoCo and clamped its steps to 0.1..0.3 m).
+
+dtheta_safe, a heading change per step that keeps the next foot inside the lateral placement
+range. A waypoint w' = w + d (cos theta', sin theta') that turns by dtheta lies d sin(dtheta)
+off the straight continuation of the current heading, and the next foot, l to the side of w'
+along its heading, sits
+
+    lambda = l cos(dtheta) +- d sin(dtheta)
+
+to the side of the current stance frame's CoM path (+ when turning towards the foot's side).
+With l the nominal offset F and the placement range [lo, hi] (lo < F < hi), R = hypot(F, d) and
+phi = atan2(d, F), lambda stays in range while
+
+    dtheta <= phi - acos(hi / R)  (outward; no limit when hi >= R),
+    dtheta <= acos(lo / R) - phi  (inward).
+
+Both bounds shrink as d grows, so taking d = max_step_length_m makes dtheta_safe safe for every
+step the foot-placement range allows, not just for steps of d_safe. It grows as the range
+widens. With the defaults, dtheta_safe = 0.095 rad (5.4 degrees); the research code used 5 to
+10 degrees.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal
+
+from ..errors import ConfigError
+from .pipm import GRAVITY_M_S2, H_APEX_M
+
+
+@dataclasses.dataclass(frozen=True)
+class SafetyLimits:
+    """Step-safety limits of the local and global planners (the paper's symbols)."""
+
+    d_safe: float
+    """Safe step length, m: every admissible pair of apex velocities has a foot switch."""
+    dtheta_safe: float
+    """Safe heading change per step, rad."""
+    z_safe: float = 0.15
+    """Largest foothold height change per step, m."""
+
+    def __post_init__(self) -> None:
+        for name in ("d_safe", "dtheta_safe", "z_safe"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name} must be positive and finite, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class LocomotionConfig:
+    """PIPM and phase-space planning parameters (defaults: the Digit numbers)."""
+
+    apex_velocity_range_m_s: tuple[float, float] = (0.10, 0.80)
+    nominal_apex_velocity_m_s: float = 0.40
+    max_apex_velocity_change_m_s: float = 0.10
+    apex_velocity_grid_step_m_s: float = 0.005
+    lateral_foot_offset_m: float = 0.135
+    lateral_foot_offset_range_m: tuple[float, float] = (0.085, 0.185)
+    lateral_regulation_weight: float = 1.0
+    max_step_length_m: float = 0.52
+    h_apex_m: float = H_APEX_M
+    z_safe_m: float = 0.15
+    d_safe_margin_fraction: float = 0.05
+    first_stance_foot: Literal["left", "right"] = "left"
+
+    def __post_init__(self) -> None:
+        v_lo, v_hi = self.apex_velocity_range_m_s
+        if not 0.0 < v_lo < v_hi:
+            raise ConfigError("apex_velocity_range_m_s must satisfy 0 < low < high")
+        if not v_lo <= self.nominal_apex_velocity_m_s <= v_hi:
+            raise ConfigError("nominal_apex_velocity_m_s must lie in apex_velocity_range_m_s")
+        lo, hi = self.lateral_foot_offset_range_m
+        if not 0.0 < lo < self.lateral_foot_offset_m < hi:
+            raise ConfigError(
+                "lateral_foot_offset_range_m must satisfy 0 < low < lateral_foot_offset_m < high")
+        for name in ("max_apex_velocity_change_m_s", "apex_velocity_grid_step_m_s",
+                     "max_step_length_m", "h_apex_m", "z_safe_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name} must be positive and finite, got {value!r}")
+        for name in ("lateral_regulation_weight", "d_safe_margin_fraction"):
+            if not getattr(self, name) >= 0.0:
+                raise ConfigError(f"{name} must be non-negative")
+        if self.z_safe_m >= self.h_apex_m:
+            raise ConfigError("z_safe_m must be smaller than h_apex_m")
+        if self.first_stance_foot not in ("left", "right"):
+            raise ConfigError("first_stance_foot must be 'left' or 'right'")
+
+
+def omega_range_per_s(config: LocomotionConfig) -> tuple[float, float]:
+    """(sqrt(g / (h + z_safe)), sqrt(g / (h - z_safe))): the admissible PIPM omegas, 1/s."""
+    h, dz = config.h_apex_m, config.z_safe_m
+    return math.sqrt(GRAVITY_M_S2 / (h + dz)), math.sqrt(GRAVITY_M_S2 / (h - dz))
+
+
+def feasible_step_length_m(config: LocomotionConfig) -> float:
+    """d_min = sqrt(dv (2 v_max - dv)) / omega_min: every admissible step longer is feasible."""
+    v_lo, v_hi = config.apex_velocity_range_m_s
+    dv = min(config.max_apex_velocity_change_m_s, v_hi - v_lo)
+    return math.sqrt(dv * (2.0 * v_hi - dv)) / omega_range_per_s(config)[0]
+
+
+def safe_heading_change_rad(step_length_m: float, config: LocomotionConfig) -> float:
+    """The largest dtheta with F cos(dtheta) +- d sin(dtheta) inside [lo, hi] for step length d:
+    min(phi - acos(hi / R), acos(lo / R) - phi), R = hypot(F, d), phi = atan2(d, F)."""
+    nominal = config.lateral_foot_offset_m
+    lo, hi = config.lateral_foot_offset_range_m
+    radius = math.hypot(nominal, step_length_m)
+    phi = math.atan2(step_length_m, nominal)
+    inward = math.acos(lo / radius) - phi
+    outward = phi - math.acos(hi / radius) if hi < radius else math.pi / 2.0
+    return min(inward, outward, math.pi / 2.0)
+
+
+def derive_limits(config: LocomotionConfig) -> SafetyLimits:
+    """SafetyLimits(d_safe = (1 + margin) d_min, dtheta_safe at max_step_length_m, z_safe)
+    from the PIPM; the derivation is in this module's docstring.
+
+    Raises ConfigError when no step up to max_step_length_m is safe for the velocity range."""
+    d_safe = (1.0 + config.d_safe_margin_fraction) * feasible_step_length_m(config)
+    if d_safe > config.max_step_length_m:
+        raise ConfigError(
+            f"no safe step length: the apex-velocity range needs steps of {d_safe:.3f} m, "
+            f"longer than max_step_length_m = {config.max_step_length_m} m")
+    dtheta_safe = safe_heading_change_rad(config.max_step_length_m, config)
+    return SafetyLimits(d_safe=d_safe, dtheta_safe=dtheta_safe, z_safe=config.z_safe_m)
+
+
+def default_limits() -> SafetyLimits:
+    """derive_limits(LocomotionConfig())."""
+    return derive_limits(LocomotionConfig())

@@ -1,0 +1,606 @@
+"""The one NumPy RRT* core that LDA-L-RRT* and LDA-G-RRT* are configurations of.
+
+The core is generic over the vertex state: a row of floats whose first two columns are the
+planar position (x, y) in metres ((x, y) for LDA-G, (x, y, theta) for LDA-L). What makes a
+planner is a `SteeringRule` (how a random point grows the tree, and which edges are allowed), a
+`ValidityChecker` (which states may be vertices) and a `CostFunction` (additive edge cost).
+
+One iteration of `solve`:
+  1. x_rand = goal with probability `goal_bias`, else uniform over the sampling bounds;
+  2. `rule.extend` proposes a new state (and possibly its parent) or gives up;
+  3. choose-parent: among the vertices within `rule.near_radius_m` of the new state, and the
+     vertex it was steered from, the parent u minimising cost(u) + edge_cost(u, new) among those
+     `rule.connect` and `rule.motion_valid` allow (a parent the rule already validated in
+     `extend` is always eligible);
+  4. rewire: every near vertex x for which cost(new) + edge_cost(new, x) < cost(x), that
+     `rule.connect` and `rule.motion_valid` allow, and whose children `rule.keeps_children`
+     keeps valid, is re-parented to the new vertex (its state may change, e.g. its heading);
+     the costs of its subtree follow.
+
+Nothing here prints or reads a global random state: `solve` takes a `numpy.random.Generator`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import time
+from typing import Callable, Protocol
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .. import seeding
+from .geometry import connected_on_grid
+from .protocols import BoundedMap, CostFunction, GriddedHeightMap, HeightMap, ValidityChecker
+
+
+class PlannerStatus(enum.Enum):
+    """How a planning query ended, in the spirit of OMPL's `PlannerStatus`.
+
+    EXACT: some vertex lies within `goal_radius_m` of the goal; the path runs from the start to
+        the cheapest such vertex.
+    APPROXIMATE: a budget (iterations or seconds) ran out with no vertex within `goal_radius_m`,
+        but the tree reached nearer the goal than the start is; the path runs from the start to
+        the vertex nearest the goal.
+    TIMEOUT: a budget (iterations or seconds) ran out before any vertex got nearer the goal
+        than the start; the path is the start alone.
+    INVALID_START: the start is off the map or its height is above `z_safe`; the path is empty.
+    INVALID_GOAL: the goal is off the map or its height is above `z_safe`; the path is empty.
+    INFEASIBLE: the goal is unreachable. Either proved before searching (on a gridded map, no
+        8-connected chain of nodes with height <= z_safe joins the start's and the goal's grid
+        cells, so no curve with height <= z_safe everywhere can join them;
+        `geometry.connected_on_grid`), or the tree stopped growing: no vertex was added in
+        `stall_iterations` consecutive iterations. The path is empty.
+    """
+
+    EXACT = "exact"
+    APPROXIMATE = "approximate"
+    TIMEOUT = "timeout"
+    INVALID_START = "invalid_start"
+    INVALID_GOAL = "invalid_goal"
+    INFEASIBLE = "infeasible"
+
+    @property
+    def solved(self) -> bool:
+        """True for EXACT only."""
+        return self is PlannerStatus.EXACT
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Tree:
+    """The search tree, for plotting and inspection."""
+
+    vertices: np.ndarray
+    """(n, k) vertex states; row 0 is the start."""
+    parents: np.ndarray
+    """(n,) parent index of each vertex, -1 for the start."""
+    costs: np.ndarray
+    """(n,) cost from the start to each vertex."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PlannerResult:
+    """What one RRT* query returns. See `PlannerStatus` for what each status means for `path`."""
+
+    status: PlannerStatus
+    """How the query ended."""
+    path: np.ndarray
+    """(p, k) states from the start to the path's end; (0, k) when there is no path."""
+    iterations: int
+    """Iterations run (random points drawn)."""
+    collision_checks: int
+    """States and edges tested for validity (heights, barriers), start and goal included."""
+    time_to_first_solution_s: float | None
+    """Seconds from the call until a vertex first came within goal_radius_m; None if never."""
+    best_cost: float
+    """Cost of `path` (sum of edge costs); 0 for the start alone; inf when there is no path."""
+    wall_s: float
+    """Seconds the whole query took."""
+    tree: Tree
+    """The final tree (only the start for INVALID_GOAL and INFEASIBLE; empty for INVALID_START)."""
+    terminated_by: str
+    """Why the search stopped: "goal", "iterations", "seconds", "stall" or "precheck"."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchConfig:
+    """Budgets and sampling of one RRT* query."""
+
+    iterations: int = 5000
+    """Most random points to draw."""
+    time_budget_s: float = 5.0
+    """Most seconds to search (checked once per iteration)."""
+    goal_bias: float = 0.05
+    """Probability that x_rand is the goal."""
+    goal_radius_m: float = 0.25
+    """A vertex this near the goal (Euclidean, in the plane) solves the query."""
+    stop_on_goal: bool = True
+    """Stop at the first vertex within goal_radius_m; otherwise spend the budget improving cost."""
+    rewire: bool = True
+    """Do RRT*'s choose-parent and rewire; False gives plain RRT."""
+    stall_iterations: int | None = 1000
+    """Report INFEASIBLE after this many consecutive iterations add no vertex; None: never."""
+
+    def __post_init__(self) -> None:
+        if self.iterations < 0:
+            raise ValueError("iterations must be non-negative")
+        if not self.time_budget_s > 0:
+            raise ValueError("time_budget_s must be positive")
+        if not 0.0 <= self.goal_bias <= 1.0:
+            raise ValueError("goal_bias must lie in [0, 1]")
+        if not self.goal_radius_m > 0:
+            raise ValueError("goal_radius_m must be positive")
+        if self.stall_iterations is not None and self.stall_iterations < 1:
+            raise ValueError("stall_iterations must be at least 1 (or None)")
+
+
+class NearestNeighbors:
+    """Append-only planar point set with vectorised nearest and radius queries.
+
+    Points [0, n_indexed) live in a scipy `cKDTree`; the tail [n_indexed, n) is scanned by brute
+    force with NumPy. The tree is rebuilt over all points when the count reaches
+    `rebuild_factor` times n_indexed (and at least `min_tree` points), so rebuilds cost
+    O(n log n) amortised over the n insertions that doubled the set, and the tail is never
+    larger than (rebuild_factor - 1) / rebuild_factor of the points.
+    """
+
+    def __init__(self, capacity: int = 256, *, rebuild_factor: float = 2.0, min_tree: int = 64):
+        if rebuild_factor <= 1.0:
+            raise ValueError("rebuild_factor must exceed 1")
+        self._points = np.empty((max(int(capacity), 1), 2))
+        self._n = 0
+        self._tree: cKDTree | None = None
+        self._n_indexed = 0
+        self._rebuild_factor = float(rebuild_factor)
+        self._min_tree = int(min_tree)
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def points(self) -> np.ndarray:
+        """(n, 2) view of the points, in insertion order."""
+        return self._points[: self._n]
+
+    def add(self, xy: np.ndarray) -> int:
+        """Append one point (2,); returns its index."""
+        if self._n == self._points.shape[0]:
+            grown = np.empty((2 * self._points.shape[0], 2))
+            grown[: self._n] = self._points[: self._n]
+            self._points = grown
+        self._points[self._n] = xy
+        self._n += 1
+        if self._n >= max(self._min_tree, self._rebuild_factor * self._n_indexed):
+            self._tree = cKDTree(self._points[: self._n].copy())
+            self._n_indexed = self._n
+        return self._n - 1
+
+    def nearest(self, xy: np.ndarray) -> tuple[int, float]:
+        """(index, distance) of the point nearest `xy`; ties go to the lower index."""
+        if self._n == 0:
+            raise ValueError("no points")
+        q = np.asarray(xy, dtype=np.float64)
+        best_i, best_d = -1, math.inf
+        if self._tree is not None:
+            d, i = self._tree.query(q)
+            best_i, best_d = int(i), float(d)
+        if self._n > self._n_indexed:
+            tail = self._points[self._n_indexed : self._n] - q
+            dist = np.hypot(tail[:, 0], tail[:, 1])
+            j = int(np.argmin(dist))
+            if dist[j] < best_d:
+                best_i, best_d = self._n_indexed + j, float(dist[j])
+        return best_i, best_d
+
+    def within(self, xy: np.ndarray, radius_m: float) -> np.ndarray:
+        """Sorted indices of the points with ||p - xy||_2 <= radius_m."""
+        q = np.asarray(xy, dtype=np.float64)
+        parts = []
+        if self._tree is not None:
+            parts.append(np.asarray(self._tree.query_ball_point(q, radius_m), dtype=np.intp))
+        if self._n > self._n_indexed:
+            tail = self._points[self._n_indexed : self._n] - q
+            hit = np.flatnonzero(np.hypot(tail[:, 0], tail[:, 1]) <= radius_m)
+            parts.append(hit + self._n_indexed)
+        if not parts:
+            return np.zeros(0, dtype=np.intp)
+        return np.sort(np.concatenate(parts))
+
+
+class TreeStore:
+    """The growing tree: states, parents, costs, children lists and the planar NN index."""
+
+    def __init__(self, root: np.ndarray, capacity: int = 1024) -> None:
+        root = np.asarray(root, dtype=np.float64)
+        self.dim = root.shape[0]
+        self._states = np.empty((capacity, self.dim))
+        self._parents = np.empty(capacity, dtype=np.intp)
+        self._costs = np.empty(capacity)
+        self._child_count = np.zeros(capacity, dtype=np.intp)
+        self.children: list[list[int]] = []
+        self.nn = NearestNeighbors(capacity)
+        self.n = 0
+        self.add(root, -1, 0.0)
+
+    @property
+    def states(self) -> np.ndarray:
+        """(n, k) view of the vertex states."""
+        return self._states[: self.n]
+
+    @property
+    def xy(self) -> np.ndarray:
+        """(n, 2) view of the vertex positions."""
+        return self.nn.points
+
+    @property
+    def parents(self) -> np.ndarray:
+        """(n,) view of the parent indices."""
+        return self._parents[: self.n]
+
+    @property
+    def costs(self) -> np.ndarray:
+        """(n,) view of the costs from the start."""
+        return self._costs[: self.n]
+
+    @property
+    def child_count(self) -> np.ndarray:
+        """(n,) view of each vertex's number of children."""
+        return self._child_count[: self.n]
+
+    def add(self, state: np.ndarray, parent: int, cost: float) -> int:
+        """Append a vertex; returns its index."""
+        if self.n == self._states.shape[0]:
+            cap = 2 * self.n
+            self._states = _grow(self._states, cap)
+            self._parents = _grow(self._parents, cap)
+            self._costs = _grow(self._costs, cap)
+            self._child_count = _grow(self._child_count, cap, fill=0)
+        i = self.n
+        self._states[i] = state
+        self._parents[i] = parent
+        self._costs[i] = cost
+        self._child_count[i] = 0
+        self.children.append([])
+        if parent >= 0:
+            self.children[parent].append(i)
+            self._child_count[parent] += 1
+        self.nn.add(self._states[i, :2])
+        self.n += 1
+        return i
+
+    def is_ancestor(self, a: int, b: int) -> bool:
+        """Whether vertex a lies on the path from the start to vertex b (b itself included)."""
+        while b >= 0:
+            if b == a:
+                return True
+            b = int(self._parents[b])
+        return False
+
+    def reparent(self, i: int, parent: int, state: np.ndarray, cost: float) -> None:
+        """Give vertex i a new parent, state and cost; its subtree's costs shift by the change."""
+        old = int(self._parents[i])
+        self.children[old].remove(i)
+        self._child_count[old] -= 1
+        self.children[parent].append(i)
+        self._child_count[parent] += 1
+        self._parents[i] = parent
+        self._states[i] = state
+        delta = cost - self._costs[i]
+        stack = [i]
+        while stack:
+            j = stack.pop()
+            self._costs[j] += delta
+            stack.extend(self.children[j])
+
+    def path_to(self, i: int) -> np.ndarray:
+        """(p, k) states from the start to vertex i."""
+        chain = []
+        while i >= 0:
+            chain.append(i)
+            i = int(self._parents[i])
+        return self._states[chain[::-1]].copy()
+
+    def snapshot(self) -> Tree:
+        """A copy of the tree as a `Tree`."""
+        return Tree(self.states.copy(), self.parents.copy(), self.costs.copy())
+
+
+def _grow(a: np.ndarray, cap: int, fill: float | None = None) -> np.ndarray:
+    out = np.empty((cap,) + a.shape[1:], dtype=a.dtype)
+    out[: a.shape[0]] = a
+    if fill is not None:
+        out[a.shape[0] :] = fill
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Extension:
+    """A state `SteeringRule.extend` proposes to add."""
+
+    state: np.ndarray
+    """(k,) the new vertex's state."""
+    source: int
+    """The vertex the new state was steered from (always a choose-parent candidate)."""
+    parent: int | None
+    """A parent the rule has already validated the edge from, or None if `connect` must find one."""
+
+
+class SearchContext:
+    """What a `SteeringRule` sees: the tree, and counted validity checks."""
+
+    def __init__(self, tree: TreeStore, checker: ValidityChecker) -> None:
+        self.tree = tree
+        self._checker = checker
+        self.checks = 0
+
+    def valid(self, states: np.ndarray) -> np.ndarray:
+        """The validity checker on (n, k) states, counting n checks."""
+        states = np.atleast_2d(states)
+        self.checks += states.shape[0]
+        return np.asarray(self._checker.valid(states), dtype=bool)
+
+    def count(self, n: int) -> None:
+        """Count n further checks (edges, barriers) a rule made itself."""
+        self.checks += int(n)
+
+
+class SteeringRule(Protocol):
+    """How a planner grows and rewires the tree (the hooks LDA-L and LDA-G fill in)."""
+
+    near_radius_m: float
+    """Radius of the near set used by choose-parent and rewire."""
+
+    def extend(self, ctx: SearchContext, target_xy: np.ndarray) -> Extension | None:
+        """A new state toward x_rand = target_xy (2,), or None when no vertex may be added."""
+        ...
+
+    def connect(
+        self, ctx: SearchContext, parents: np.ndarray, children: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The cheap geometric rules for edges parents[i] -> children[i], and the children's states.
+
+        `parents` (m,) are vertex indices, `children` (m, k) states at fixed positions; returns
+        (ok (m,) bool, states (m, k)), where a state may differ from the input (e.g. LDA-L's
+        heading is the direction of the edge into the vertex). Edge costs are computed on the
+        returned states.
+        """
+        ...
+
+    def motion_valid(self, ctx: SearchContext, parents: np.ndarray, children: np.ndarray) -> np.ndarray:
+        """The expensive check (e.g. heights along the edge) of edges `connect` allowed.
+
+        Called lazily: by choose-parent in order of increasing cost until one passes, by rewire
+        only on the edges that would lower a cost (OMPL's lazy collision checking in RRT*).
+        """
+        ...
+
+    def keeps_children(self, ctx: SearchContext, vertex: int, state: np.ndarray) -> bool:
+        """Whether vertex's children stay valid if vertex takes `state` (checked before a rewire)."""
+        ...
+
+
+class HeightLimit:
+    """Validity of a vertex: on the map and mu_z(x, y) <= z_safe (the first two state columns)."""
+
+    def __init__(self, height_map: HeightMap, z_safe: float) -> None:
+        self.height_map = height_map
+        self.z_safe = float(z_safe)
+
+    def valid(self, states: np.ndarray) -> np.ndarray:
+        """contains(xy) & height(xy) <= z_safe for states (n, k); shape (n,)."""
+        xy = np.asarray(states, dtype=np.float64)[..., :2]
+        inside = np.asarray(self.height_map.contains(xy), dtype=bool)
+        return inside & (np.asarray(self.height_map.height(xy)) <= self.z_safe)
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """One planning query for `solve`."""
+
+    start: np.ndarray
+    """(k,) the start state (the root)."""
+    goal_xy: np.ndarray
+    """(2,) the goal position."""
+    bounds_m: tuple[float, float, float, float]
+    """(x_min, x_max, y_min, y_max) where x_rand is drawn."""
+    rule: SteeringRule
+    checker: ValidityChecker
+    cost: CostFunction
+    goal_valid: Callable[[np.ndarray], bool]
+    """Whether the goal position is on the map and traversable (one check)."""
+    reachable: Callable[[np.ndarray, np.ndarray], bool] | None = None
+    """A proof of reachability (start_xy, goal_xy) -> bool, or None where the map offers none."""
+
+
+_COST_EPS = 1e-12
+
+
+def solve(problem: Problem, config: SearchConfig, rng: np.random.Generator) -> PlannerResult:
+    """Run RRT* (see the module docstring) on `problem` under `config`'s budgets."""
+    t0 = time.perf_counter()
+    start = np.asarray(problem.start, dtype=np.float64)
+    goal = np.asarray(problem.goal_xy, dtype=np.float64)
+    empty = np.zeros((0, start.shape[0]))
+
+    def finish(status, path, tree, iterations, checks, first, cost, reason) -> PlannerResult:
+        return PlannerResult(
+            status=status,
+            path=path,
+            iterations=iterations,
+            collision_checks=checks,
+            time_to_first_solution_s=first,
+            best_cost=float(cost),
+            wall_s=time.perf_counter() - t0,
+            tree=tree,
+            terminated_by=reason,
+        )
+
+    if not bool(np.asarray(problem.checker.valid(start[None]))[0]):
+        no_tree = Tree(empty.copy(), np.zeros(0, np.intp), np.zeros(0))
+        return finish(PlannerStatus.INVALID_START, empty, no_tree, 0, 1, None, math.inf, "precheck")
+    tree = TreeStore(start)
+    ctx = SearchContext(tree, problem.checker)
+    ctx.count(1)
+    ctx.count(1)
+    if not problem.goal_valid(goal):
+        return finish(PlannerStatus.INVALID_GOAL, empty, tree.snapshot(), 0, ctx.checks, None,
+                      math.inf, "precheck")
+    if problem.reachable is not None and not problem.reachable(start[:2], goal):
+        return finish(PlannerStatus.INFEASIBLE, empty, tree.snapshot(), 0, ctx.checks, None,
+                      math.inf, "precheck")
+
+    radius = config.goal_radius_m
+    x_min, x_max, y_min, y_max = problem.bounds_m
+    lo, hi = np.array([x_min, y_min]), np.array([x_max, y_max])
+    first: float | None = None
+    if _distance(start[:2], goal) <= radius:
+        first = time.perf_counter() - t0
+    iterations = 0
+    stall = 0
+    reason = "iterations"
+    while first is None or not config.stop_on_goal:
+        if iterations >= config.iterations:
+            reason = "iterations"
+            break
+        if time.perf_counter() - t0 >= config.time_budget_s:
+            reason = "seconds"
+            break
+        iterations += 1
+        target = goal if rng.random() < config.goal_bias else rng.uniform(lo, hi)
+        added = _grow_once(problem, ctx, config, target)
+        if added is None:
+            stall += 1
+            if config.stall_iterations is not None and stall >= config.stall_iterations:
+                return finish(PlannerStatus.INFEASIBLE, empty, tree.snapshot(), iterations,
+                              ctx.checks, first, math.inf, "stall")
+            continue
+        stall = 0
+        if first is None and _distance(tree.xy[added], goal) <= radius:
+            first = time.perf_counter() - t0
+    else:
+        reason = "goal"
+
+    dist = np.hypot(*(tree.xy - goal).T)
+    at_goal = np.flatnonzero(dist <= radius)
+    if at_goal.size:
+        end = int(at_goal[np.argmin(tree.costs[at_goal])])
+        status = PlannerStatus.EXACT
+    else:
+        nearest = int(np.argmin(dist))
+        if dist[nearest] < dist[0]:
+            end, status = nearest, PlannerStatus.APPROXIMATE
+        else:
+            end, status = 0, PlannerStatus.TIMEOUT
+    return finish(status, tree.path_to(end), tree.snapshot(), iterations, ctx.checks, first,
+                  tree.costs[end], reason)
+
+
+def _distance(a: np.ndarray, b: np.ndarray) -> float:
+    return float(math.hypot(a[0] - b[0], a[1] - b[1]))
+
+
+def _grow_once(
+    problem: Problem, ctx: SearchContext, config: SearchConfig, target: np.ndarray
+) -> int | None:
+    """One extend, choose-parent and rewire; the new vertex's index, or None if none was added."""
+    rule, tree, cost_fn = problem.rule, ctx.tree, problem.cost
+    ext = rule.extend(ctx, target)
+    if ext is None:
+        return None
+    state = np.asarray(ext.state, dtype=np.float64)
+    best_parent, best_state, best_cost = -1, state, math.inf
+    if ext.parent is not None:
+        best_parent = ext.parent
+        best_cost = tree.costs[ext.parent] + float(
+            cost_fn.edge_cost(tree.states[ext.parent][None], state[None])[0]
+        )
+    if config.rewire:
+        near = tree.nn.within(state[:2], rule.near_radius_m)
+    else:
+        near = np.zeros(0, dtype=np.intp)
+    if ext.parent is None:
+        near = np.union1d(near, [ext.source]).astype(np.intp)
+    elif near.size:
+        near = near[near != ext.parent]
+    if near.size:
+        ok, states = rule.connect(ctx, near, np.broadcast_to(state, (near.size, state.size)))
+        cand = np.flatnonzero(ok)
+        if cand.size:
+            costs = tree.costs[near[cand]] + cost_fn.edge_cost(tree.states[near[cand]], states[cand])
+            for k in np.argsort(costs, kind="stable"):
+                if not costs[k] < best_cost - _COST_EPS:
+                    break
+                j = cand[k]
+                if rule.motion_valid(ctx, near[j : j + 1], states[j : j + 1])[0]:
+                    best_parent, best_state, best_cost = int(near[j]), states[j], float(costs[k])
+                    break
+    if best_parent < 0:
+        return None
+    new = tree.add(best_state, best_parent, best_cost)
+    if config.rewire:
+        _rewire(problem, ctx, new, near)
+    return new
+
+
+def _rewire(problem: Problem, ctx: SearchContext, new: int, near: np.ndarray) -> None:
+    """Re-parent the vertices of `near` (found before `new` was added) through `new` where cheaper."""
+    rule, tree = problem.rule, ctx.tree
+    near = near[(near != new) & (near != 0) & (near != tree.parents[new])]
+    if not near.size:
+        return
+    parent_state = tree.states[new]
+    ok, states = rule.connect(ctx, np.full(near.size, new, dtype=np.intp), tree.states[near].copy())
+    edge = problem.cost.edge_cost(np.broadcast_to(parent_state, states.shape), states)
+    better = np.flatnonzero(ok & (tree.costs[new] + edge < tree.costs[near] - _COST_EPS))
+    if not better.size:
+        return
+    clear = rule.motion_valid(ctx, np.full(better.size, new, dtype=np.intp), states[better])
+    for j in better[clear]:
+        x = int(near[j])
+        through_new = tree.costs[new] + float(edge[j])
+        # an earlier re-parenting in this loop may have lowered x's cost already
+        if through_new >= tree.costs[x] - _COST_EPS or tree.is_ancestor(x, new):
+            continue
+        if not rule.keeps_children(ctx, x, states[j]):
+            continue
+        tree.reparent(x, new, states[j], through_new)
+
+
+def as_generator(rng: int | np.random.Generator, stream: str) -> np.random.Generator:
+    """`rng` itself if a Generator, else the named stream `seeding.rng(seed, stream)` of the seed."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
+        return seeding.rng(int(rng), stream)
+    raise TypeError("rng must be a numpy.random.Generator or an integer seed")
+
+
+def sampling_bounds(
+    height_map: HeightMap, configured: tuple[float, float, float, float] | None
+) -> tuple[float, float, float, float]:
+    """`configured` if given, else the map's `extent_m`."""
+    if configured is not None:
+        return tuple(float(v) for v in configured)
+    if isinstance(height_map, BoundedMap):
+        return tuple(float(v) for v in height_map.extent_m)
+    raise ValueError("the height map has no extent_m; give sampling_bounds_m in the config")
+
+
+def point_traversable(height_map: HeightMap, z_safe: float) -> Callable[[np.ndarray], bool]:
+    """A test of one point (2,): on the map and mu_z <= z_safe."""
+    def ok(xy: np.ndarray) -> bool:
+        xy = np.asarray(xy, dtype=np.float64)
+        return bool(height_map.contains(xy)) and float(height_map.height(xy)) <= z_safe
+
+    return ok
+
+
+def grid_reachability(
+    height_map: HeightMap, z_safe: float
+) -> Callable[[np.ndarray, np.ndarray], bool] | None:
+    """`connected_on_grid` on a gridded map; None (no proof available) otherwise."""
+    if isinstance(height_map, GriddedHeightMap):
+        return lambda a, b: connected_on_grid(height_map, a, b, z_safe)
+    return None

@@ -1,0 +1,153 @@
+"""Vectorised planar geometry shared by the planners: angles, segments, triangles, flood fill."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .protocols import GriddedHeightMap, HeightMap
+
+DEFAULT_SEGMENT_RESOLUTION_M = 0.05
+
+
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
+    """The angle mapped to [-pi, pi): wrap(a) = (a + pi) mod 2 pi - pi."""
+    return np.mod(np.asarray(angle, dtype=np.float64) + np.pi, 2 * np.pi) - np.pi
+
+
+def heading_changes(path: np.ndarray) -> np.ndarray:
+    """|wrap(theta_{i+1} - theta_i)| for a path of (x, y, theta) rows; shape (n - 1,)."""
+    theta = np.asarray(path, dtype=np.float64)[:, 2]
+    return np.abs(wrap_angle(np.diff(theta)))
+
+
+def step_lengths(path: np.ndarray) -> np.ndarray:
+    """||xy_{i+1} - xy_i||_2 along a path of rows whose first two columns are (x, y); shape (n - 1,)."""
+    delta = np.diff(np.asarray(path, dtype=np.float64)[:, :2], axis=0)
+    return np.hypot(delta[:, 0], delta[:, 1])
+
+
+def segment_resolution_m(height_map: HeightMap, configured_m: float | None) -> float:
+    """The spacing of height samples along a segment.
+
+    `configured_m` when given; otherwise a quarter of the smaller grid cell of a gridded map,
+    min(dx, dy) / 4 with dx = (x_max - x_min) / (nx - 1); otherwise 0.05 m.
+    """
+    if configured_m is not None:
+        if not configured_m > 0:
+            raise ValueError("segment resolution must be positive")
+        return float(configured_m)
+    if isinstance(height_map, GriddedHeightMap):
+        ny, nx = height_map.shape
+        x_min, x_max, y_min, y_max = height_map.extent_m
+        return min((x_max - x_min) / (nx - 1), (y_max - y_min) / (ny - 1)) / 4.0
+    return DEFAULT_SEGMENT_RESOLUTION_M
+
+
+def segment_samples(a: np.ndarray, b: np.ndarray, resolution_m: float) -> np.ndarray:
+    """Points a + s (b - a), s = 0, 1/k, ..., 1, k = ceil(max ||b - a|| / resolution_m).
+
+    `a` and `b` are (n, 2) (or (2,)); returns (n, k + 1, 2), both ends included, no two consecutive
+    samples further apart than `resolution_m`.
+    """
+    a = np.atleast_2d(np.asarray(a, dtype=np.float64))
+    b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+    longest = float(np.max(np.hypot(*(b - a).T))) if a.shape[0] else 0.0
+    k = max(1, math.ceil(longest / resolution_m))
+    s = np.linspace(0.0, 1.0, k + 1)[None, :, None]
+    return a[:, None, :] + s * (b - a)[:, None, :]
+
+
+def segments_traversable(
+    height_map: HeightMap, a: np.ndarray, b: np.ndarray, z_safe: float, resolution_m: float
+) -> np.ndarray:
+    """Bool (n,): every sample of segment a[i] -> b[i] lies on the map with height <= z_safe."""
+    points = segment_samples(a, b, resolution_m)
+    if points.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    ok = np.asarray(height_map.contains(points), dtype=bool)
+    ok &= np.asarray(height_map.height(points)) <= z_safe
+    return ok.all(axis=1)
+
+
+def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """z of (a - o) x (b - o), broadcast over leading axes."""
+    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
+        b[..., 0] - o[..., 0]
+    )
+
+
+def segments_cross(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Whether segment p-q properly crosses segment a-b (broadcast over leading axes).
+
+    Proper: the two segments meet in one point interior to both, i.e. the orientations satisfy
+    cross(p, q, a) * cross(p, q, b) < 0 and cross(a, b, p) * cross(a, b, q) < 0. Touching at an
+    end point, or lying on the same line, is not a crossing (so an edge leaving the start vertex,
+    which both barriers touch there, never crosses them).
+    """
+    p, q, a, b = (np.asarray(v, dtype=np.float64) for v in (p, q, a, b))
+    d1 = _cross(p, q, a)
+    d2 = _cross(p, q, b)
+    d3 = _cross(a, b, p)
+    d4 = _cross(a, b, q)
+    return (d1 * d2 < 0) & (d3 * d4 < 0)
+
+
+def in_triangle(points: np.ndarray, triangle: np.ndarray, tol: float = 1e-12) -> np.ndarray:
+    """Bool (...): points (..., 2) in the closed triangle (3, 2), i.e. its convex hull.
+
+    A point is inside when its three edge orientations cross(t_i, t_{i+1}, p) share the sign of
+    the triangle's own orientation (zero, on an edge, counts as inside, up to `tol` m^2).
+    """
+    p = np.asarray(points, dtype=np.float64)
+    t = np.asarray(triangle, dtype=np.float64)
+    orientation = np.sign(_cross(t[0], t[1], t[2]))
+    inside = np.ones(p.shape[:-1], dtype=bool)
+    for i in range(3):
+        inside &= orientation * _cross(t[i], t[(i + 1) % 3], p) >= -tol
+    return inside
+
+
+def grid_nodes(extent_m: tuple[float, float, float, float], shape: tuple[int, int]) -> np.ndarray:
+    """(ny, nx, 2) node coordinates of a `Terrain`-style grid over `extent_m`."""
+    x_min, x_max, y_min, y_max = extent_m
+    ny, nx = shape
+    xx, yy = np.meshgrid(np.linspace(x_min, x_max, nx), np.linspace(y_min, y_max, ny))
+    return np.stack([xx, yy], axis=-1)
+
+
+def connected_on_grid(
+    height_map: GriddedHeightMap, start_xy: np.ndarray, goal_xy: np.ndarray, z_safe: float
+) -> bool:
+    """Whether a continuous traversable curve from start to goal can exist on a gridded map.
+
+    Free nodes are those with height <= z_safe; they are labelled into 8-connected components
+    (scipy.ndimage.label). Returns True iff some free corner of the grid cell holding the start
+    and some free corner of the cell holding the goal share a component.
+
+    Why this proves unreachability when it returns False, for bilinear (or nearest-node)
+    interpolation: the four corners of a cell are pairwise 8-adjacent, so a cell's free corners
+    form one component. A curve on which height <= z_safe everywhere passes from cell to cell
+    across a shared edge (or node); at the crossing point the height interpolates that edge's two
+    nodes, so one of them is free, and it is a corner of both cells. By induction the start
+    cell's component is the goal cell's component.
+    """
+    from scipy.ndimage import label
+
+    shape = tuple(int(v) for v in height_map.shape)
+    nodes = grid_nodes(height_map.extent_m, shape)
+    free = np.asarray(height_map.height(nodes)) <= z_safe
+    labels, _ = label(free, structure=np.ones((3, 3), dtype=bool))
+
+    def components(xy: np.ndarray) -> set[int]:
+        x_min, x_max, y_min, y_max = height_map.extent_m
+        ny, nx = shape
+        u = np.clip((xy[0] - x_min) / (x_max - x_min) * (nx - 1), 0, nx - 1)
+        v = np.clip((xy[1] - y_min) / (y_max - y_min) * (ny - 1), 0, ny - 1)
+        i = min(int(np.floor(u)), nx - 2)
+        j = min(int(np.floor(v)), ny - 2)
+        corners = labels[j : j + 2, i : i + 2].ravel()
+        return set(int(c) for c in corners if c > 0)
+
+    return bool(components(np.asarray(start_xy, float)) & components(np.asarray(goal_xy, float)))

@@ -1,0 +1,330 @@
+"""LDA-G-RRT*: the locomotion-dynamics-aware global planner of coarse vertices (x, y).
+
+Safety barriers (the paper's Definition, Global RRT*). From the start v_0 = (x_0, y_0) with
+heading theta_0,
+
+    lsb_1 = { v_0 + 2 d_step gamma (cos(theta_0 - dtheta_safe), sin(theta_0 - dtheta_safe)) : gamma in [0, 1] },
+    lsb_2 = { v_0 + 2 d_step gamma (cos(theta_0 + dtheta_safe), sin(theta_0 + dtheta_safe)) : gamma in [0, 1] },
+
+and conv{lsb_1, lsb_2} is the triangle (v_0, lsb_1's end, lsb_2's end).
+
+Growth. For a random point p_rand and its nearest vertex v, the candidate is
+v' = v + d_step (p_rand - v) / ||p_rand - v||_2 (the paper's formula omits the "+ v"), kept iff
+  1. an edge from v_0 ends inside conv{lsb_1, lsb_2};
+  2. no edge properly crosses lsb_1 or lsb_2 (`geometry.segments_cross`);
+  3. mu_z(v') <= z_safe (and v' is on the map);
+  4. (our addition, `check_edges`, on by default) mu_z <= z_safe along the edge, sampled every
+     `segment_resolution_m`; the paper tests the vertex only.
+The candidate's parent is RRT*'s choose-parent among the vertices within `rewire_radius_m` and v
+itself, under rules 1, 2 and 4; rewiring re-parents near vertices through v' under the same rules;
+the cost is path length.
+
+Local waypoints. The plane is partitioned into the squares W_q of a regular grid of side
+`region_size_m` (`RegionGrid`); from v_0, the largest i with v_0, ..., v_i all in v_0's square
+gives the first local waypoint v_i; then from v_{i+1}, and so on; the last path vertex (the
+goal) always closes the list (`extract_local_waypoints`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .core import (
+    Extension,
+    as_generator,
+    grid_reachability,
+    point_traversable,
+    sampling_bounds,
+    HeightLimit,
+    PlannerResult,
+    PlannerStatus,
+    Problem,
+    SearchConfig,
+    SearchContext,
+    solve,
+)
+from .geometry import in_triangle, segment_resolution_m, segments_cross, segments_traversable, wrap_angle
+from .protocols import BoundedMap, HeightMap, PathLength
+
+
+@dataclasses.dataclass(frozen=True)
+class GlobalPlannerConfig:
+    """LDA-G-RRT* and the partition that turns its path into local waypoints."""
+
+    d_step: float = 0.3
+    """Distance d_step (m) between a new vertex and the vertex it grows from."""
+    dtheta_safe: float = math.radians(8.0)
+    """Half-angle dtheta_safe (rad) between the two safety barriers."""
+    z_safe: float = 0.15
+    """Highest traversable terrain, z_safe (m)."""
+    iterations: int = 4000
+    """Iteration budget."""
+    time_budget_s: float = 5.0
+    """Seconds budget."""
+    goal_radius_m: float = 0.3
+    """A vertex this near the goal reaches it."""
+    goal_bias: float = 0.05
+    """Probability of drawing the goal as the random point."""
+    stop_on_goal: bool = False
+    """Stop at the first vertex near the goal (True), or spend the budget shortening the path."""
+    rewire: bool = True
+    """RRT* choose-parent and rewiring (False: plain RRT)."""
+    rewire_radius_m: float = 0.75
+    """Radius of RRT*'s near set (m)."""
+    check_edges: bool = True
+    """Require mu_z <= z_safe along every edge (our addition; the paper checks vertices only)."""
+    segment_resolution_m: float | None = None
+    """Sampling step along edges; None: a quarter of the map's grid cell, else 0.05 m."""
+    append_goal: bool = True
+    """When a vertex reaches the goal, end the path at the goal itself if that edge passes 1, 2, 4."""
+    stall_iterations: int | None = 1000
+    """INFEASIBLE after this many consecutive iterations add nothing; None: never."""
+    sampling_bounds_m: tuple[float, float, float, float] | None = None
+    """(x_min, x_max, y_min, y_max) of the random points; None: the map's extent_m."""
+    region_size_m: float = 2.5
+    """Side of the square regions W_q of the partition (m)."""
+    region_origin_m: tuple[float, float] | None = None
+    """A corner of the partition's grid; None: the map's (x_min, y_min), else (0, 0)."""
+
+    def __post_init__(self) -> None:
+        for name in ("d_step", "dtheta_safe", "time_budget_s", "goal_radius_m", "rewire_radius_m",
+                     "region_size_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive")
+        if self.dtheta_safe >= math.pi / 2:
+            raise ValueError("dtheta_safe must be below pi / 2")
+
+    def search(self) -> SearchConfig:
+        """The RRT* core's budgets."""
+        return SearchConfig(
+            iterations=self.iterations,
+            time_budget_s=self.time_budget_s,
+            goal_bias=self.goal_bias,
+            goal_radius_m=self.goal_radius_m,
+            stop_on_goal=self.stop_on_goal,
+            rewire=self.rewire,
+            stall_iterations=self.stall_iterations,
+        )
+
+
+def safety_barriers(start: np.ndarray, d_step: float, dtheta_safe: float) -> np.ndarray:
+    """(2, 2, 2): lsb_1 and lsb_2 as (v_0, v_0 + 2 d_step (cos(theta_0 -+ dtheta_safe), sin(...)))."""
+    x0, y0, theta0 = (float(v) for v in start)
+    ends = []
+    for angle in (theta0 - dtheta_safe, theta0 + dtheta_safe):
+        ends.append([x0 + 2 * d_step * math.cos(angle), y0 + 2 * d_step * math.sin(angle)])
+    return np.array([[[x0, y0], ends[0]], [[x0, y0], ends[1]]])
+
+
+def barrier_hull(barriers: np.ndarray) -> np.ndarray:
+    """(3, 2): conv{lsb_1, lsb_2}, the triangle (v_0, lsb_1's end, lsb_2's end)."""
+    return np.array([barriers[0, 0], barriers[0, 1], barriers[1, 1]])
+
+
+def crosses_barriers(a: np.ndarray, b: np.ndarray, barriers: np.ndarray) -> np.ndarray:
+    """Bool (n,): whether segment a[i] -> b[i] properly crosses lsb_1 or lsb_2."""
+    a = np.atleast_2d(np.asarray(a, dtype=np.float64))[:, None, :]
+    b = np.atleast_2d(np.asarray(b, dtype=np.float64))[:, None, :]
+    return segments_cross(a, b, barriers[None, :, 0], barriers[None, :, 1]).any(axis=1)
+
+
+class GlobalSteering:
+    """The LDA-G-RRT* steering rule for the RRT* core (see the module docstring)."""
+
+    def __init__(self, height_map: HeightMap, start: np.ndarray, config: GlobalPlannerConfig) -> None:
+        self.height_map = height_map
+        self.config = config
+        self.near_radius_m = config.rewire_radius_m
+        self.barriers = safety_barriers(start, config.d_step, config.dtheta_safe)
+        self.hull = barrier_hull(self.barriers)
+        self._resolution = segment_resolution_m(height_map, config.segment_resolution_m)
+
+    def edges_allowed(self, a: np.ndarray, b: np.ndarray, from_start: np.ndarray) -> np.ndarray:
+        """Rules 1 and 2 for edges a[i] -> b[i]; `from_start[i]` marks edges leaving v_0."""
+        ok = np.ones(a.shape[0], dtype=bool)
+        # an edge can only cross a barrier if an end lies within the barrier's length plus the
+        # edge's length of v_0
+        reach = 2 * self.config.d_step + np.hypot(*(b - a).T)
+        close = np.hypot(*(a - self.barriers[0, 0]).T) <= reach
+        if close.any():
+            ok[close] = ~crosses_barriers(a[close], b[close], self.barriers)
+        if from_start.any():
+            ok[from_start] &= in_triangle(b[from_start], self.hull)
+        return ok
+
+    def edges_clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Rule 4 (when `check_edges`): mu_z <= z_safe at every sample of a[i] -> b[i]."""
+        if not self.config.check_edges:
+            return np.ones(np.atleast_2d(a).shape[0], dtype=bool)
+        return segments_traversable(self.height_map, a, b, self.config.z_safe, self._resolution)
+
+    def extend(self, ctx: SearchContext, target_xy: np.ndarray) -> Extension | None:
+        """v' = v + d_step (p_rand - v) / ||p_rand - v||, kept if on the map and mu_z(v') <= z_safe."""
+        v, dist = ctx.tree.nn.nearest(target_xy)
+        if dist <= 0.0:
+            return None
+        xy = ctx.tree.xy[v] + self.config.d_step * (target_xy - ctx.tree.xy[v]) / dist
+        if not ctx.valid(xy[None])[0]:
+            return None
+        return Extension(xy, v, None)
+
+    def connect(
+        self, ctx: SearchContext, parents: np.ndarray, children: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Rules 1 and 2 for the edges parents[i] -> children[i]; states are unchanged."""
+        ctx.count(parents.size)
+        children = np.asarray(children, dtype=np.float64)
+        return self.edges_allowed(ctx.tree.xy[parents], children, parents == 0), children.copy()
+
+    def motion_valid(self, ctx: SearchContext, parents: np.ndarray, children: np.ndarray) -> np.ndarray:
+        """Rule 4 for the edges parents[i] -> children[i]."""
+        if not self.config.check_edges:
+            return np.ones(parents.size, dtype=bool)
+        ctx.count(parents.size)
+        return self.edges_clear(ctx.tree.xy[parents], np.asarray(children)[:, :2])
+
+    def keeps_children(self, ctx: SearchContext, vertex: int, state: np.ndarray) -> bool:
+        """Always: a global vertex keeps its position, so its children's edges do not change."""
+        return True
+
+
+@dataclasses.dataclass(frozen=True)
+class RegionGrid:
+    """The partition {W_q} of the plane into squares of side `size_m` with a corner at `origin_m`.
+
+    W_(i, j) = [x_o + i s, x_o + (i + 1) s) x [y_o + j s, y_o + (j + 1) s): half-open, so a
+    point on a shared side belongs to exactly one region (the paper's closed boxes overlap there).
+    """
+
+    origin_m: tuple[float, float]
+    size_m: float
+
+    def index(self, xy: np.ndarray) -> np.ndarray:
+        """(..., 2) integer region index (i, j) = floor((xy - origin) / size) of points (..., 2)."""
+        p = np.asarray(xy, dtype=np.float64)
+        return np.floor((p - np.asarray(self.origin_m)) / self.size_m).astype(np.int64)
+
+    def bounds(self, index: tuple[int, int]) -> tuple[float, float, float, float]:
+        """(x_lower, x_upper, y_lower, y_upper) of region `index`."""
+        i, j = index
+        x0, y0 = self.origin_m
+        s = self.size_m
+        return (x0 + i * s, x0 + (i + 1) * s, y0 + j * s, y0 + (j + 1) * s)
+
+
+def extract_local_waypoints(path: np.ndarray, regions: RegionGrid) -> np.ndarray:
+    """Indices into `path` (v_0, ..., v_n) of the local waypoints, by the paper's recursion.
+
+    From k = 0: the largest i with v_k, ..., v_i all in v_k's region is a local waypoint, then
+    k = i + 1, until v_n has been added. The indices are the ends of the runs of consecutive
+    vertices sharing a region, so v_n is always last (and v_0 is first when v_1 leaves v_0's
+    region at once).
+    """
+    path = np.asarray(path, dtype=np.float64)
+    if path.shape[0] == 0:
+        return np.zeros(0, dtype=np.intp)
+    cells = regions.index(path[:, :2])
+    change = np.any(cells[1:] != cells[:-1], axis=1)
+    return np.append(np.flatnonzero(change), path.shape[0] - 1).astype(np.intp)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class GlobalPlan:
+    """The global planner's answer."""
+
+    result: PlannerResult
+    """The RRT* run: status, path (goal appended when allowed), counts, timings, tree."""
+    barriers: np.ndarray
+    """(2, 2, 2) lsb_1 and lsb_2 as segments (v_0, end)."""
+    hull: np.ndarray
+    """(3, 2) conv{lsb_1, lsb_2}."""
+    regions: RegionGrid
+    """The partition used for the local waypoints."""
+    local_waypoint_indices: np.ndarray
+    """Indices into `path` of the local waypoints (empty when there is no path)."""
+
+    @property
+    def status(self) -> PlannerStatus:
+        """The RRT* run's status."""
+        return self.result.status
+
+    @property
+    def path(self) -> np.ndarray:
+        """(p, 2) vertices v_0, ..., v_n."""
+        return self.result.path
+
+    @property
+    def local_waypoints(self) -> np.ndarray:
+        """(q, 2) the local waypoints, in order; the last is the path's end."""
+        return self.result.path[self.local_waypoint_indices]
+
+    @property
+    def next_local_waypoint(self) -> np.ndarray | None:
+        """The first local waypoint other than v_0 (the local planner's next target), if any."""
+        later = self.local_waypoint_indices[self.local_waypoint_indices > 0]
+        return self.result.path[later[0]].copy() if later.size else None
+
+
+def plan_global(
+    height_map: HeightMap,
+    start: tuple[float, float, float] | np.ndarray,
+    goal: tuple[float, float] | np.ndarray,
+    config: GlobalPlannerConfig | None = None,
+    *,
+    rng: int | np.random.Generator,
+) -> GlobalPlan:
+    """LDA-G-RRT* from start (x_0, y_0, theta_0) to the goal (x, y), then the local waypoints.
+
+    `rng` is a Generator, or a run seed for the stream `seeding.rng(seed, "global_rrt")`. The tree's
+    vertices are (x, y); theta_0 only places the safety barriers.
+    """
+    config = config or GlobalPlannerConfig()
+    start = np.asarray(start, dtype=np.float64).copy()
+    if start.shape != (3,):
+        raise ValueError("start must be (x, y, theta)")
+    start[2] = wrap_angle(start[2])
+    goal = np.asarray(goal, dtype=np.float64)[:2]
+    rule = GlobalSteering(height_map, start, config)
+    problem = Problem(
+        start=start[:2].copy(),
+        goal_xy=goal,
+        bounds_m=sampling_bounds(height_map, config.sampling_bounds_m),
+        rule=rule,
+        checker=HeightLimit(height_map, config.z_safe),
+        cost=PathLength(),
+        goal_valid=point_traversable(height_map, config.z_safe),
+        reachable=grid_reachability(height_map, config.z_safe),
+    )
+    result = solve(problem, config.search(), as_generator(rng, "global_rrt"))
+    if config.append_goal and result.status is PlannerStatus.EXACT:
+        end = result.path[-1]
+        if float(np.hypot(*(goal - end))) > 0.0:
+            from_start = np.array([result.path.shape[0] == 1])
+            ok = rule.edges_allowed(end[None], goal[None], from_start)[0]
+            ok = ok and bool(rule.edges_clear(end[None], goal[None])[0])
+            if ok:
+                result = dataclasses.replace(
+                    result,
+                    path=np.vstack([result.path, goal]),
+                    best_cost=result.best_cost + float(np.hypot(*(goal - end))),
+                    collision_checks=result.collision_checks + 2,
+                )
+            else:
+                result = dataclasses.replace(result, collision_checks=result.collision_checks + 2)
+    if config.region_origin_m is not None:
+        origin = tuple(float(v) for v in config.region_origin_m)
+    elif isinstance(height_map, BoundedMap):
+        origin = (float(height_map.extent_m[0]), float(height_map.extent_m[2]))
+    else:
+        origin = (0.0, 0.0)
+    regions = RegionGrid(origin, config.region_size_m)
+    return GlobalPlan(
+        result=result,
+        barriers=rule.barriers,
+        hull=rule.hull,
+        regions=regions,
+        local_waypoint_indices=extract_local_waypoints(result.path, regions),
+    )

@@ -1,0 +1,557 @@
+"""LDA-L-RRT*: the locomotion-dynamics-aware local planner of apex waypoints (x, y, theta).
+
+Growth (the paper's Definition, Local RRT*). For a random point p_rand and the vertex
+w_1 = (x_1, y_1, theta_1) nearest to it, the candidate is
+
+    (x', y') = (x_1, y_1) + d_safe (p_rand - (x_1, y_1)) / ||p_rand - (x_1, y_1)||_2,
+    theta'   = atan2(y_rand - y_1, x_rand - x_1),
+
+(the paper's formula omits the "+ (x_1, y_1)"; a step *from* w_1 is what its figure and text
+describe), accepted iff |wrap(theta' - theta_1)| <= dtheta_safe and mu_z(x', y') <= z_safe (and
+(x', y') is on the map). Otherwise the same is tried from the next-closest vertex w_2, w_3, ...
+through every vertex. If none passes, the fallback: the childless vertex w_near nearest to
+p_rand proposes
+
+    (x'', y'') = (x_near, y_near) + d_safe (cos(theta_near + dtheta_safe), sin(theta_near + dtheta_safe)),
+    theta''    = theta_near + dtheta_safe,
+
+added iff mu_z(x'', y'') <= z_safe (and on the map); else nothing is added this iteration.
+
+Every vertex's heading is therefore the direction of the edge into it, and every edge is d_safe
+long. RRT* rewiring under those rules (our reading; the paper does not spell it out): vertex
+positions never move, so an edge u -> v may replace v's edge only if ||v - u||_2 is d_safe
+within a relative tolerance `step_length_tol`; v's heading becomes the new edge's direction
+phi = atan2(v - u), and the move is allowed only if |wrap(phi - theta_u)| <= dtheta_safe and,
+for every child c of v, |wrap(theta_c - phi)| <= dtheta_safe. The near set is the annulus
+d_safe (1 -+ step_length_tol) around the vertex; the cost is path length.
+
+Smoothing (the paper's trajectory-smoothing algorithm), then selection of the best of m
+candidates by j* = argmax_j [-alpha error_j + beta info_j]: see `smooth_path`, `step_features`,
+`trajectory_error`, `trajectory_info` and `plan_local`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable
+
+import numpy as np
+
+from ..registry import Registry
+from .core import (
+    Extension,
+    as_generator,
+    grid_reachability,
+    point_traversable,
+    sampling_bounds,
+    HeightLimit,
+    PlannerResult,
+    PlannerStatus,
+    Problem,
+    SearchConfig,
+    SearchContext,
+    solve,
+)
+from .geometry import (
+    segment_resolution_m,
+    segments_traversable,
+    wrap_angle,
+)
+from .protocols import (
+    HeightMap,
+    ModelErrorPredictor,
+    PathLength,
+    UncertaintyMap,
+    ZeroModelError,
+)
+
+_ANGLE_EPS = 1e-9
+# first (closest) vertices tried one chunk at a time before the rest, so the common case of an
+# early valid vertex does not pay for height look-ups at every vertex
+_CHUNKS = (8, 64)
+
+
+@dataclasses.dataclass(frozen=True)
+class LocalPlannerConfig:
+    """LDA-L-RRT*, its smoothing pass and the selection among m candidates."""
+
+    d_safe: float = 0.2
+    """Step length d_safe (m) between consecutive apex waypoints."""
+    dtheta_safe: float = math.radians(8.0)
+    """Largest heading change per step, dtheta_safe (rad)."""
+    z_safe: float = 0.15
+    """Highest traversable terrain, z_safe (m)."""
+    iterations: int = 4000
+    """Iteration budget of each RRT* run."""
+    time_budget_s: float = 2.0
+    """Seconds budget of each RRT* run."""
+    goal_radius_m: float = 0.2
+    """A waypoint this near the local target reaches it."""
+    goal_bias: float = 0.1
+    """Probability of drawing the target as the random point."""
+    stop_on_goal: bool = True
+    """Stop each run at its first waypoint within goal_radius_m."""
+    rewire: bool = True
+    """RRT* choose-parent and rewiring (False: plain RRT growth)."""
+    step_length_tol: float = 0.05
+    """Relative tolerance on an edge's length d_safe when rewiring."""
+    stall_iterations: int | None = 1000
+    """INFEASIBLE after this many consecutive iterations add nothing; None: never."""
+    sampling_bounds_m: tuple[float, float, float, float] | None = None
+    """(x_min, x_max, y_min, y_max) of the random points; None: the map's extent_m."""
+    check_edges: bool = False
+    """Also require height <= z_safe along each edge (our addition; the paper checks vertices)."""
+    segment_resolution_m: float | None = None
+    """Sampling step along segments; None: a quarter of the map's grid cell, else 0.05 m."""
+    smooth: bool = True
+    """Run the smoothing pass on every candidate before scoring it."""
+    candidates: int = 3
+    """m, the number of candidate trajectories."""
+    alpha: float = 1.0
+    """Weight alpha of the model error in the selection score."""
+    beta: float = 1.0
+    """Weight beta of the information gain in the selection score."""
+    error_measure: str = "sum_abs"
+    """How error_j reduces the global-frame lateral offsets: a name in `ERROR_MEASURES`."""
+    first_foot: str = "left"
+    """Stance of the first step, "left" (+) or "right" (-); the feet alternate after it."""
+
+    def __post_init__(self) -> None:
+        for name in ("d_safe", "dtheta_safe", "time_budget_s", "goal_radius_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive")
+        if self.dtheta_safe >= math.pi:
+            raise ValueError("dtheta_safe must be below pi")
+        if not 0 <= self.step_length_tol < 1:
+            raise ValueError("step_length_tol must lie in [0, 1)")
+        if self.candidates < 1:
+            raise ValueError("candidates must be at least 1")
+        if self.alpha < 0 or self.beta < 0:
+            raise ValueError("alpha and beta must be non-negative")
+        if self.first_foot not in ("left", "right"):
+            raise ValueError("first_foot must be 'left' or 'right'")
+        ERROR_MEASURES.get(self.error_measure)
+
+    def search(self) -> SearchConfig:
+        """The RRT* core's budgets for one run."""
+        return SearchConfig(
+            iterations=self.iterations,
+            time_budget_s=self.time_budget_s,
+            goal_bias=self.goal_bias,
+            goal_radius_m=self.goal_radius_m,
+            stop_on_goal=self.stop_on_goal,
+            rewire=self.rewire,
+            stall_iterations=self.stall_iterations,
+        )
+
+
+class LocalSteering:
+    """The LDA-L-RRT* steering rule for the RRT* core (see the module docstring)."""
+
+    def __init__(self, height_map: HeightMap, config: LocalPlannerConfig) -> None:
+        self.height_map = height_map
+        self.config = config
+        self.d_safe = config.d_safe
+        self.dtheta = config.dtheta_safe + _ANGLE_EPS
+        self.near_radius_m = config.d_safe * (1.0 + config.step_length_tol)
+        self._near_min_m = config.d_safe * (1.0 - config.step_length_tol)
+        self._resolution = segment_resolution_m(height_map, config.segment_resolution_m)
+
+    def _edges_ok(self, ctx: SearchContext, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        if not self.config.check_edges:
+            return np.ones(a.shape[0], dtype=bool)
+        ctx.count(a.shape[0])
+        return segments_traversable(self.height_map, a, b, self.config.z_safe, self._resolution)
+
+    def _first_valid(self, ctx: SearchContext, order: np.ndarray, target: np.ndarray) -> Extension | None:
+        """The candidate from the first vertex of `order` that passes both conditions."""
+        tree = ctx.tree
+        xy = tree.xy[order]
+        delta = target - xy
+        dist = np.hypot(delta[:, 0], delta[:, 1])
+        theta_new = np.arctan2(delta[:, 1], delta[:, 0])
+        heading_ok = (dist > 0) & (np.abs(wrap_angle(theta_new - tree.states[order, 2])) <= self.dtheta)
+        idx = np.flatnonzero(heading_ok)
+        edges = [0, *(e for e in np.cumsum(_CHUNKS) if e < idx.size), idx.size]
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            chunk = idx[lo:hi]
+            if chunk.size == 0:
+                continue
+            xy_new = xy[chunk] + self.d_safe * delta[chunk] / dist[chunk, None]
+            states = np.column_stack([xy_new, theta_new[chunk]])
+            ok = ctx.valid(states)
+            ok[ok] &= self._edges_ok(ctx, xy[chunk][ok], xy_new[ok])
+            hit = np.flatnonzero(ok)
+            if hit.size:
+                k = int(hit[0])
+                return Extension(states[k], int(order[chunk[k]]), int(order[chunk[k]]))
+        return None
+
+    def extend(self, ctx: SearchContext, target_xy: np.ndarray) -> Extension | None:
+        """The paper's candidate from the nearest vertex, the next-closest ..., then the fallback."""
+        tree = ctx.tree
+        nearest, _ = tree.nn.nearest(target_xy)
+        found = self._first_valid(ctx, np.array([nearest]), target_xy)
+        if found is not None:
+            return found
+        if tree.n > 1:
+            delta = tree.xy - target_xy
+            dist = np.hypot(delta[:, 0], delta[:, 1])
+            order = np.argsort(dist, kind="stable")
+            found = self._first_valid(ctx, order[order != nearest], target_xy)
+            if found is not None:
+                return found
+        else:
+            delta = tree.xy - target_xy
+            dist = np.hypot(delta[:, 0], delta[:, 1])
+        childless = np.flatnonzero(tree.child_count == 0)
+        near = int(childless[np.argmin(dist[childless])])
+        theta = float(wrap_angle(tree.states[near, 2] + self.config.dtheta_safe))
+        xy = tree.xy[near] + self.d_safe * np.array([math.cos(theta), math.sin(theta)])
+        state = np.array([xy[0], xy[1], theta])
+        if ctx.valid(state[None])[0] and self._edges_ok(ctx, tree.xy[near][None], xy[None])[0]:
+            return Extension(state, near, near)
+        return None
+
+    def connect(
+        self, ctx: SearchContext, parents: np.ndarray, children: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Edges of length d_safe (within tolerance) whose heading change is at most dtheta_safe."""
+        tree = ctx.tree
+        p = tree.states[parents]
+        delta = children[:, :2] - p[:, :2]
+        length = np.hypot(delta[:, 0], delta[:, 1])
+        phi = np.arctan2(delta[:, 1], delta[:, 0])
+        ok = (length >= self._near_min_m) & (length <= self.near_radius_m)
+        ok &= np.abs(wrap_angle(phi - p[:, 2])) <= self.dtheta
+        states = np.column_stack([children[:, :2], phi])
+        return ok, states
+
+    def motion_valid(self, ctx: SearchContext, parents: np.ndarray, children: np.ndarray) -> np.ndarray:
+        """Heights along the edges when `check_edges` (the paper checks vertices only)."""
+        return self._edges_ok(ctx, ctx.tree.xy[parents], np.asarray(children)[:, :2])
+
+    def keeps_children(self, ctx: SearchContext, vertex: int, state: np.ndarray) -> bool:
+        """Every child c keeps |wrap(theta_c - theta_vertex)| <= dtheta_safe under the new heading."""
+        kids = ctx.tree.children[vertex]
+        if not kids:
+            return True
+        theta_c = ctx.tree.states[kids, 2]
+        return bool(np.all(np.abs(wrap_angle(theta_c - state[2])) <= self.dtheta))
+
+
+def plan_lda_l_rrt(
+    height_map: HeightMap,
+    start: tuple[float, float, float] | np.ndarray,
+    goal: tuple[float, float] | np.ndarray,
+    config: LocalPlannerConfig | None = None,
+    *,
+    rng: int | np.random.Generator,
+) -> PlannerResult:
+    """One LDA-L-RRT* run from start (x, y, theta) to the target (x, y); no smoothing.
+
+    `rng` is a Generator, or a run seed for the stream `seeding.rng(seed, "local_rrt")`.
+    The path's rows are apex waypoints (x, y, theta); see `PlannerStatus` for the statuses.
+    """
+    config = config or LocalPlannerConfig()
+    start = np.asarray(start, dtype=np.float64).copy()
+    if start.shape != (3,):
+        raise ValueError("start must be (x, y, theta)")
+    start[2] = wrap_angle(start[2])
+    goal = np.asarray(goal, dtype=np.float64)[:2]
+    problem = Problem(
+        start=start,
+        goal_xy=goal,
+        bounds_m=sampling_bounds(height_map, config.sampling_bounds_m),
+        rule=LocalSteering(height_map, config),
+        checker=HeightLimit(height_map, config.z_safe),
+        cost=PathLength(),
+        goal_valid=point_traversable(height_map, config.z_safe),
+        reachable=grid_reachability(height_map, config.z_safe),
+    )
+    return solve(problem, config.search(), as_generator(rng, "local_rrt"))
+
+
+# ----- smoothing -------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SmoothedPath:
+    """A trajectory after the smoothing pass."""
+
+    path: np.ndarray
+    """(p, 3) apex waypoints (x, y, theta), from the start to the target."""
+    anchors: np.ndarray
+    """Indices into `path` of the kept waypoints w_0, w_i, ... (segment ends), first and last included."""
+    replaced: np.ndarray
+    """(len(anchors) - 1,) bool: whether the segment ending at each anchor was re-stepped."""
+
+
+def smooth_path(
+    path: np.ndarray,
+    height_map: HeightMap,
+    config: LocalPlannerConfig | None = None,
+) -> SmoothedPath:
+    """The paper's trajectory smoothing of an LDA-L-RRT* path w_0, ..., w_l.
+
+    From the anchor w_a (first w_0) find the furthest i > a + 1 such that
+      1. mu_z <= z_safe (and on the map) at every sample of the segment w_a -> w_i, sampled at
+         `segment_resolution_m` (default a quarter grid cell) and at the new waypoints;
+      2. |wrap(theta_a - theta_i)| <= dtheta_safe and |wrap(theta_i - theta_{i+1})| <= dtheta_safe
+         (the paper's condition, on the waypoints' headings; the second is void for i = l);
+      3. the heading changes the replacement creates stay within dtheta_safe:
+         |wrap(phi - theta_a)| <= dtheta_safe and |wrap(theta_{i+1} - phi)| <= dtheta_safe, with
+         phi = atan2(y_i - y_a, x_i - x_a) (the paper's Fig. 4(a) rejects w_3 for this reason).
+    w_{a+1}, ..., w_{i-1} are replaced by waypoints w_a + k d_safe u, u = (cos phi, sin phi),
+    k = 1, 2, ... while short of w_i; so every new step is d_safe long except the last of each
+    segment, which is ||w_i - w_a|| - (K - 1) d_safe in (0, d_safe]. The new waypoints and w_i
+    take the heading phi (a waypoint's heading is the direction of the step onto it). With no
+    such i the original step w_a -> w_{a+1} is kept. Then w_i is the next anchor, until w_l.
+    """
+    config = config or LocalPlannerConfig()
+    path = np.asarray(path, dtype=np.float64)
+    n = path.shape[0]
+    if n <= 2:
+        return SmoothedPath(path.copy(), np.arange(n), np.zeros(max(n - 1, 0), dtype=bool))
+    resolution = segment_resolution_m(height_map, config.segment_resolution_m)
+    limit = config.dtheta_safe + _ANGLE_EPS
+    d = config.d_safe
+    out = [path[0].copy()]
+    anchors = [0]
+    replaced = []
+    a = 0
+    theta_a = path[0, 2]
+    while a < n - 1:
+        chosen = None
+        for i in range(n - 1, a + 1, -1):
+            delta = path[i, :2] - path[a, :2]
+            length = math.hypot(delta[0], delta[1])
+            phi = math.atan2(delta[1], delta[0])
+            after = path[i + 1, 2] if i + 1 < n else None
+            if abs(wrap_angle(theta_a - path[i, 2])) > limit:
+                continue
+            if after is not None and abs(wrap_angle(path[i, 2] - after)) > limit:
+                continue
+            if abs(wrap_angle(phi - theta_a)) > limit:
+                continue
+            if after is not None and abs(wrap_angle(after - phi)) > limit:
+                continue
+            steps = max(1, math.ceil(length / d - 1e-9))
+            new_xy = path[a, :2] + np.arange(1, steps)[:, None] * d * (delta / length)
+            if not _polyline_ok(height_map, path[a, :2], path[i, :2], new_xy, config.z_safe, resolution):
+                continue
+            chosen = (i, phi, new_xy)
+            break
+        if chosen is None:
+            out.append(path[a + 1].copy())
+            theta_a = path[a + 1, 2]
+            a += 1
+            replaced.append(False)
+        else:
+            i, phi, new_xy = chosen
+            out.extend(np.column_stack([new_xy, np.full(len(new_xy), phi)]))
+            out.append(np.array([path[i, 0], path[i, 1], phi]))
+            theta_a = phi
+            a = i
+            replaced.append(True)
+        anchors.append(len(out) - 1)
+    return SmoothedPath(np.array(out), np.array(anchors), np.array(replaced, dtype=bool))
+
+
+def _polyline_ok(height_map, a, b, extra, z_safe, resolution) -> bool:
+    ok = segments_traversable(height_map, a[None], b[None], z_safe, resolution)[0]
+    if ok and len(extra):
+        ok = bool(np.all(height_map.contains(extra)) and np.all(height_map.height(extra) <= z_safe))
+    return bool(ok)
+
+
+# ----- candidate scoring -----------------------------------------------------------------------
+
+
+def step_features(path: np.ndarray, height_map: HeightMap) -> np.ndarray:
+    """Model-error GP inputs, one row per step onto waypoint i = 1, ..., p - 1; shape (p - 1, 6).
+
+    Row i - 1 is (d_c, dtheta_c, dz_c, d_n, dtheta_n, dz_n) with
+      d_c = ||xy_i - xy_{i-1}||, dtheta_c = wrap(theta_i - theta_{i-1}), dz_c = mu_z(xy_i) - mu_z(xy_{i-1}),
+    and the same from waypoint i to i + 1 for subscript n; the last step has no next one, so its
+    (d_n, dtheta_n, dz_n) = (0, 0, 0) (the robot stops there).
+    """
+    path = np.asarray(path, dtype=np.float64)
+    if path.shape[0] < 2:
+        return np.zeros((0, 6))
+    z = np.asarray(height_map.height(path[:, :2]), dtype=np.float64)
+    delta = np.diff(path[:, :2], axis=0)
+    current = np.column_stack(
+        [np.hypot(delta[:, 0], delta[:, 1]), wrap_angle(np.diff(path[:, 2])), np.diff(z)]
+    )
+    following = np.vstack([current[1:], np.zeros((1, 3))])
+    return np.hstack([current, following])
+
+
+def lateral_offsets(path: np.ndarray, deviations: np.ndarray, first_foot: str = "left") -> np.ndarray:
+    """T(Delta y_1): each step's lateral deviation as a global-frame vector; shape (p - 1, 2).
+
+    Step k (onto waypoint k + 1) is signed s_k = +1 for a left step and -1 for a right one,
+    alternating from `first_foot`; in the frame of the waypoint it lands on, heading theta, the
+    offset is s_k |Delta y_1,k| along the left normal, so globally
+    T_k = s_k |Delta y_1,k| (-sin theta_{k+1}, cos theta_{k+1}).
+    """
+    path = np.asarray(path, dtype=np.float64)
+    magnitude = np.abs(np.asarray(deviations, dtype=np.float64))
+    k = np.arange(magnitude.shape[0])
+    sign = np.where(k % 2 == 0, 1.0, -1.0) * (1.0 if first_foot == "left" else -1.0)
+    theta = path[1 : 1 + magnitude.shape[0], 2]
+    return (sign * magnitude)[:, None] * np.column_stack([-np.sin(theta), np.cos(theta)])
+
+
+def _sum_abs(offsets: np.ndarray) -> float:
+    return float(np.sum(np.hypot(offsets[:, 0], offsets[:, 1])))
+
+
+def _net_drift(offsets: np.ndarray) -> float:
+    total = offsets.sum(axis=0)
+    return float(math.hypot(total[0], total[1]))
+
+
+ERROR_MEASURES: Registry[Callable[[np.ndarray], float]] = Registry("error measure")
+ERROR_MEASURES.register("sum_abs", _sum_abs)
+ERROR_MEASURES.register("net_drift", _net_drift)
+"""error_j from the global-frame offsets T_k of `lateral_offsets`:
+  sum_abs:   sum_k ||T_k||_2 = sum_k |Delta y_1,k| (every step's deviation counts; left and right
+             cannot cancel);
+  net_drift: ||sum_k T_k||_2, the net displacement the deviations add up to over the trajectory.
+"""
+
+
+def trajectory_error(
+    path: np.ndarray,
+    height_map: HeightMap,
+    predictor: ModelErrorPredictor,
+    measure: str = "sum_abs",
+    first_foot: str = "left",
+) -> float:
+    """error(A) = reduction `measure` of T(Delta y_1(step_features(path))) over the steps."""
+    features = step_features(path, height_map)
+    if features.shape[0] == 0:
+        return 0.0
+    deviations = np.asarray(predictor.predict(features), dtype=np.float64)
+    return ERROR_MEASURES.get(measure)(lateral_offsets(path, deviations, first_foot))
+
+
+_SIGMA2_FLOOR = 1e-300
+
+
+def trajectory_info(path: np.ndarray, uncertainty: UncertaintyMap | None) -> float:
+    """info(A) = sum over waypoints w_i of 1/2 log(2 pi e sigma_z^2(w_i)) (Gaussian entropy).
+
+    That is the paper's 1/2 log(2 pi sigma^2) + 1/2 per waypoint. sigma^2 is floored at 1e-300
+    so a perfectly known point gives a very negative, finite term. No map: info = 0.
+    """
+    if uncertainty is None or len(path) == 0:
+        return 0.0
+    sigma = np.asarray(uncertainty.std(np.asarray(path, dtype=np.float64)[:, :2]), dtype=np.float64)
+    var = np.maximum(sigma * sigma, _SIGMA2_FLOOR)
+    return float(np.sum(0.5 * np.log(2 * np.pi * np.e * var)))
+
+
+def select_candidate(
+    errors: np.ndarray, infos: np.ndarray, alpha: float, beta: float, eligible: np.ndarray | None = None
+) -> tuple[int | None, np.ndarray]:
+    """j* = argmax_j [-alpha error_j + beta info_j] over the eligible candidates.
+
+    Returns (j*, scores); ties go to the lower index; j* is None when none is eligible.
+    """
+    scores = -alpha * np.asarray(errors, dtype=np.float64) + beta * np.asarray(infos, dtype=np.float64)
+    mask = np.ones(scores.shape, dtype=bool) if eligible is None else np.asarray(eligible, dtype=bool)
+    if not mask.any():
+        return None, scores
+    masked = np.where(mask, scores, -np.inf)
+    return int(np.argmax(masked)), scores
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LocalCandidate:
+    """One of the m LDA-L-RRT* trajectories and its score."""
+
+    result: PlannerResult
+    """The raw RRT* run (its path, tree, counts, timings)."""
+    smoothed: SmoothedPath
+    """The trajectory after smoothing (the raw path itself when smoothing is off)."""
+    error: float
+    """error_j of the smoothed trajectory."""
+    info: float
+    """info_j of the smoothed trajectory."""
+    score: float
+    """-alpha error_j + beta info_j."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LocalPlan:
+    """The local planner's answer: every candidate, their scores and the chosen one."""
+
+    status: PlannerStatus
+    """The chosen candidate's status (EXACT or APPROXIMATE); without one, the first candidate's."""
+    path: np.ndarray
+    """(p, 3) the chosen smoothed trajectory; (0, 3) when none was chosen."""
+    chosen_index: int | None
+    """j*, or None when no candidate reached even APPROXIMATE."""
+    candidates: tuple[LocalCandidate, ...]
+    """All m candidates, in seed order."""
+    scores: np.ndarray
+    """(m,) the selection scores (also for candidates that were not eligible)."""
+    eligible: np.ndarray
+    """(m,) bool: the candidates j* was chosen among (EXACT ones, else APPROXIMATE ones)."""
+    wall_s: float
+    """Seconds for all m runs, smoothing and scoring."""
+
+
+def plan_local(
+    height_map: HeightMap,
+    start: tuple[float, float, float] | np.ndarray,
+    goal: tuple[float, float] | np.ndarray,
+    config: LocalPlannerConfig | None = None,
+    *,
+    rng: int | np.random.Generator,
+    uncertainty: UncertaintyMap | None = None,
+    model_error: ModelErrorPredictor | None = None,
+) -> LocalPlan:
+    """m LDA-L-RRT* runs to the target, each smoothed and scored; the argmax is chosen.
+
+    j* = argmax_j [-alpha error_j + beta info_j] (`select_candidate`), with error_j from
+    `trajectory_error` under `model_error` (default `ZeroModelError`) and info_j from
+    `trajectory_info` under `uncertainty` (default none: info = 0). Candidate j runs on the j-th
+    child of `rng` (`Generator.spawn(m)`; an integer seed is the stream `rng(seed, "local_rrt")`).
+    Only EXACT candidates are eligible, or the APPROXIMATE ones if none is EXACT.
+    """
+    t0 = time.perf_counter()
+    config = config or LocalPlannerConfig()
+    predictor = model_error if model_error is not None else ZeroModelError()
+    generators = as_generator(rng, "local_rrt").spawn(config.candidates)
+    candidates = []
+    for gen in generators:
+        result = plan_lda_l_rrt(height_map, start, goal, config, rng=gen)
+        if config.smooth:
+            smoothed = smooth_path(result.path, height_map, config)
+        else:
+            n = result.path.shape[0]
+            smoothed = SmoothedPath(result.path, np.arange(n), np.zeros(max(n - 1, 0), dtype=bool))
+        error = trajectory_error(smoothed.path, height_map, predictor, config.error_measure, config.first_foot)
+        info = trajectory_info(smoothed.path, uncertainty)
+        candidates.append((result, smoothed, error, info))
+    statuses = [c[0].status for c in candidates]
+    eligible = np.array([s is PlannerStatus.EXACT for s in statuses])
+    if not eligible.any():
+        eligible = np.array([s is PlannerStatus.APPROXIMATE for s in statuses])
+    errors = np.array([c[2] for c in candidates])
+    infos = np.array([c[3] for c in candidates])
+    chosen, scores = select_candidate(errors, infos, config.alpha, config.beta, eligible)
+    packed = tuple(
+        LocalCandidate(r, s, e, i, float(sc)) for (r, s, e, i), sc in zip(candidates, scores)
+    )
+    if chosen is None:
+        status, path = statuses[0], np.zeros((0, 3))
+    else:
+        status, path = statuses[chosen], packed[chosen].smoothed.path
+    return LocalPlan(status, path, chosen, packed, scores, eligible, time.perf_counter() - t0)

@@ -1,0 +1,124 @@
+"""What the planners receive: maps and predictors as structural protocols, never the GP itself.
+
+`planning` never imports `bipednav_cli.gp`. Anything with the right methods plugs in: a
+`Terrain`, a grid of GP means (`experiment.maps.GridMap`), or a stub in a test.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class HeightMap(Protocol):
+    """Terrain heights the planners test against `z_safe`: mu_z(x, y) in metres."""
+
+    def height(self, xy: np.ndarray) -> np.ndarray:
+        """Height z in metres at points `xy` of shape (..., 2); returns shape (...)."""
+        ...
+
+    def contains(self, xy: np.ndarray) -> np.ndarray:
+        """Bool array of shape (...): whether each point of `xy` (..., 2) lies on the map."""
+        ...
+
+
+@runtime_checkable
+class BoundedMap(Protocol):
+    """A map that states its rectangle, where the planners draw their random points."""
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) in metres."""
+        ...
+
+
+@runtime_checkable
+class GriddedHeightMap(HeightMap, BoundedMap, Protocol):
+    """A height map interpolated (bilinearly or nearest-node) on a regular grid of nodes.
+
+    The nodes are `linspace(x_min, x_max, nx)` x `linspace(y_min, y_max, ny)`, as in
+    `bipednav_cli.terrain.Terrain`. Offering the grid lets a planner prove a goal unreachable
+    with one flood fill (`geometry.connected_on_grid`) and pick its segment sampling step as a
+    quarter of a cell.
+    """
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(ny, nx): node rows (south to north) and columns (west to east)."""
+        ...
+
+
+@runtime_checkable
+class UncertaintyMap(Protocol):
+    """The terrain belief's standard deviation sigma_z(x, y) in metres."""
+
+    def std(self, xy: np.ndarray) -> np.ndarray:
+        """sigma_z at points `xy` of shape (..., 2); returns shape (...)."""
+        ...
+
+
+@runtime_checkable
+class ModelErrorPredictor(Protocol):
+    """The model-error GP: the absolute lateral deviation |Delta y_1| of a step, in metres.
+
+    Features, one row per step, are (d_c, dtheta_c, dz_c, d_n, dtheta_n, dz_n): distance (m),
+    heading change (rad) and height change (m) from the previous waypoint to the current one
+    (subscript c) and from the current waypoint to the next one (subscript n).
+    """
+
+    def predict(self, features: np.ndarray) -> np.ndarray:
+        """|Delta y_1| in metres for `features` of shape (n, 6); returns shape (n,)."""
+        ...
+
+
+class ZeroModelError:
+    """A model-error predictor that predicts no deviation: |Delta y_1| = 0 for every step."""
+
+    def predict(self, features: np.ndarray) -> np.ndarray:
+        """Zeros of shape (n,) for `features` of shape (n, 6)."""
+        features = np.asarray(features, dtype=np.float64)
+        if features.ndim != 2 or features.shape[1] != 6:
+            raise ValueError(f"features must have shape (n, 6), got {features.shape}")
+        return np.zeros(features.shape[0])
+
+
+class ConstantUncertainty:
+    """An uncertainty map with the same sigma_z everywhere (e.g. the sensor noise on a true map)."""
+
+    def __init__(self, sigma_m: float) -> None:
+        if not sigma_m > 0:
+            raise ValueError("sigma_m must be positive")
+        self.sigma_m = float(sigma_m)
+
+    def std(self, xy: np.ndarray) -> np.ndarray:
+        """sigma_m at every point of `xy` (..., 2); returns shape (...)."""
+        return np.full(np.asarray(xy).shape[:-1], self.sigma_m)
+
+
+@runtime_checkable
+class ValidityChecker(Protocol):
+    """Decides which vertex states a planner may add (the RRT* core's state validity)."""
+
+    def valid(self, states: np.ndarray) -> np.ndarray:
+        """Bool (n,) for vertex states of shape (n, k)."""
+        ...
+
+
+@runtime_checkable
+class CostFunction(Protocol):
+    """The additive edge cost of the RRT* core: cost(path) = sum over edges of edge_cost."""
+
+    def edge_cost(self, parents: np.ndarray, children: np.ndarray) -> np.ndarray:
+        """Cost (n,) of the edges parents[i] -> children[i], both of shape (n, k)."""
+        ...
+
+
+class PathLength:
+    """Edge cost = planar Euclidean length, ||xy_child - xy_parent||_2 (the first two columns)."""
+
+    def edge_cost(self, parents: np.ndarray, children: np.ndarray) -> np.ndarray:
+        """||children[:, :2] - parents[:, :2]||_2, shape (n,)."""
+        delta = np.asarray(children)[..., :2] - np.asarray(parents)[..., :2]
+        return np.hypot(delta[..., 0], delta[..., 1])
