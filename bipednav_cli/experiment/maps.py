@@ -38,6 +38,11 @@ class GridMap:
     def extent_m(self) -> tuple[float, float, float, float]:
         return self.mean.extent_m
 
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(ny, nx) of the node grid, so planners can flood-fill and sample at the cell size."""
+        return self.mean.shape
+
     @classmethod
     def true_map(cls, terrain: Terrain, sigma_m: float) -> "GridMap":
         """The terrain itself, with a constant std (the sensor noise) so information is finite."""

@@ -51,8 +51,9 @@ class PlannerStatus(enum.Enum):
     INFEASIBLE: the goal is unreachable. Either proved before searching (on a gridded map, no
         8-connected chain of nodes with height <= z_safe joins the start's and the goal's grid
         cells, so no curve with height <= z_safe everywhere can join them;
-        `geometry.connected_on_grid`), or the tree stopped growing: no vertex was added in
-        `stall_iterations` consecutive iterations. The path is empty.
+        `geometry.connected_on_grid`), or the tree stopped growing before reaching the goal: no
+        vertex was added in `stall_iterations` consecutive iterations (evidence, not proof: the
+        random points are fresh each iteration). The path is empty.
     """
 
     EXACT = "exact"
@@ -101,7 +102,9 @@ class PlannerResult:
     tree: Tree
     """The final tree (only the start for INVALID_GOAL and INFEASIBLE; empty for INVALID_START)."""
     terminated_by: str
-    """Why the search stopped: "goal", "iterations", "seconds", "stall" or "precheck"."""
+    """Why the search stopped: "goal" (stop_on_goal), "iterations", "seconds", "stall" (no vertex
+    added in stall_iterations iterations; INFEASIBLE unless the goal was already reached) or
+    "precheck" (INVALID_START, INVALID_GOAL, or INFEASIBLE by flood fill)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,7 +124,8 @@ class SearchConfig:
     rewire: bool = True
     """Do RRT*'s choose-parent and rewire; False gives plain RRT."""
     stall_iterations: int | None = 1000
-    """Report INFEASIBLE after this many consecutive iterations add no vertex; None: never."""
+    """Stop after this many consecutive iterations add no vertex (INFEASIBLE if the goal was not
+    reached by then); None: never."""
 
     def __post_init__(self) -> None:
         if self.iterations < 0:
@@ -442,8 +446,7 @@ def solve(problem: Problem, config: SearchConfig, rng: np.random.Generator) -> P
         return finish(PlannerStatus.INVALID_START, empty, no_tree, 0, 1, None, math.inf, "precheck")
     tree = TreeStore(start)
     ctx = SearchContext(tree, problem.checker)
-    ctx.count(1)
-    ctx.count(1)
+    ctx.count(2)  # the start's check above and the goal's below
     if not problem.goal_valid(goal):
         return finish(PlannerStatus.INVALID_GOAL, empty, tree.snapshot(), 0, ctx.checks, None,
                       math.inf, "precheck")
@@ -473,8 +476,11 @@ def solve(problem: Problem, config: SearchConfig, rng: np.random.Generator) -> P
         if added is None:
             stall += 1
             if config.stall_iterations is not None and stall >= config.stall_iterations:
-                return finish(PlannerStatus.INFEASIBLE, empty, tree.snapshot(), iterations,
-                              ctx.checks, first, math.inf, "stall")
+                if first is None:
+                    return finish(PlannerStatus.INFEASIBLE, empty, tree.snapshot(), iterations,
+                                  ctx.checks, first, math.inf, "stall")
+                reason = "stall"
+                break
             continue
         stall = 0
         if first is None and _distance(tree.xy[added], goal) <= radius:
@@ -517,13 +523,13 @@ def _grow_once(
             cost_fn.edge_cost(tree.states[ext.parent][None], state[None])[0]
         )
     if config.rewire:
-        near = tree.nn.within(state[:2], rule.near_radius_m)
+        near_all = tree.nn.within(state[:2], rule.near_radius_m)
     else:
-        near = np.zeros(0, dtype=np.intp)
+        near_all = np.zeros(0, dtype=np.intp)
     if ext.parent is None:
-        near = np.union1d(near, [ext.source]).astype(np.intp)
-    elif near.size:
-        near = near[near != ext.parent]
+        near = np.union1d(near_all, [ext.source]).astype(np.intp)
+    else:
+        near = near_all[near_all != ext.parent]
     if near.size:
         ok, states = rule.connect(ctx, near, np.broadcast_to(state, (near.size, state.size)))
         cand = np.flatnonzero(ok)
@@ -540,7 +546,7 @@ def _grow_once(
         return None
     new = tree.add(best_state, best_parent, best_cost)
     if config.rewire:
-        _rewire(problem, ctx, new, near)
+        _rewire(problem, ctx, new, near_all)
     return new
 
 

@@ -19,11 +19,14 @@ added iff mu_z(x'', y'') <= z_safe (and on the map); else nothing is added this 
 
 Every vertex's heading is therefore the direction of the edge into it, and every edge is d_safe
 long. RRT* rewiring under those rules (our reading; the paper does not spell it out): vertex
-positions never move, so an edge u -> v may replace v's edge only if ||v - u||_2 is d_safe
-within a relative tolerance `step_length_tol`; v's heading becomes the new edge's direction
-phi = atan2(v - u), and the move is allowed only if |wrap(phi - theta_u)| <= dtheta_safe and,
-for every child c of v, |wrap(theta_c - phi)| <= dtheta_safe. The near set is the annulus
-d_safe (1 -+ step_length_tol) around the vertex; the cost is path length.
+positions never move, so an edge u -> v may replace v's edge only if
+d_safe (1 - step_length_tol) <= ||v - u||_2 <= d_safe (shorter than d_safe by a small
+tolerance, never longer, since d_safe bounds a safe step); v's heading becomes the new edge's
+direction phi = atan2(v - u), and the move is allowed only if |wrap(phi - theta_u)| <=
+dtheta_safe and, for every child c of v, |wrap(theta_c - phi)| <= dtheta_safe. The same rule
+governs choose-parent for a new vertex. The near set is that annulus; the cost is path length.
+Without a tolerance (exactly d_safe) rewiring would almost never fire, as two random vertices
+are almost never exactly d_safe apart.
 
 Smoothing (the paper's trajectory-smoothing algorithm), then selection of the best of m
 candidates by j* = argmax_j [-alpha error_j + beta info_j]: see `smooth_path`, `step_features`,
@@ -96,7 +99,7 @@ class LocalPlannerConfig:
     rewire: bool = True
     """RRT* choose-parent and rewiring (False: plain RRT growth)."""
     step_length_tol: float = 0.05
-    """Relative tolerance on an edge's length d_safe when rewiring."""
+    """A rewired edge may be this much (relative) shorter than d_safe, never longer."""
     stall_iterations: int | None = 1000
     """INFEASIBLE after this many consecutive iterations add nothing; None: never."""
     sampling_bounds_m: tuple[float, float, float, float] | None = None
@@ -155,7 +158,8 @@ class LocalSteering:
         self.config = config
         self.d_safe = config.d_safe
         self.dtheta = config.dtheta_safe + _ANGLE_EPS
-        self.near_radius_m = config.d_safe * (1.0 + config.step_length_tol)
+        # rewired edges may be shorter than d_safe, never longer: d_safe is a safe step bound
+        self.near_radius_m = config.d_safe * (1.0 + 1e-12)
         self._near_min_m = config.d_safe * (1.0 - config.step_length_tol)
         self._resolution = segment_resolution_m(height_map, config.segment_resolution_m)
 
@@ -165,11 +169,17 @@ class LocalSteering:
         ctx.count(a.shape[0])
         return segments_traversable(self.height_map, a, b, self.config.z_safe, self._resolution)
 
-    def _first_valid(self, ctx: SearchContext, order: np.ndarray, target: np.ndarray) -> Extension | None:
-        """The candidate from the first vertex of `order` that passes both conditions."""
+    def _first_valid(
+        self, ctx: SearchContext, order: np.ndarray, target: np.ndarray
+    ) -> Extension | None:
+        """The candidate from the first vertex of `order` (indices) that passes both conditions.
+
+        The vertices failing the heading condition are dropped first (cheap, vectorised); the
+        height condition is then evaluated in chunks, in `order`, so the common case of an early
+        success looks up few heights.
+        """
         tree = ctx.tree
-        xy = tree.xy[order]
-        delta = target - xy
+        delta = target - tree.xy[order]
         dist = np.hypot(delta[:, 0], delta[:, 1])
         theta_new = np.arctan2(delta[:, 1], delta[:, 0])
         heading_ok = (dist > 0) & (np.abs(wrap_angle(theta_new - tree.states[order, 2])) <= self.dtheta)
@@ -179,10 +189,11 @@ class LocalSteering:
             chunk = idx[lo:hi]
             if chunk.size == 0:
                 continue
-            xy_new = xy[chunk] + self.d_safe * delta[chunk] / dist[chunk, None]
+            xy_from = tree.xy[order[chunk]]
+            xy_new = xy_from + self.d_safe * delta[chunk] / dist[chunk, None]
             states = np.column_stack([xy_new, theta_new[chunk]])
             ok = ctx.valid(states)
-            ok[ok] &= self._edges_ok(ctx, xy[chunk][ok], xy_new[ok])
+            ok[ok] &= self._edges_ok(ctx, xy_from[ok], xy_new[ok])
             hit = np.flatnonzero(ok)
             if hit.size:
                 k = int(hit[0])
@@ -196,16 +207,18 @@ class LocalSteering:
         found = self._first_valid(ctx, np.array([nearest]), target_xy)
         if found is not None:
             return found
+        delta = tree.xy - target_xy
+        dist = np.hypot(delta[:, 0], delta[:, 1])
         if tree.n > 1:
-            delta = tree.xy - target_xy
-            dist = np.hypot(delta[:, 0], delta[:, 1])
-            order = np.argsort(dist, kind="stable")
-            found = self._first_valid(ctx, order[order != nearest], target_xy)
+            # only vertices that pass the heading condition need sorting by distance
+            theta_new = np.arctan2(-delta[:, 1], -delta[:, 0])
+            heading_ok = np.abs(wrap_angle(theta_new - tree.states[:, 2])) <= self.dtheta
+            heading_ok[nearest] = False
+            rest = np.flatnonzero(heading_ok)
+            rest = rest[np.argsort(dist[rest], kind="stable")]
+            found = self._first_valid(ctx, rest, target_xy)
             if found is not None:
                 return found
-        else:
-            delta = tree.xy - target_xy
-            dist = np.hypot(delta[:, 0], delta[:, 1])
         childless = np.flatnonzero(tree.child_count == 0)
         near = int(childless[np.argmin(dist[childless])])
         theta = float(wrap_angle(tree.states[near, 2] + self.config.dtheta_safe))
@@ -415,14 +428,14 @@ def _net_drift(offsets: np.ndarray) -> float:
     return float(math.hypot(total[0], total[1]))
 
 
+# error_j from the global-frame offsets T_k of `lateral_offsets`:
+#   sum_abs (default): sum_k ||T_k||_2 = sum_k |Delta y_1,k|; every step's deviation counts, and
+#              left and right deviations cannot cancel;
+#   net_drift: ||sum_k T_k||_2, the net displacement the deviations add up to over the trajectory
+#              (the reading under which the paper's transform T and the foot signs matter).
 ERROR_MEASURES: Registry[Callable[[np.ndarray], float]] = Registry("error measure")
 ERROR_MEASURES.register("sum_abs", _sum_abs)
 ERROR_MEASURES.register("net_drift", _net_drift)
-"""error_j from the global-frame offsets T_k of `lateral_offsets`:
-  sum_abs:   sum_k ||T_k||_2 = sum_k |Delta y_1,k| (every step's deviation counts; left and right
-             cannot cancel);
-  net_drift: ||sum_k T_k||_2, the net displacement the deviations add up to over the trajectory.
-"""
 
 
 def trajectory_error(
