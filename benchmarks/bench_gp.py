@@ -152,21 +152,25 @@ def initial_model(name: str) -> GPModel:
 _condition_predict = jax.jit(lambda model, data, Xq: predict(model, data, condition(model, data), Xq))
 
 
-def ours_fit(name: str, data, k: int, log: dict) -> Measure:
+def ours_fit(name: str, data, k: int, warm: bool, log: dict) -> Measure:
+    """Compiled ahead of time (outside the timed region); one untimed run first if `warm`."""
     model = initial_model(name)
     t0 = time.perf_counter()
     exe = fit.lower(model, data, None, iterations=k).compile()
     log["compile_s"] = time.perf_counter() - t0
     run = lambda: ready(exe(model, data, None))
-    log["first_run_s_per_iter"] = clock(run) / k  # warm-up, untimed
+    if warm:
+        log["first_run_s_per_iter"] = clock(run) / k
     return Measure(f"ours_fit/{name}", run, per_sample=k)
 
 
-def ours_predict(name: str, data, Xq) -> Measure:
+def ours_predict(name: str, data, Xq, warm: bool) -> Measure:
     model = initial_model(name)
     Xq = jnp.asarray(Xq)
-    run = lambda: ready(_condition_predict(model, data, Xq))
-    run()
+    exe = _condition_predict.lower(model, data, Xq).compile()
+    run = lambda: ready(exe(model, data, Xq))
+    if warm:
+        run()
     return Measure(f"ours_pred/{name}", run)
 
 
@@ -184,7 +188,7 @@ def bare_matrix(X: np.ndarray) -> np.ndarray:
     return np.exp(-0.5 * np.maximum(D, 0.0) / 0.1**2) + np.eye(len(X))
 
 
-def bare_measures(X, y) -> list[Measure]:
+def bare_measures(X, y, warm: bool) -> list[Measure]:
     K = bare_matrix(X)
 
     def chol_solve():
@@ -196,12 +200,13 @@ def bare_measures(X, y) -> list[Measure]:
         inv, info = lapack.dpotri(U, lower=0, overwrite_c=1)
         return inv
 
-    chol_solve(), chol_inverse()
+    if warm:
+        chol_solve(), chol_inverse()
     return [Measure("bare_chol", chol_solve), Measure("bare_inv", chol_inverse)]
 
 
 # ----------------------------------------------------------------------------- scikit-learn
-def sklearn_measures(X, y, Xq) -> list[Measure]:
+def sklearn_measures(X, y, Xq, warm: bool) -> list[Measure]:
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
@@ -216,6 +221,8 @@ def sklearn_measures(X, y, Xq) -> list[Measure]:
         g = GaussianProcessRegressor(kernel, alpha=1e-10, optimizer=None, copy_X_train=False).fit(X, y)
         return g.predict(Xq, return_std=True)
 
+    if warm:
+        lml(), pred()
     return [Measure("sklearn_fit/rbf", lml), Measure("sklearn_pred/rbf", pred)]
 
 
@@ -302,7 +309,7 @@ def build_gpytorch(name: str, X, y):
     return model, likelihood, mll, opt, tx, ty
 
 
-def gpytorch_measures(name: str, X, y, Xq) -> tuple[list[Measure], float]:
+def gpytorch_measures(name: str, X, y, Xq, warm: bool) -> tuple[list[Measure], Optional[float]]:
     """Adam step and grid prediction; returns the measures and the warm-up step's seconds."""
     import torch
 
@@ -325,21 +332,23 @@ def gpytorch_measures(name: str, X, y, Xq) -> tuple[list[Measure], float]:
             f = model(tq)
             return f.mean.numpy(), f.variance.numpy()
 
-    warm = clock(step)
-    pred()
-    return [Measure(f"gpytorch_fit/{name}", step), Measure(f"gpytorch_pred/{name}", pred)], warm
+    warm_s = None
+    if warm:
+        warm_s = clock(step)
+        pred()
+    return [Measure(f"gpytorch_fit/{name}", step), Measure(f"gpytorch_pred/{name}", pred)], warm_s
 
 
 # ----------------------------------------------------------------------------- the run
 def steps_for(n: int) -> int:
-    return 10 if n <= 1000 else 3 if n <= 3000 else 2
+    return 10 if n <= 1000 else 3 if n <= 3000 else 1
 
 
 def repeats_for(n: int) -> int:
     return 5 if n <= 1000 else 3
 
 
-def run_size(n: int, args, Xq, clusters, gpt_prev: dict, say) -> dict:
+def run_size(n: int, args, Xq, clusters, peer_prev: dict, say) -> dict:
     X, y = sample_terrain(n, seed=args.seed)
     data = pad_data(X, y, n)  # no padding: our N equals the peers' N
     k = args.iterations or steps_for(n)
@@ -347,31 +356,43 @@ def run_size(n: int, args, Xq, clusters, gpt_prev: dict, say) -> dict:
     info: dict[str, Any] = {"n": n, "iterations": k, "repeats": reps, "compile": {}, "skipped": {}}
     measures: list[Measure] = []
 
-    say(f"N={n}: warm-up (compile, first runs) ...")
+    # Untimed first runs where they are cheap; at large N a first run costs as much as a sample
+    # and a compiled program gains nothing from it (compilation is ahead of time).
+    warm = n <= args.warm_limit
+    say(f"N={n}: compile{' and first runs' if warm else ''} ...")
     for name in args.kernels:
         log: dict = {}
-        measures.append(ours_fit(name, data, k, log))
-        measures.append(ours_predict(name, data, Xq))
+        measures.append(ours_fit(name, data, k, warm, log))
+        measures.append(ours_predict(name, data, Xq, warm))
         info["compile"][name] = log
         if name == "nn":
             measures.append(ours_local(X, y, Xq, clusters))
-    measures += bare_measures(X, y)
-    if "rbf" in args.kernels and not args.no_sklearn:
-        measures += sklearn_measures(X, y, Xq)
+    measures += bare_measures(X, y, warm)
+
+    def too_slow(peer: str) -> bool:
+        """Skip a peer whose step, extrapolated by N^3 from its fastest sample at the last
+        size, would exceed the budget."""
+        if peer not in peer_prev:
+            return False
+        n0, s0 = peer_prev[peer]
+        est = s0 * (n / n0) ** 3
+        if est <= args.peer_budget:
+            return False
+        info["skipped"][peer] = (f"estimated {est:.0f} s a step (from {s0:.2f} s at N={n0}) "
+                                 f"> budget {args.peer_budget:.0f} s")
+        say(f"  {peer} skipped at N={n}: {info['skipped'][peer]}")
+        return True
+
+    if "rbf" in args.kernels and not args.no_sklearn and not too_slow("sklearn/rbf"):
+        measures += sklearn_measures(X, y, Xq, warm)
     if not args.no_gpytorch and gpytorch_available() is None:
         for name in [k_ for k_ in ("rbf", "ak") if k_ in args.kernels]:
-            if name in gpt_prev:  # extrapolate the last size's step by N^3
-                n0, s0 = gpt_prev[name]
-                est = s0 * (n / n0) ** 3
-                if est > args.gpytorch_budget:
-                    info["skipped"][f"gpytorch/{name}"] = (
-                        f"estimated {est:.0f} s a step (from {s0:.2f} s at N={n0}) > budget {args.gpytorch_budget:.0f} s")
-                    say(f"  GPyTorch {name} skipped at N={n}: {info['skipped'][f'gpytorch/{name}']}")
-                    continue
-            ms, warm = gpytorch_measures(name, X, y, Xq)
-            if warm > args.gpytorch_budget:
-                info["skipped"][f"gpytorch/{name}"] = f"warm-up step took {warm:.0f} s > budget"
-                say(f"  GPyTorch {name} skipped at N={n}: warm-up step {warm:.0f} s")
+            if too_slow(f"gpytorch/{name}"):
+                continue
+            ms, warm_s = gpytorch_measures(name, X, y, Xq, warm or f"gpytorch/{name}" not in peer_prev)
+            if warm_s is not None and warm_s > args.peer_budget:
+                info["skipped"][f"gpytorch/{name}"] = f"first step took {warm_s:.0f} s > budget"
+                say(f"  gpytorch/{name} skipped at N={n}: first step {warm_s:.0f} s")
                 continue
             measures += ms
 
@@ -381,18 +402,18 @@ def run_size(n: int, args, Xq, clusters, gpt_prev: dict, say) -> dict:
             m.sample()
         say(f"  repeat {r + 1}/{reps}: {time.perf_counter() - t0:.1f} s")
     for m in measures:
-        if m.key.startswith("gpytorch_fit/"):
-            gpt_prev[m.key.split("/")[1]] = (n, m.median)
+        if m.key.startswith(("gpytorch_fit/", "sklearn_fit/")):
+            peer_prev[m.key.replace("_fit", "")] = (n, min(m.samples))
     info["median_s"] = {m.key: m.median for m in measures}
     info["min_s"] = {m.key: min(m.samples) for m in measures}
     info["samples_s"] = {m.key: m.samples for m in measures}
     return info
 
 
-def rows_from(infos: list[dict], kernels) -> list[dict]:
+def rows_from(infos: list[dict], kernels, stat: str = "median") -> list[dict]:
     rows = []
     for info in infos:
-        med = info["median_s"]
+        med = info[f"{stat}_s"]
         for name in kernels:
             g = lambda key: med.get(key)
             ours = g(f"ours_fit/{name}")
@@ -407,6 +428,7 @@ def rows_from(infos: list[dict], kernels) -> list[dict]:
                 "sklearn_pred_s": g(f"sklearn_pred/{name}"),
                 "gpytorch_pred_s": g(f"gpytorch_pred/{name}"),
                 "gpytorch_skipped": info["skipped"].get(f"gpytorch/{name}"),
+                "sklearn_skipped": info["skipped"].get(f"sklearn/{name}"),
             }
             div = lambda a, b: None if a is None or b is None else a / b
             row |= {
@@ -463,7 +485,18 @@ def table(headers: list[str], body: list[list[str]]) -> str:
     return "\n".join([line(headers), line(["-" * x for x in w]), *map(line, body)])
 
 
-def report(rows, targets, meta) -> str:
+def noise_lines(infos: list[dict]) -> list[str]:
+    out = []
+    for info in infos:
+        spread = {k: max(v) / min(v) for k, v in info["samples_s"].items() if len(v) > 1 and min(v) > 0}
+        if spread:
+            worst = max(spread, key=spread.get)
+            out.append(f"  N={info['n']}: max/min of the samples, median over figures "
+                       f"{statistics.median(spread.values()):.2f}, worst {spread[worst]:.1f} ({worst})")
+    return out
+
+
+def report(rows, targets, meta, stat: str = "median", infos: Optional[list] = None) -> str:
     fit_h = ["N", "kernel", "ours s/it", "chol+solve s", "chol+inv s", "ours/solve", "ours/inv",
              "sklearn s/it", "sk/ours", "GPyTorch s/it", "GPyT/ours"]
     fit_b = [[str(r["n"]), r["kernel"], fmt(r["ours_s_per_iter"]), fmt(r["bare_chol_solve_s"]),
@@ -491,17 +524,21 @@ def report(rows, targets, meta) -> str:
         "Prediction: 2,500-point grid, posterior mean and variance from fixed hyperparameters, the\n"
         "  training factorisation included (ours: condition+predict; sklearn: fit(optimizer=None)+predict;\n"
         "  GPyTorch: fresh prediction cache). ours local: nn predict_local, 200 clusters, 100 neighbours.\n"
-        "Ratios peer/ours > 1 mean we are faster. Medians of interleaved repeats.")
+        f"Ratios peer/ours > 1 mean we are faster. Figures: the {stat} of interleaved repeats"
+        f"{' (the fastest sample: robust to a busy machine, optimistic for everyone)' if stat == 'min' else ''}.")
     return "\n".join([
         f"bipednav GP benchmark  {meta['date']}  git {meta['git']}  cpu_count={meta['cpu_count']}  "
         f"torch threads={meta['torch_threads']}  float64  load avg {meta['loadavg_start'][0]:.1f} -> "
-        f"{os.getloadavg()[0]:.1f}",
+        f"{meta.get('loadavg_end', os.getloadavg())[0]:.1f}",
         f"jax {meta['versions'].get('jax')}  scipy {meta['versions'].get('scipy')}  sklearn "
         f"{meta['versions'].get('sklearn')}  torch {meta['versions'].get('torch', '-')}  "
         f"gpytorch {meta['versions'].get('gpytorch', '-')}",
         "", "Fitting: seconds per optimiser iteration", table(fit_h, fit_b),
         "", "Prediction: seconds for the 2,500-point grid", table(pred_h, pred_b),
-        "", "Targets", tgt, "", legend])
+        "", "Targets", tgt,
+        *(["", "Noise (a busy shared machine shows here; compare --stat min)", *noise_lines(infos)]
+          if infos else []),
+        "", legend])
 
 
 def meta_info(args) -> dict:
@@ -522,11 +559,40 @@ def meta_info(args) -> dict:
         git = "unknown"
     return {"date": datetime.datetime.now().isoformat(timespec="seconds"), "git": git,
             "host": platform.node(), "platform": platform.platform(), "cpu_count": os.cpu_count(),
-            "torch_threads": torch_threads, "loadavg_start": os.getloadavg(), "versions": versions, "jax_devices": [str(d) for d in jax.devices()],
+            "torch_threads": torch_threads, "loadavg_start": os.getloadavg(), "versions": versions,
+            "jax_devices": [str(d) for d in jax.devices()],
             "args": {k: v for k, v in vars(args).items()}}
 
 
 # ----------------------------------------------------------------------------- breakdown
+def ak_pieces(model, data, G) -> dict:
+    """The Attentive Kernel's hand-written backward (kernels._attentive_gram_bwd) in parts."""
+    from bipednav_cli.gp import kernels as kmod
+
+    k = model.kernel
+    X = data.X
+    inv2l2 = tuple(0.5 / l**2 for l in k.lengthscales)
+    R = jax.vmap(lambda x: kmod.attentive_features(k.mlp, x))(X)
+    D = jnp.maximum(jnp.sum(X**2, 1)[:, None] + jnp.sum(X**2, 1)[None, :] - 2.0 * X @ X.T, 0.0)
+    _, res = kmod._attentive_gram_fwd(k.amplitude, R, R, D, inv2l2)
+    res = ready(res)
+    c = jnp.asarray(inv2l2)[:, None, None]
+
+    fwd = jax.jit(lambda a, R, D: kmod._attentive_gram_fwd(a, R, R, D, inv2l2)[0])
+    bwd = jax.jit(lambda res, G: kmod._attentive_gram_bwd(inv2l2, res, G))
+    via_s1 = jax.jit(lambda H, D, R: jnp.sum(H[None] * jnp.exp(-c * D[None]) * R.T[:, None, :], axis=2).T)
+    via_s2 = jax.jit(lambda H, D, R: jnp.sum(H.T[None] * jnp.exp(-c * D.T[None]) * R.T[:, None, :], axis=2).T)
+    exps = jax.jit(lambda D: sum(jnp.sum(jnp.exp(-ci * D)) for ci in inv2l2))
+    H = ready(k.amplitude * G * res[4])
+    return {
+        "AK _attentive_gram forward": lambda: ready(fwd(k.amplitude, R, D)),
+        "AK _attentive_gram_bwd (whole)": lambda: ready(bwd(res, G)),
+        "AK bwd via_s1 (rows, D)": lambda: ready(via_s1(H, D, R)),
+        "AK bwd via_s2 (transposed H.T, D.T)": lambda: ready(via_s2(H, D, R)),
+        "AK M=10 exp passes over n x n (reduce)": lambda: ready(exps(D)),
+    }
+
+
 def breakdown(args, say) -> dict:
     """Where one of our iterations goes: the pieces of value_and_grad timed apart."""
     from bipednav_cli.gp import linalg
@@ -583,6 +649,8 @@ def breakdown(args, say) -> dict:
                 "_nll_bwd alone (symmetrise, - a a^T)": lambda: ready(bwd_only(li, aj)),
                 "K to numpy (np.asarray, copy)": lambda: np.array(K),
             }
+            if name == "ak":
+                pieces |= ak_pieces(model, data, G)
             for f in pieces.values():
                 f()
             samples = {p: [] for p in pieces}
@@ -612,22 +680,28 @@ def main(argv=None) -> int:
     p.add_argument("--iterations", type=int, default=None,
                    help="timed Adam steps per sample (default 10 / 3 / 2 for N <= 1000 / 3000 / more)")
     p.add_argument("--repeats", type=int, default=None, help="samples per figure (default 5 / 3)")
-    p.add_argument("--quick", action="store_true", help="smoke run: N = 200, 400, 2 repeats")
+    p.add_argument("--quick", action="store_true", help="smoke run: N = 150, 300, 2 steps, 2 repeats")
     p.add_argument("--threads", type=int, default=2, help="torch threads")
     p.add_argument("--blas-threads", type=int, default=None,
                    help="limit OpenBLAS threads (threadpoolctl) for scipy, sklearn and our LAPACK callbacks")
-    p.add_argument("--gpytorch-budget", type=float, default=30.0,
-                   help="skip GPyTorch at a size whose step is estimated above this (s)")
+    p.add_argument("--peer-budget", type=float, default=20.0,
+                   help="skip a peer (GPyTorch, sklearn) at a size whose step is estimated above this (s)")
+    p.add_argument("--warm-limit", type=int, default=3000,
+                   help="untimed first runs only up to this N (compilation is always outside timing)")
     p.add_argument("--no-gpytorch", action="store_true")
     p.add_argument("--no-sklearn", action="store_true")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path, default=None, help="write the figures to this file")
+    p.add_argument("--stat", choices=("median", "min"), default="median",
+                   help="statistic of the repeats used for figures and ratios")
+    p.add_argument("--from-json", type=Path, default=None,
+                   help="re-print the tables of an earlier --json file (e.g. with --stat min)")
     p.add_argument("--breakdown", action="store_true",
                    help="instead: time the pieces of our iteration (gram, VJP, LAPACK callback)")
     args = p.parse_args(argv)
     if args.quick:
-        args.sizes, args.repeats = [200, 400], args.repeats or 2
-        args.iterations = args.iterations or 3
+        args.sizes, args.repeats = [150, 300], args.repeats or 2
+        args.iterations = args.iterations or 2
     if min(args.sizes) < N_NEIGHBOURS:
         p.error(f"sizes must be at least {N_NEIGHBOURS} (the local approximation's neighbours)")
 
@@ -642,6 +716,12 @@ def main(argv=None) -> int:
     meta = meta_info(args)
     say(f"load average at start {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
 
+    if args.from_json:
+        saved = json.loads(args.from_json.read_text())
+        kernels = list(dict.fromkeys(r["kernel"] for r in saved["rows"]))
+        rows = rows_from(saved["sizes"], kernels, args.stat)
+        say(report(rows, targets_from(rows), saved["meta"], args.stat, saved["sizes"]))
+        return 0
     if args.breakdown:
         result = {"meta": meta, "breakdown": breakdown(args, say)}
     else:
@@ -649,13 +729,13 @@ def main(argv=None) -> int:
             say(f"GPyTorch peer unavailable ({gpytorch_available()}); pip install '.[bench]'")
         Xq = query_grid()
         clusters = cluster_queries(Xq, N_CLUSTERS, seed=args.seed)
-        infos, gpt_prev = [], {}
+        infos, peer_prev = [], {}
         for n in sorted(args.sizes):
-            infos.append(run_size(n, args, Xq, clusters, gpt_prev, say))
-        rows = rows_from(infos, args.kernels)
+            infos.append(run_size(n, args, Xq, clusters, peer_prev, say))
+        rows = rows_from(infos, args.kernels, args.stat)
         targets = targets_from(rows)
         say("")
-        say(report(rows, targets, meta))
+        say(report(rows, targets, meta, args.stat, infos))
         result = {"meta": meta, "rows": rows, "targets": targets, "sizes": infos}
     elapsed = time.perf_counter() - t_start
     result["meta"]["wall_s"] = elapsed

@@ -36,10 +36,11 @@ def _root(
 
 
 def _register() -> None:
-    from . import map_cmd, terrains
+    from . import map_cmd, plan_cmd, terrains
 
     app.add_typer(terrains.app, name="terrains")
     app.command("map")(map_cmd.map_command)
+    app.command("plan")(plan_cmd.plan_command)
 
 
 _register()

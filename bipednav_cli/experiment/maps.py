@@ -60,3 +60,48 @@ class GridMap:
 def _like(terrain: Terrain, grid: np.ndarray, suffix: str) -> Terrain:
     return dataclasses.replace(terrain, name=f"{terrain.name}:{suffix}", elevation_m=grid,
                                source=f"{terrain.source} ({suffix})")
+
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FootprintMap:
+    """A map whose height at a point is the highest believed height within `radius_m` of it.
+
+    The local planner's waypoints are CoM apex positions, but the feet land the lateral foot
+    offset beside them; planning on this map keeps the footholds of valid waypoints below z_safe.
+    height(p) = max(h(p), max_k h(p + radius_m (cos a_k, sin a_k))), a_k = k pi / 4."""
+
+    base: GridMap
+    radius_m: float
+
+    def height(self, xy: np.ndarray) -> np.ndarray:
+        xy = np.asarray(xy, np.float64)
+        angles = np.arange(8) * (np.pi / 4)
+        ring = self.radius_m * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+        x0, x1, y0, y1 = self.extent_m
+        probes = np.clip(xy[..., None, :] + ring, [x0, y0], [x1, y1])
+        return np.maximum(self.base.height(xy), self.base.height(probes).max(axis=-1))
+
+    def std(self, xy: np.ndarray) -> np.ndarray:
+        return self.base.std(xy)
+
+    def contains(self, xy: np.ndarray) -> np.ndarray:
+        return self.base.contains(xy)
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        return self.base.extent_m
+
+    def nearest_clear(self, xy: np.ndarray, z_safe: float, search_radius_m: float) -> np.ndarray | None:
+        """The point nearest `xy` within `search_radius_m` whose footprint height is <= z_safe
+        (searched on rings 0.05 m apart, 16 directions), or None."""
+        xy = np.asarray(xy, np.float64)
+        if self.contains(xy) and float(self.height(xy)) <= z_safe:
+            return xy.copy()
+        angles = np.arange(16) * (np.pi / 8)
+        for r in np.arange(0.05, search_radius_m + 1e-9, 0.05):
+            ring = xy + r * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+            ok = self.contains(ring) & (self.height(ring) <= z_safe)
+            if ok.any():
+                return ring[np.flatnonzero(ok)[0]]
+        return None

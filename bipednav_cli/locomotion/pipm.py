@@ -82,7 +82,9 @@ def flow(
     return p * c + v * s / w, p * w * s + v * c
 
 
-def orbital_energy(offset_m: ArrayLike, velocity_m_s: ArrayLike, omega_per_s: ArrayLike) -> np.ndarray:
+def orbital_energy(
+    offset_m: ArrayLike, velocity_m_s: ArrayLike, omega_per_s: ArrayLike
+) -> np.ndarray:
     """E = x'^2 - omega^2 (x - x_f)^2, conserved along one step's flow (m^2/s^2)."""
     p = np.asarray(offset_m, dtype=float)
     v = np.asarray(velocity_m_s, dtype=float)
@@ -101,7 +103,7 @@ def travel_time_s(
     of one orbit (same E, same foot). From an apex (p = 0, x' = v) to offset q this is
     asinh(omega q / v) / omega. NaN where either xi is not positive (no forward passage)."""
     w = np.asarray(omega_per_s, dtype=float)
-    xi_from = w * np.asarray(offset_from_m, dtype=float) + np.asarray(velocity_from_m_s, dtype=float)
+    xi_from = w * np.asarray(offset_from_m, dtype=float) + np.asarray(velocity_from_m_s, float)
     xi_to = w * np.asarray(offset_to_m, dtype=float) + np.asarray(velocity_to_m_s, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where((xi_from > 0.0) & (xi_to > 0.0), xi_to / xi_from, np.nan)

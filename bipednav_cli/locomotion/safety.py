@@ -4,11 +4,12 @@ The paper takes d_safe and dtheta_safe from two theorems of Shamsah et al. (TRO 
 and IV.2) that it does not restate. This module derives conservative limits from the PIPM
 (`pipm`) for the configured apex-velocity range and foot-placement range instead.
 
-z_safe (the largest foothold height change per step, 0.15 m) is taken as given and also sets
-the band of pendulum heights the limits allow for. In `psp.plan_steps` the CoM plane of a step
-rises along the path and the apex lies over the stance foot in that direction, so
-z_apex = h exactly; the limits nevertheless admit any z_apex in [h - z_safe, h + z_safe] (a
-CoM plane that tilts the height above the foot by up to one step's height change), that is
+z_safe is the paper's limit on terrain elevation: ground above it is untraversable
+(0.15 m). The project's elevation maps start at 0 m, so two traversable footholds differ in
+height by at most z_safe, and so does a CoM plane that rises with the terrain between them. The
+limits therefore allow the pendulum height z_apex anywhere in [h - z_safe, h + z_safe], though
+`psp.plan_steps`, whose CoM plane rises along the path with the apex over the stance foot in
+that direction, always has z_apex = h:
 
     omega_min = sqrt(g / (h + z_safe)),   omega_max = sqrt(g / (h - z_safe)).
 
@@ -26,8 +27,10 @@ dv (2 v_max - dv). With the smallest omega, every admissible step of length d is
     d > d_min = sqrt(dv (2 v_max - dv)) / omega_min,
 
 and d_safe = (1 + margin) d_min, which must not exceed the foot-placement range's longest step,
-max_step_length_m. d_safe grows with v_max and with dv. With the defaults, d_min = 0.133 m and
-d_safe = 0.140 m (the research code used 0.118 m in MuJoCo and clamped its steps to 0.1..0.3 m).
+max_step_length_m. d_safe is a lower bound: every step from d_min up to max_step_length_m is
+safe, and the margin (10 %) covers a planner that shortens steps a little below d_safe. d_safe
+grows with v_max and with dv. With the defaults, d_min = 0.133 m and d_safe = 0.146 m (the
+research code used 0.118 m in MuJoCo and clamped its steps to 0.1..0.3 m).
 
 dtheta_safe, a heading change per step that keeps the next foot inside the lateral placement
 range. A waypoint w' = w + d (cos theta', sin theta') that turns by dtheta lies d sin(dtheta)
@@ -44,9 +47,11 @@ phi = atan2(d, F), lambda stays in range while
     dtheta <= acos(lo / R) - phi  (inward).
 
 Both bounds shrink as d grows, so taking d = max_step_length_m makes dtheta_safe safe for every
-step the foot-placement range allows, not just for steps of d_safe. It grows as the range
-widens. With the defaults, dtheta_safe = 0.095 rad (5.4 degrees); the research code used 5 to
-10 degrees.
+step the foot-placement range allows, not just for steps of d_safe (`safe_heading_change_rad`
+gives the larger limit of a shorter step: 13.4 degrees at 0.2 m). The bound assumes the foot at
+its nominal offset; `psp.plan_steps` checks every planned foot. Widening the range never lowers
+dtheta_safe and raises it when the binding side widens. With the defaults, dtheta_safe =
+0.095 rad (5.4 degrees, inward-bound); the research code used 5 to 10 degrees.
 """
 
 from __future__ import annotations
@@ -68,7 +73,7 @@ class SafetyLimits:
     dtheta_safe: float
     """Safe heading change per step, rad."""
     z_safe: float = 0.15
-    """Largest foothold height change per step, m."""
+    """Highest traversable terrain elevation, m (the paper's condition mu_z <= z_safe)."""
 
     def __post_init__(self) -> None:
         for name in ("d_safe", "dtheta_safe", "z_safe"):
@@ -82,17 +87,29 @@ class LocomotionConfig:
     """PIPM and phase-space planning parameters (defaults: the Digit numbers)."""
 
     apex_velocity_range_m_s: tuple[float, float] = (0.10, 0.80)
+    """Admissible sagittal apex velocities."""
     nominal_apex_velocity_m_s: float = 0.40
+    """Apex velocity the planner prefers (`psp.apex_velocity_cost`)."""
     max_apex_velocity_change_m_s: float = 0.10
+    """Largest change of apex velocity from one step to the next."""
     apex_velocity_grid_step_m_s: float = 0.005
+    """Spacing of the candidate next apex velocities searched on each step."""
     lateral_foot_offset_m: float = 0.135
+    """Nominal lateral distance of each foot from the CoM path."""
     lateral_foot_offset_range_m: tuple[float, float] = (0.085, 0.185)
+    """Admissible lateral distance of a foot from the CoM path (the placement range)."""
     lateral_regulation_weight: float = 1.0
+    """Weight of the foot-offset term of `psp.apex_velocity_cost`."""
     max_step_length_m: float = 0.52
+    """Longest step the foot-placement range allows (the TAMP step primitives)."""
     h_apex_m: float = H_APEX_M
+    """Apex CoM height above the stance foot."""
     z_safe_m: float = 0.15
-    d_safe_margin_fraction: float = 0.05
+    """Highest traversable terrain elevation (becomes SafetyLimits.z_safe)."""
+    d_safe_margin_fraction: float = 0.10
+    """d_safe = (1 + margin) d_min."""
     first_stance_foot: Literal["left", "right"] = "left"
+    """Stance foot at the first waypoint."""
 
     def __post_init__(self) -> None:
         v_lo, v_hi = self.apex_velocity_range_m_s
