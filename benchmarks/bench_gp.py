@@ -570,15 +570,18 @@ def ak_pieces(model, data, G) -> dict:
     from bipednav_cli.gp import kernels as kmod
 
     k = model.kernel
-    X = data.X
     inv2l2 = tuple(0.5 / l**2 for l in k.lengthscales)
-    R = jax.vmap(lambda x: kmod.attentive_features(k.mlp, x))(X)
-    D = jnp.maximum(jnp.sum(X**2, 1)[:, None] + jnp.sum(X**2, 1)[None, :] - 2.0 * X @ X.T, 0.0)
-    _, res = kmod._attentive_gram_fwd(k.amplitude, R, R, D, inv2l2)
-    res = ready(res)
     c = jnp.asarray(inv2l2)[:, None, None]
 
-    fwd = jax.jit(lambda a, R, D: kmod._attentive_gram_fwd(a, R, R, D, inv2l2)[0])
+    @jax.jit
+    def parts(k, X):
+        R = jax.vmap(lambda x: kmod.attentive_features(k.mlp, x))(X)
+        D = jnp.maximum(jnp.sum(X**2, 1)[:, None] + jnp.sum(X**2, 1)[None, :] - 2.0 * X @ X.T, 0.0)
+        return R, D
+
+    R, D = ready(parts(k, data.X))
+    fwd = jax.jit(lambda a, R, D: kmod._attentive_gram_fwd(a, R, R, D, inv2l2))
+    _, res = ready(fwd(k.amplitude, R, D))
     bwd = jax.jit(lambda res, G: kmod._attentive_gram_bwd(inv2l2, res, G))
     via_s1 = jax.jit(lambda H, D, R: jnp.sum(H[None] * jnp.exp(-c * D[None]) * R.T[:, None, :], axis=2).T)
     via_s2 = jax.jit(lambda H, D, R: jnp.sum(H.T[None] * jnp.exp(-c * D.T[None]) * R.T[:, None, :], axis=2).T)
@@ -594,60 +597,64 @@ def ak_pieces(model, data, G) -> dict:
 
 
 def breakdown(args, say) -> dict:
-    """Where one of our iterations goes: the pieces of value_and_grad timed apart."""
+    """Where one of our iterations goes: the pieces of value_and_grad timed apart.
+
+    All pieces are jitted with the data as arguments (not closed-over constants), sampled in
+    interleaved repeats; the fastest sample is the figure (the median is kept in the JSON)."""
     from bipednav_cli.gp import linalg
     from bipednav_cli.gp.model import masked_gram
+
+    gram_f = jax.jit(masked_gram)
+
+    @jax.jit
+    def gram_vjp(m, data, G):
+        _, vjp = jax.vjp(lambda mm: masked_gram(mm, data), m)
+        return vjp(G)
+
+    @jax.jit
+    def nll_fwd_only(K, data):
+        return linalg.nll_from_gram(K, data.y * data.mask, data.n_points)
+
+    @jax.jit
+    def nll_grad_K(K, data):
+        return jax.grad(linalg.nll_from_gram)(K, data.y * data.mask, data.n_points)
+
+    @jax.jit
+    def bwd_only(lower_inv, a):
+        return linalg._nll_bwd((lower_inv, a), 1.0)[0]
+
+    @jax.jit
+    def loss_grad(m, data):
+        return jax.value_and_grad(lambda mm: linalg.nll_from_gram(
+            masked_gram(mm, data), data.y * data.mask, data.n_points))(m)
 
     out = {}
     for n in args.sizes:
         X, y = sample_terrain(n, seed=args.seed)
         data = pad_data(X, y, n)
-        reps = args.repeats or 3
+        reps = args.repeats or (5 if n <= 3000 else 3)
         for name in args.kernels:
             model = initial_model(name)
-            yv = data.y * data.mask
-            gram_f = jax.jit(lambda m: masked_gram(m, data))
-            K = ready(gram_f(model))
+            K = ready(gram_f(model, data))
             Knp = np.asarray(K)
-            yn = np.asarray(yv)
+            yn = np.asarray(data.y * data.mask)
             _, a, lower_inv = linalg._solve_and_invert_host(Knp, yn)
             G = jnp.asarray(0.5 * (np.tril(lower_inv) + np.tril(lower_inv, -1).T - np.outer(a, a)))
-
-            @jax.jit
-            def gram_vjp(m, G):
-                _, vjp = jax.vjp(lambda mm: masked_gram(mm, data), m)
-                return vjp(G)
-
-            @jax.jit
-            def nll_fwd_only(K):
-                return linalg.nll_from_gram(K, yv, data.n_points)
-
-            @jax.jit
-            def nll_grad_K(K):
-                return jax.grad(linalg.nll_from_gram)(K, yv, data.n_points)
-
-            @jax.jit
-            def bwd_only(lower_inv, a):
-                return linalg._nll_bwd((lower_inv, a), 1.0)[0]
-
-            @jax.jit
-            def loss_grad(m):
-                return jax.value_and_grad(lambda mm: linalg.nll_from_gram(
-                    masked_gram(mm, data), yv, data.n_points))(m)
-
+            U = lapack.dpotrf(Knp.T, lower=0, clean=1, overwrite_a=0)[0]
             exe = fit.lower(model, data, None, iterations=1).compile()
             li, aj = jnp.asarray(lower_inv), jnp.asarray(a)
             pieces = {
                 "fit, 1 iteration": lambda: ready(exe(model, data, None)),
-                "value_and_grad (no optax)": lambda: ready(loss_grad(model)),
-                "gram forward (masked)": lambda: ready(gram_f(model)),
-                "gram VJP (fwd+bwd)": lambda: ready(gram_vjp(model, G)),
+                "value_and_grad (no optax)": lambda: ready(loss_grad(model, data)),
+                "gram forward (masked)": lambda: ready(gram_f(model, data)),
+                "gram VJP (fwd+bwd)": lambda: ready(gram_vjp(model, data, G)),
                 "host: potrf+potrs+potri (numpy, no XLA)": lambda: linalg._solve_and_invert_host(Knp, yn),
                 "host: potrf only": lambda: lapack.dpotrf(Knp.T, lower=0, clean=1, overwrite_a=0),
-                "nll forward callback (potrf+potrs) via XLA": lambda: ready(nll_fwd_only(K)),
-                "dnll/dK via XLA (callback with potri + bwd)": lambda: ready(nll_grad_K(K)),
+                "host: potri only": lambda: lapack.dpotri(U, lower=0, overwrite_c=0),
+                "nll forward callback (potrf+potrs) via XLA": lambda: ready(nll_fwd_only(K, data)),
+                "dnll/dK via XLA (callback with potri + bwd)": lambda: ready(nll_grad_K(K, data)),
                 "_nll_bwd alone (symmetrise, - a a^T)": lambda: ready(bwd_only(li, aj)),
-                "K to numpy (np.asarray, copy)": lambda: np.array(K),
+                "K to numpy (np.array, copy)": lambda: np.array(K),
             }
             if name == "ak":
                 pieces |= ak_pieces(model, data, G)
@@ -657,17 +664,18 @@ def breakdown(args, say) -> dict:
             for _ in range(reps):
                 for p, f in pieces.items():
                     samples[p].append(clock(f))
-            med = {p: statistics.median(s) for p, s in samples.items()}
+            best = {p: min(s) for p, s in samples.items()}
             cost = exe.cost_analysis()
             cost = cost[0] if isinstance(cost, (list, tuple)) else cost
             flops = float(cost.get("flops", float("nan"))) if cost else float("nan")
             nbytes = float(cost.get("bytes accessed", float("nan"))) if cost else float("nan")
-            say(f"\nBreakdown N={n} {name} (median of {reps}; XLA cost analysis of one fit iteration, "
-                f"callback excluded: {flops / 1e9:.2f} GFLOP, {nbytes / 1e9:.2f} GB accessed)")
-            total = med["fit, 1 iteration"]
-            for p, v in med.items():
-                say(f"  {p:48s} {v:8.3f} s  {100 * v / total:5.0f}%")
-            out[f"{n}/{name}"] = {"median_s": med, "xla_flops": flops, "xla_bytes": nbytes}
+            say(f"\nBreakdown N={n} {name} (fastest of {reps}, median beside; XLA cost analysis of one "
+                f"fit iteration, callback excluded: {flops / 1e9:.2f} GFLOP, {nbytes / 1e9:.2f} GB)")
+            total = best["fit, 1 iteration"]
+            for p, v in best.items():
+                say(f"  {p:48s} {v:8.3f} s {100 * v / total:5.0f}%   median {statistics.median(samples[p]):8.3f} s")
+            out[f"{n}/{name}"] = {"min_s": best, "samples_s": samples, "xla_flops": flops,
+                                  "xla_bytes": nbytes}
     return out
 
 
