@@ -26,7 +26,7 @@ import dataclasses
 import enum
 import math
 import time
-from typing import Callable, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -138,6 +138,11 @@ class SearchConfig:
             raise ValueError("goal_radius_m must be positive")
         if self.stall_iterations is not None and self.stall_iterations < 1:
             raise ValueError("stall_iterations must be at least 1 (or None)")
+
+    @classmethod
+    def of(cls, planner_config: Any) -> "SearchConfig":
+        """The budgets of a planner's config: its fields of the same names as ours."""
+        return cls(**{f.name: getattr(planner_config, f.name) for f in dataclasses.fields(cls)})
 
 
 class NearestNeighbors:

@@ -97,17 +97,6 @@ class GlobalPlannerConfig:
         if self.dtheta_safe >= math.pi / 2:
             raise ValueError("dtheta_safe must be below pi / 2")
 
-    def search(self) -> SearchConfig:
-        """The RRT* core's budgets."""
-        return SearchConfig(
-            iterations=self.iterations,
-            time_budget_s=self.time_budget_s,
-            goal_bias=self.goal_bias,
-            goal_radius_m=self.goal_radius_m,
-            stop_on_goal=self.stop_on_goal,
-            rewire=self.rewire,
-            stall_iterations=self.stall_iterations,
-        )
 
 
 def safety_barriers(start: np.ndarray, d_step: float, dtheta_safe: float) -> np.ndarray:
@@ -298,7 +287,7 @@ def plan_global(
         goal_valid=point_traversable(height_map, config.z_safe),
         reachable=grid_reachability(height_map, config.z_safe),
     )
-    result = solve(problem, config.search(), as_generator(rng, "global_rrt"))
+    result = solve(problem, SearchConfig.of(config), as_generator(rng, "global_rrt"))
     if config.append_goal and result.status is PlannerStatus.EXACT:
         end = result.path[-1]
         if float(np.hypot(*(goal - end))) > 0.0:

@@ -137,17 +137,6 @@ class LocalPlannerConfig:
             raise ValueError("first_foot must be 'left' or 'right'")
         ERROR_MEASURES.get(self.error_measure)
 
-    def search(self) -> SearchConfig:
-        """The RRT* core's budgets for one run."""
-        return SearchConfig(
-            iterations=self.iterations,
-            time_budget_s=self.time_budget_s,
-            goal_bias=self.goal_bias,
-            goal_radius_m=self.goal_radius_m,
-            stop_on_goal=self.stop_on_goal,
-            rewire=self.rewire,
-            stall_iterations=self.stall_iterations,
-        )
 
 
 class LocalSteering:
@@ -284,7 +273,7 @@ def plan_lda_l_rrt(
         goal_valid=point_traversable(height_map, config.z_safe),
         reachable=grid_reachability(height_map, config.z_safe),
     )
-    return solve(problem, config.search(), as_generator(rng, "local_rrt"))
+    return solve(problem, SearchConfig.of(config), as_generator(rng, "local_rrt"))
 
 
 # ----- smoothing -------------------------------------------------------------------------------
