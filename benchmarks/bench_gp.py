@@ -582,14 +582,12 @@ def ak_pieces(model, data, G) -> dict:
     R, D = ready(parts(k, data.X))
     fwd = jax.jit(lambda a, R, D: kmod._attentive_gram_fwd(a, R, R, D, inv2l2))
     _, res = ready(fwd(k.amplitude, R, D))
-    bwd = jax.jit(lambda res, G: kmod._attentive_gram_bwd(inv2l2, res, G))
     via_s1 = jax.jit(lambda H, D, R: jnp.sum(H[None] * jnp.exp(-c * D[None]) * R.T[:, None, :], axis=2).T)
     via_s2 = jax.jit(lambda H, D, R: jnp.sum(H.T[None] * jnp.exp(-c * D.T[None]) * R.T[:, None, :], axis=2).T)
     exps = jax.jit(lambda D: sum(jnp.sum(jnp.exp(-ci * D)) for ci in inv2l2))
     H = ready(k.amplitude * G * res[4])
     return {
         "AK _attentive_gram forward": lambda: ready(fwd(k.amplitude, R, D)),
-        "AK _attentive_gram_bwd (whole)": lambda: ready(bwd(res, G)),
         "AK bwd via_s1 (rows, D)": lambda: ready(via_s1(H, D, R)),
         "AK bwd via_s2 (transposed H.T, D.T)": lambda: ready(via_s2(H, D, R)),
         "AK M=10 exp passes over n x n (reduce)": lambda: ready(exps(D)),

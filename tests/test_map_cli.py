@@ -9,20 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cli_helpers import run_cli
+
 from bipednav_cli.commands.app import main
 from bipednav_cli.experiment.mapping import MapConfig, SamplingConfig, map_metrics, prior_samples, run_map
 from bipednav_cli.gp.config import GPConfig
 from bipednav_cli.terrain import load_named
 
 FAST = ["--set", "gp.iterations_initial=60", "--set", "gp.lr_hyper=0.1"]
-
-
-def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-        raise SystemExit(0)
-    out = capsys.readouterr()
-    return exc.value.code or 0, out.out, out.err
 
 
 @pytest.fixture(scope="module")

@@ -8,19 +8,13 @@ import math
 import numpy as np
 import pytest
 
+from cli_helpers import run_cli
+
 from bipednav_cli.commands.app import main
 from bipednav_cli.experiment.maps import FootprintMap, GridMap
 from bipednav_cli.experiment.plan_job import PlanConfig, plan_record, run_plan
 from bipednav_cli.planning import PlannerStatus
 from bipednav_cli.terrain import load_named
-
-
-def run_cli(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-        raise SystemExit(0)
-    out = capsys.readouterr()
-    return exc.value.code or 0, out.out, out.err
 
 
 @pytest.fixture(scope="module")
