@@ -570,3 +570,66 @@ def test_planner_registry():
         LocalPlannerConfig(d_safe=0.0)
     with pytest.raises(RegistryError):
         LocalPlannerConfig(error_measure="mean")
+
+
+# ----- one-point fast paths ----------------------------------------------------------------------
+
+
+class _VectorisedOnly:
+    """A map with only the vectorised lookups (and the base's extent and grid shape, if it has
+    them), so the planners skip their one-point fast paths."""
+
+    def __init__(self, base):
+        self._base = base
+        self.extent_m = base.extent_m
+        if hasattr(base, "shape"):
+            self.shape = base.shape
+
+    def height(self, xy):
+        return self._base.height(xy)
+
+    def contains(self, xy):
+        return self._base.contains(xy)
+
+
+def test_point_lookups_equal_the_vectorised_ones():
+    from bipednav_cli.experiment.maps import FootprintMap, GridMap
+    from bipednav_cli.planning.core import HeightLimit
+    from bipednav_cli.planning.geometry import has_point_lookup, segments_traversable
+    from bipednav_cli.terrain import Terrain
+
+    z = np.random.default_rng(3).uniform(0.0, 0.3, size=(12, 10))
+    terrain = Terrain("t", z, (-3.0, 3.0, -2.0, 4.0))
+    grid = GridMap.true_map(terrain, 0.05)
+    maps = [terrain, grid, FootprintMap(grid, 0.4)]
+    assert all(has_point_lookup(m) for m in maps) and not has_point_lookup(_VectorisedOnly(terrain))
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(-3.5, 4.5, size=(500, 2))
+    for m in maps:
+        heights, inside = m.height(pts), m.contains(pts)
+        fast, slow = HeightLimit(m, 0.15), HeightLimit(_VectorisedOnly(m), 0.15)
+        for (x, y), h, c in zip(pts.tolist(), heights, inside):
+            assert m.height_at(x, y) == h and m.contains_at(x, y) == c
+            assert fast.valid_xy(x, y) == slow.valid_xy(x, y) == bool(slow.valid(np.array([[x, y]]))[0])
+        a, b = pts[:250], pts[250:]
+        for res in (0.05, 0.3):
+            one_by_one = [segments_traversable(m, a[i], b[i], 0.15, res)[0] for i in range(len(a))]
+            alone = [segments_traversable(_VectorisedOnly(m), a[i], b[i], 0.15, res)[0] for i in range(len(a))]
+            assert one_by_one == alone
+
+
+@pytest.mark.parametrize("check_edges", [False, True])
+def test_lda_l_fast_paths_plan_what_the_vectorised_lookups_plan(check_edges):
+    from bipednav_cli.terrain import load_named
+
+    terrain = load_named("hills")
+    cfg = LocalPlannerConfig(check_edges=check_edges, iterations=400, stop_on_goal=False)
+    start, goal = (-5.0, -6.0, math.pi / 4), (-3.0, -3.8)
+    for seed in (1, 2):
+        fast = plan_lda_l_rrt(terrain, start, goal, cfg, rng=seed)
+        slow = plan_lda_l_rrt(_VectorisedOnly(terrain), start, goal, cfg, rng=seed)
+        assert fast.status is slow.status
+        assert fast.collision_checks == slow.collision_checks
+        np.testing.assert_array_equal(fast.path, slow.path)
+        np.testing.assert_array_equal(fast.tree.vertices, slow.tree.vertices)
+        np.testing.assert_array_equal(fast.tree.parents, slow.tree.parents)

@@ -142,6 +142,19 @@ def test_points_outside_are_clamped():
     )
 
 
+
+def test_height_at_equals_the_vectorised_lookup():
+    z = np.random.default_rng(1).normal(size=(7, 9))
+    t = Terrain("t", z, (-2.0, 3.0, -1.0, 4.0))
+    rng = np.random.default_rng(2)
+    pts = np.vstack([rng.uniform(-3.0, 4.0, size=(2000, 2)), t.grid_points(),
+                     [[-2.0, -1.0], [3.0, 4.0], [3.0, -1.0], [-2.0, 4.0]]])
+    heights = t.height(pts)
+    inside = t.contains(pts)
+    for (x, y), h, c in zip(pts.tolist(), heights, inside):
+        assert t.height_at(x, y) == h  # bit for bit, not approximately
+        assert t.contains_at(x, y) == c
+
 def test_unknown_lookup_lists_the_valid_ones():
     with pytest.raises(RegistryError, match="bilinear, nearest"):
         ramp_terrain().height([0, 0], method="cubic")

@@ -7,6 +7,7 @@ epoch at the grid nodes and then looked up bilinearly, like the terrain itself.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -29,6 +30,14 @@ class GridMap:
     def std(self, xy: np.ndarray) -> np.ndarray:
         """Std of the believed height at xy (..., 2), bilinear between nodes."""
         return self.sigma.height(xy)
+
+    def height_at(self, x: float, y: float) -> float:
+        """`height` at the one point (x, y), in Python floats (`Terrain.height_at`)."""
+        return self.mean.height_at(x, y)
+
+    def contains_at(self, x: float, y: float) -> bool:
+        """`contains` for the one point (x, y)."""
+        return self.mean.contains_at(x, y)
 
     def contains(self, xy: np.ndarray) -> np.ndarray:
         """Whether xy lies inside the map's extent."""
@@ -74,13 +83,33 @@ class FootprintMap:
     base: GridMap
     radius_m: float
 
+    def _ring(self) -> np.ndarray:
+        angles = np.arange(8) * (np.pi / 4)
+        return self.radius_m * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+
     def height(self, xy: np.ndarray) -> np.ndarray:
         xy = np.asarray(xy, np.float64)
-        angles = np.arange(8) * (np.pi / 4)
-        ring = self.radius_m * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
         x0, x1, y0, y1 = self.extent_m
-        probes = np.clip(xy[..., None, :] + ring, [x0, y0], [x1, y1])
+        probes = np.clip(xy[..., None, :] + self._ring(), [x0, y0], [x1, y1])
         return np.maximum(self.base.height(xy), self.base.height(probes).max(axis=-1))
+
+    def height_at(self, x: float, y: float) -> float:
+        """`height` at the one point (x, y), in Python floats: the same probes and the same result."""
+        x0, x1, y0, y1 = self.extent_m
+        base = self.base.height_at
+        z = base(x, y)
+        for dx, dy in self._ring_offsets:
+            z = max(z, base(min(max(x + dx, x0), x1), min(max(y + dy, y0), y1)))
+        return z
+
+    def contains_at(self, x: float, y: float) -> bool:
+        """`contains` for the one point (x, y)."""
+        return self.base.contains_at(x, y)
+
+    @functools.cached_property
+    def _ring_offsets(self) -> list[list[float]]:
+        """The eight probe offsets of `height`, as Python floats for `height_at`."""
+        return self._ring().tolist()
 
     def std(self, xy: np.ndarray) -> np.ndarray:
         return self.base.std(xy)

@@ -32,8 +32,15 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .. import seeding
-from .geometry import connected_on_grid
-from .protocols import BoundedMap, CostFunction, GriddedHeightMap, HeightMap, ValidityChecker
+from .geometry import connected_on_grid, has_point_lookup
+from .protocols import (
+    BoundedMap,
+    CostFunction,
+    GriddedHeightMap,
+    HeightMap,
+    PointValidityChecker,
+    ValidityChecker,
+)
 
 
 class PlannerStatus(enum.Enum):
@@ -342,6 +349,7 @@ class SearchContext:
     def __init__(self, tree: TreeStore, checker: ValidityChecker) -> None:
         self.tree = tree
         self._checker = checker
+        self._valid_xy = checker.valid_xy if isinstance(checker, PointValidityChecker) else None
         self.checks = 0
 
     def valid(self, states: np.ndarray) -> np.ndarray:
@@ -349,6 +357,16 @@ class SearchContext:
         states = np.atleast_2d(states)
         self.checks += states.shape[0]
         return np.asarray(self._checker.valid(states), dtype=bool)
+
+    def valid_one(self, state: tuple[float, ...]) -> bool:
+        """The validity checker on one state (Python floats), counting one check.
+
+        Takes the checker's `PointValidityChecker.valid_xy` fast path where it has one.
+        """
+        self.checks += 1
+        if self._valid_xy is not None:
+            return self._valid_xy(state[0], state[1])
+        return bool(self._checker.valid(np.array([state], dtype=np.float64))[0])
 
     def count(self, n: int) -> None:
         """Count n further checks (edges, barriers) a rule made itself."""
@@ -396,12 +414,21 @@ class HeightLimit:
     def __init__(self, height_map: HeightMap, z_safe: float) -> None:
         self.height_map = height_map
         self.z_safe = float(z_safe)
+        self._point_lookup = has_point_lookup(height_map)
 
     def valid(self, states: np.ndarray) -> np.ndarray:
         """contains(xy) & height(xy) <= z_safe for states (n, k); shape (n,)."""
         xy = np.asarray(states, dtype=np.float64)[..., :2]
+        if self._point_lookup and xy.shape == (1, 2):
+            return np.array([self.valid_xy(*xy[0].tolist())])
         inside = np.asarray(self.height_map.contains(xy), dtype=bool)
         return inside & (np.asarray(self.height_map.height(xy)) <= self.z_safe)
+
+    def valid_xy(self, x: float, y: float) -> bool:
+        """`valid` of one state at (x, y); the map's one-point lookups when it has them."""
+        if self._point_lookup:
+            return self.height_map.contains_at(x, y) and self.height_map.height_at(x, y) <= self.z_safe
+        return bool(self.valid(np.array([[x, y]]))[0])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -562,7 +589,7 @@ def _rewire(problem: Problem, ctx: SearchContext, new: int, near: np.ndarray) ->
     if not near.size:
         return
     parent_state = tree.states[new]
-    ok, states = rule.connect(ctx, np.full(near.size, new, dtype=np.intp), tree.states[near].copy())
+    ok, states = rule.connect(ctx, np.full(near.size, new, dtype=np.intp), tree.states[near])
     edge = problem.cost.edge_cost(np.broadcast_to(parent_state, states.shape), states)
     better = np.flatnonzero(ok & (tree.costs[new] + edge < tree.costs[near] - _COST_EPS))
     if not better.size:

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 
-from .protocols import GriddedHeightMap, HeightMap
+from .protocols import GriddedHeightMap, HeightMap, PointHeightMap
 
 DEFAULT_SEGMENT_RESOLUTION_M = 0.05
 
@@ -14,6 +15,11 @@ DEFAULT_SEGMENT_RESOLUTION_M = 0.05
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     """The angle mapped to [-pi, pi): wrap(a) = (a + pi) mod 2 pi - pi."""
     return np.mod(np.asarray(angle, dtype=np.float64) + np.pi, 2 * np.pi) - np.pi
+
+
+def wrap_angle_at(angle: float) -> float:
+    """`wrap_angle` of one Python float (Python's float % is NumPy's mod: the same result)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def heading_changes(path: np.ndarray) -> np.ndarray:
@@ -59,10 +65,69 @@ def segment_samples(a: np.ndarray, b: np.ndarray, resolution_m: float) -> np.nda
     return a[:, None, :] + s * (b - a)[:, None, :]
 
 
+def has_point_lookup(height_map: HeightMap) -> bool:
+    """Whether `height_map` offers the `PointHeightMap` fast path (cached per type: a protocol
+    isinstance test costs microseconds, more than the lookup it enables)."""
+    return _type_has_point_lookup(type(height_map))
+
+
+@functools.lru_cache(maxsize=None)
+def _type_has_point_lookup(cls: type) -> bool:
+    return issubclass(cls, PointHeightMap)
+
+
+def segment_sample_count(dx: float, dy: float, resolution_m: float) -> int:
+    """k = max(1, ceil(||(dx, dy)||_2 / resolution_m)), exactly as `segment_samples` finds it.
+
+    `math.hypot` may differ from NumPy's hypot in the last bit; that can only move the ceiling
+    when the quotient lies within rounding of an integer, and there NumPy's value is used.
+    """
+    ratio = math.hypot(dx, dy) / resolution_m
+    if abs(ratio - round(ratio)) <= 1e-9 * ratio + 1e-12:
+        ratio = float(np.hypot(dx, dy)) / resolution_m
+    return max(1, math.ceil(ratio))
+
+
+@functools.lru_cache(maxsize=64)
+def _sample_fractions(k: int) -> tuple[float, ...]:
+    """s = 0, 1/k, ..., 1 as Python floats, the very values of `segment_samples`' linspace."""
+    return tuple(np.linspace(0.0, 1.0, k + 1).tolist())
+
+
+def segment_traversable_at(
+    height_map: PointHeightMap, ax: float, ay: float, bx: float, by: float, z_safe: float, k: int
+) -> bool:
+    """`segments_traversable` for the one segment (ax, ay) -> (bx, by) sampled at k + 1 points.
+
+    Python floats and the map's one-point lookups, the samples a + s (b - a) computed as in
+    `segment_samples`; stops at the first sample off the map or above z_safe. `k` comes from
+    `segment_sample_count` (of the longest segment, where a batch shares one k).
+    """
+    dx = bx - ax
+    dy = by - ay
+    contains_at, height_at = height_map.contains_at, height_map.height_at
+    for s in _sample_fractions(k):
+        x = ax + s * dx
+        y = ay + s * dy
+        if not (contains_at(x, y) and height_at(x, y) <= z_safe):
+            return False
+    return True
+
+
 def segments_traversable(
     height_map: HeightMap, a: np.ndarray, b: np.ndarray, z_safe: float, resolution_m: float
 ) -> np.ndarray:
-    """Bool (n,): every sample of segment a[i] -> b[i] lies on the map with height <= z_safe."""
+    """Bool (n,): every sample of segment a[i] -> b[i] lies on the map with height <= z_safe.
+
+    One segment on a `PointHeightMap` takes the scalar path `segment_traversable_at` (the
+    same samples, the same answer).
+    """
+    a = np.atleast_2d(np.asarray(a, dtype=np.float64))
+    b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+    if a.shape == b.shape == (1, 2) and has_point_lookup(height_map):
+        (ax, ay), (bx, by) = a[0].tolist(), b[0].tolist()
+        k = segment_sample_count(bx - ax, by - ay, resolution_m)
+        return np.array([segment_traversable_at(height_map, ax, ay, bx, by, z_safe, k)])
     points = segment_samples(a, b, resolution_m)
     if points.shape[0] == 0:
         return np.zeros(0, dtype=bool)

@@ -58,9 +58,13 @@ from .core import (
     solve,
 )
 from .geometry import (
+    has_point_lookup,
     segment_resolution_m,
+    segment_sample_count,
+    segment_traversable_at,
     segments_traversable,
     wrap_angle,
+    wrap_angle_at,
 )
 from .protocols import (
     HeightMap,
@@ -74,6 +78,15 @@ _ANGLE_EPS = 1e-9
 # first (closest) vertices tried one chunk at a time before the rest, so the common case of an
 # early valid vertex does not pay for height look-ups at every vertex
 _CHUNKS = (8, 64)
+_CHUNK_ENDS = tuple(int(e) for e in np.cumsum(_CHUNKS))
+# up to this many edges are connected or checked one by one in Python floats (`_connect_at`,
+# `_first_valid_batch`), where NumPy's per-call overhead would dominate
+_SCALAR_EDGES = 8
+# two vertices whose distances to p_rand differ by more than this (relative) are ordered alike by
+# every correctly rounded distance formula (hypot, the KD-tree's sqrt of a sum of squares)
+_TIE_RTOL = 1e-9
+# below this the KD tree's squares underflow, so its order is asked for, not inferred
+_TIE_FLOOR_M = 1e-150
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,6 +164,14 @@ class LocalSteering:
         self.near_radius_m = config.d_safe * (1.0 + 1e-12)
         self._near_min_m = config.d_safe * (1.0 - config.step_length_tol)
         self._resolution = segment_resolution_m(height_map, config.segment_resolution_m)
+        self._point_lookup = has_point_lookup(height_map)
+        # far wider than the rounding of wrap_angle, so no vertex it drops passes the exact test
+        self._heading_prefilter = self.dtheta + 1e-6
+        # every candidate edge is d_safe long up to rounding; where all such lengths give one
+        # sample count, that count serves every edge (else each chunk computes its own)
+        short, long = (segment_sample_count(config.d_safe * f, 0.0, self._resolution)
+                       for f in (1 - 1e-9, 1 + 1e-9))
+        self._edge_samples = short if short == long else None
 
     def _edges_ok(self, ctx: SearchContext, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         if not self.config.check_edges:
@@ -158,63 +179,154 @@ class LocalSteering:
         ctx.count(a.shape[0])
         return segments_traversable(self.height_map, a, b, self.config.z_safe, self._resolution)
 
-    def _first_valid(
-        self, ctx: SearchContext, order: np.ndarray, target: np.ndarray
-    ) -> Extension | None:
-        """The candidate from the first vertex of `order` (indices) that passes both conditions.
+    def _edge_ok_at(self, ax: float, ay: float, bx: float, by: float, k: int) -> bool:
+        """One edge (uncounted) sampled at k + 1 points, as `segments_traversable` samples it."""
+        if self._point_lookup:
+            return segment_traversable_at(self.height_map, ax, ay, bx, by, self.config.z_safe, k)
+        return bool(segments_traversable(self.height_map, np.array([[ax, ay]]), np.array([[bx, by]]),
+                                         self.config.z_safe, self._resolution)[0])
 
-        The vertices failing the heading condition are dropped first (cheap, vectorised); the
-        height condition is then evaluated in chunks, in `order`, so the common case of an early
-        success looks up few heights.
+    def _first_valid_at(
+        self, ctx: SearchContext, candidates: list[tuple[int, float, float, float, float, float]]
+    ) -> Extension | None:
+        """The first of a few candidates (vertex, x_from, y_from, x', y', theta') to pass both
+        conditions, one point at a time in Python floats.
+
+        It checks and counts what `_first_valid_batch` would for the same chunk (every vertex
+        state, then every edge from a valid state, sampled at the chunk's longest edge's count),
+        but stops evaluating edges at the first clear one.
         """
-        tree = ctx.tree
-        delta = target - tree.xy[order]
-        dist = np.hypot(delta[:, 0], delta[:, 1])
-        theta_new = np.arctan2(delta[:, 1], delta[:, 0])
-        heading_ok = (dist > 0) & (np.abs(wrap_angle(theta_new - tree.states[order, 2])) <= self.dtheta)
-        idx = np.flatnonzero(heading_ok)
-        edges = [0, *(e for e in np.cumsum(_CHUNKS) if e < idx.size), idx.size]
-        for lo, hi in zip(edges[:-1], edges[1:]):
-            chunk = idx[lo:hi]
-            if chunk.size == 0:
-                continue
-            xy_from = tree.xy[order[chunk]]
-            xy_new = xy_from + self.d_safe * delta[chunk] / dist[chunk, None]
-            states = np.column_stack([xy_new, theta_new[chunk]])
-            ok = ctx.valid(states)
-            ok[ok] &= self._edges_ok(ctx, xy_from[ok], xy_new[ok])
-            hit = np.flatnonzero(ok)
-            if hit.size:
-                k = int(hit[0])
-                return Extension(states[k], int(order[chunk[k]]), int(order[chunk[k]]))
+        ok = [c for c in candidates if ctx.valid_one((c[3], c[4], c[5]))]
+        if not ok:
+            return None
+        if self.config.check_edges:
+            ctx.count(len(ok))
+            k = self._edge_samples
+            if k is None:
+                k = max(segment_sample_count(c[3] - c[1], c[4] - c[2], self._resolution) for c in ok)
+            ok = (c for c in ok if self._edge_ok_at(c[1], c[2], c[3], c[4], k))
+        for vertex, _, _, x, y, theta in ok:
+            return Extension(np.array([x, y, theta]), vertex, vertex)
         return None
 
-    def extend(self, ctx: SearchContext, target_xy: np.ndarray) -> Extension | None:
-        """The paper's candidate from the nearest vertex, the next-closest ..., then the fallback."""
+    def _first_valid_batch(
+        self, ctx: SearchContext, order: np.ndarray, delta: np.ndarray, dist: np.ndarray,
+        theta_new: np.ndarray,
+    ) -> Extension | None:
+        """The first vertex of `order` whose candidate passes both conditions, vectorised.
+
+        `delta`, `dist` and `theta_new` are p_rand - (x_1, y_1), its norm and its direction for
+        each vertex of `order`, all of which pass the heading condition. Every state is checked
+        and every edge from a valid state counted; where all edges share one sample count, the
+        first few edges are checked one at a time (usually the first is clear), the rest at once.
+        """
         tree = ctx.tree
-        nearest, _ = tree.nn.nearest(target_xy)
-        found = self._first_valid(ctx, np.array([nearest]), target_xy)
-        if found is not None:
-            return found
-        delta = tree.xy - target_xy
-        dist = np.hypot(delta[:, 0], delta[:, 1])
-        if tree.n > 1:
-            # only vertices that pass the heading condition need sorting by distance
-            theta_new = np.arctan2(-delta[:, 1], -delta[:, 0])
-            heading_ok = np.abs(wrap_angle(theta_new - tree.states[:, 2])) <= self.dtheta
-            heading_ok[nearest] = False
-            rest = np.flatnonzero(heading_ok)
-            rest = rest[np.argsort(dist[rest], kind="stable")]
-            found = self._first_valid(ctx, rest, target_xy)
+        xy_from = tree.xy[order]
+        xy_new = xy_from + self.d_safe * delta / dist[:, None]
+        states = np.column_stack([xy_new, theta_new])
+        hit = np.flatnonzero(ctx.valid(states))
+        if hit.size and self.config.check_edges:
+            ctx.count(hit.size)
+            if self._point_lookup and self._edge_samples is not None:
+                for i in hit[:_SCALAR_EDGES].tolist():
+                    (ax, ay), (bx, by) = xy_from[i].tolist(), xy_new[i].tolist()
+                    if self._edge_ok_at(ax, ay, bx, by, self._edge_samples):
+                        return Extension(states[i], int(order[i]), int(order[i]))
+                hit = hit[_SCALAR_EDGES:]
+            if hit.size:
+                hit = hit[segments_traversable(self.height_map, xy_from[hit], xy_new[hit],
+                                               self.config.z_safe, self._resolution)]
+        if hit.size:
+            k = int(hit[0])
+            return Extension(states[k], int(order[k]), int(order[k]))
+        return None
+
+    @staticmethod
+    def _nearest(tree, target_xy: np.ndarray, dist: np.ndarray) -> int:
+        """The vertex `tree.nn.nearest(target_xy)` returns, from the distances `dist` of the pass.
+
+        The arg-min of `dist` is that vertex unless the runner-up is within rounding of it (the
+        KD tree measures distance in its own way); only then is the tree asked.
+        """
+        j = int(np.argmin(dist))
+        if dist.size == 1:
+            return j
+        best = dist[j]
+        dist[j] = math.inf
+        runner_up = dist.min()
+        dist[j] = best
+        if runner_up > max(best * (1.0 + _TIE_RTOL), _TIE_FLOOR_M):
+            return j
+        return tree.nn.nearest(target_xy)[0]
+
+    def _candidate(
+        self, vertex: int, x1: float, y1: float, dx: float, dy: float, dist: float, theta: float
+    ) -> tuple[int, float, float, float, float, float]:
+        """(vertex, x_1, y_1, x', y', theta') of the paper's candidate from vertex w_1 = (x_1, y_1)."""
+        return (vertex, x1, y1, x1 + self.d_safe * dx / dist, y1 + self.d_safe * dy / dist, theta)
+
+    def extend(self, ctx: SearchContext, target_xy: np.ndarray) -> Extension | None:
+        """The paper's candidate from the nearest vertex, the next-closest ..., then the fallback.
+
+        One vectorised pass over the tree gives every vertex's distance and direction to p_rand
+        (and so the nearest vertex, `_nearest`). The nearest is tried in Python floats; then the
+        other vertices that pass the heading condition, in order of distance, in chunks
+        (`_CHUNKS`): the first in Python floats, the rest vectorised, so the common case of an
+        early success looks up few heights.
+        """
+        tree = ctx.tree
+        target_xy = np.asarray(target_xy, dtype=np.float64)
+        delta = target_xy - tree.xy
+        dist_all = np.hypot(delta[:, 0], delta[:, 1])
+        theta_all = np.arctan2(delta[:, 1], delta[:, 0])
+        nearest = self._nearest(tree, target_xy, dist_all)
+        x1, y1, theta1 = tree.states[nearest].tolist()
+        dx, dy = delta[nearest].tolist()
+        dist, theta = float(dist_all[nearest]), float(theta_all[nearest])
+        if dist > 0 and abs(wrap_angle_at(theta - theta1)) <= self.dtheta:
+            found = self._first_valid_at(ctx, [self._candidate(nearest, x1, y1, dx, dy, dist, theta)])
             if found is not None:
                 return found
+
+        # |wrap(a)| <= dtheta_safe can only hold near a = 0 or |a| = 2 pi; the exact test (and its
+        # costly mod) runs on those vertices alone
+        turn = theta_all - tree.states[:, 2]
+        size = np.abs(turn)
+        lim = self._heading_prefilter
+        rest = np.flatnonzero((size <= lim) | (size >= 2 * math.pi - lim))
+        rest = rest[(dist_all[rest] > 0) & (rest != nearest)]
+        rest = rest[np.abs(wrap_angle(turn[rest])) <= self.dtheta]
+        rest = rest[np.argsort(dist_all[rest], kind="stable")]
+        edges = [0, *(e for e in _CHUNK_ENDS if e < rest.size), rest.size]
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            chunk = rest[lo:hi]
+            if lo == 0:
+                candidates = [
+                    self._candidate(v, x, y, ddx, ddy, d, th)
+                    for v, (x, y), (ddx, ddy), d, th in zip(
+                        chunk.tolist(), tree.xy[chunk].tolist(), delta[chunk].tolist(),
+                        dist_all[chunk].tolist(), theta_all[chunk].tolist())
+                ]
+                found = self._first_valid_at(ctx, candidates) if candidates else None
+            else:
+                found = self._first_valid_batch(ctx, chunk, delta[chunk], dist_all[chunk], theta_all[chunk])
+            if found is not None:
+                return found
+
         childless = np.flatnonzero(tree.child_count == 0)
-        near = int(childless[np.argmin(dist[childless])])
-        theta = float(wrap_angle(tree.states[near, 2] + self.config.dtheta_safe))
-        xy = tree.xy[near] + self.d_safe * np.array([math.cos(theta), math.sin(theta)])
-        state = np.array([xy[0], xy[1], theta])
-        if ctx.valid(state[None])[0] and self._edges_ok(ctx, tree.xy[near][None], xy[None])[0]:
-            return Extension(state, near, near)
+        near = int(childless[np.argmin(dist_all[childless])])
+        x0, y0, theta0 = tree.states[near].tolist()
+        theta = wrap_angle_at(theta0 + self.config.dtheta_safe)
+        x, y = x0 + self.d_safe * math.cos(theta), y0 + self.d_safe * math.sin(theta)
+        if ctx.valid_one((x, y, theta)):
+            if not self.config.check_edges:
+                return Extension(np.array([x, y, theta]), near, near)
+            ctx.count(1)
+            k = self._edge_samples
+            if k is None:
+                k = segment_sample_count(x - x0, y - y0, self._resolution)
+            if self._edge_ok_at(x0, y0, x, y, k):
+                return Extension(np.array([x, y, theta]), near, near)
         return None
 
     def connect(
@@ -222,13 +334,33 @@ class LocalSteering:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Edges of length d_safe (within tolerance) whose heading change is at most dtheta_safe."""
         tree = ctx.tree
+        if parents.size <= _SCALAR_EDGES:
+            return self._connect_at(tree.states[parents].tolist(), np.asarray(children)[:, :2].tolist())
         p = tree.states[parents]
         delta = children[:, :2] - p[:, :2]
         length = np.hypot(delta[:, 0], delta[:, 1])
         phi = np.arctan2(delta[:, 1], delta[:, 0])
         ok = (length >= self._near_min_m) & (length <= self.near_radius_m)
         ok &= np.abs(wrap_angle(phi - p[:, 2])) <= self.dtheta
-        states = np.column_stack([children[:, :2], phi])
+        states = np.empty((phi.size, 3))
+        states[:, :2] = children[:, :2]
+        states[:, 2] = phi
+        return ok, states
+
+    def _connect_at(
+        self, parents: list[list[float]], children: list[list[float]]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """`connect` edge by edge in Python floats (NumPy's hypot and arctan2, the same results),
+        for the few edges of a typical near set, where NumPy's per-call overhead dominates."""
+        ok = np.empty(len(parents), dtype=bool)
+        states = np.empty((len(parents), 3))
+        for i, ((px, py, theta_p), (x, y)) in enumerate(zip(parents, children)):
+            dx, dy = x - px, y - py
+            length = float(np.hypot(dx, dy))
+            phi = float(np.arctan2(dy, dx))
+            ok[i] = (self._near_min_m <= length <= self.near_radius_m
+                     and abs(wrap_angle_at(phi - theta_p)) <= self.dtheta)
+            states[i] = (x, y, phi)
         return ok, states
 
     def motion_valid(self, ctx: SearchContext, parents: np.ndarray, children: np.ndarray) -> np.ndarray:

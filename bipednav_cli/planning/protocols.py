@@ -25,6 +25,24 @@ class HeightMap(Protocol):
 
 
 @runtime_checkable
+class PointHeightMap(HeightMap, Protocol):
+    """A height map that also answers for one point in Python floats (an optional fast path).
+
+    `height_at(x, y)` must equal `height(np.array([x, y]))` and `contains_at(x, y)` must equal
+    `contains(np.array([x, y]))`, bit for bit; the planners use them where they test one point
+    at a time, to skip NumPy's per-call overhead (`Terrain`, `GridMap`, `FootprintMap`).
+    """
+
+    def height_at(self, x: float, y: float) -> float:
+        """Height z in metres at the point (x, y)."""
+        ...
+
+    def contains_at(self, x: float, y: float) -> bool:
+        """Whether the point (x, y) lies on the map."""
+        ...
+
+
+@runtime_checkable
 class BoundedMap(Protocol):
     """A map that states its rectangle, where the planners draw their random points."""
 
@@ -103,6 +121,19 @@ class ValidityChecker(Protocol):
 
     def valid(self, states: np.ndarray) -> np.ndarray:
         """Bool (n,) for vertex states of shape (n, k)."""
+        ...
+
+
+@runtime_checkable
+class PointValidityChecker(ValidityChecker, Protocol):
+    """A validity checker that depends on the planar position only and answers for one point.
+
+    `valid_xy(x, y)` must equal `valid(state[None])[0]` for every state whose first two columns
+    are (x, y) (an optional fast path of the RRT* core, e.g. `core.HeightLimit`).
+    """
+
+    def valid_xy(self, x: float, y: float) -> bool:
+        """Whether a vertex may stand at (x, y)."""
         ...
 
 

@@ -9,6 +9,7 @@ of 20 / 49 m. Flat node index `k = iy * nx + ix` (`grid_points`, `grid_heights`)
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Callable
@@ -116,6 +117,36 @@ class Terrain:
             ) from None
         u, v = self._fractional_index(xy)
         return lookup(self.elevation_m, u, v)
+
+    def height_at(self, x: float, y: float) -> float:
+        """Bilinear `height` at the one point (x, y), in Python floats.
+
+        The same formulas in the same order of operations as the vectorised lookup, so the same
+        IEEE result, without NumPy's per-call overhead (planners ask about one point at a time).
+        """
+        x_min, width, u_max, i_max, y_min, height, v_max, j_max, rows = self._point_lookup
+        u = min(max((x - x_min) / width * u_max, 0.0), u_max)
+        v = min(max((y - y_min) / height * v_max, 0.0), v_max)
+        i = min(math.floor(u), i_max)
+        j = min(math.floor(v), j_max)
+        s = u - i
+        t = v - j
+        z0, z1 = rows[j], rows[j + 1]
+        return (1 - s) * (1 - t) * z0[i] + s * (1 - t) * z0[i + 1] + (1 - s) * t * z1[i] + s * t * z1[i + 1]
+
+    def contains_at(self, x: float, y: float) -> bool:
+        """`contains` for the one point (x, y), in Python floats."""
+        x_min, x_max, y_min, y_max = self.extent_m
+        return x_min <= x <= x_max and y_min <= y <= y_max
+
+    @functools.cached_property
+    def _point_lookup(self) -> tuple:
+        """What `height_at` needs, as Python numbers: (x_min, x_max - x_min, nx - 1, nx - 2, the
+        same for y, the elevation rows as lists)."""
+        ny, nx = self.shape
+        x_min, x_max, y_min, y_max = self.extent_m
+        return (x_min, x_max - x_min, float(nx - 1), nx - 2, y_min, y_max - y_min, float(ny - 1),
+                ny - 2, self.elevation_m.tolist())
 
     def contains(self, xy: np.ndarray) -> np.ndarray:
         """Bool array of shape (...): x_min <= x <= x_max and y_min <= y <= y_max, for xy (..., 2)."""
