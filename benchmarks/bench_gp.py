@@ -16,11 +16,13 @@ and, side by side and interleaved repeat by repeat (the machine is shared and no
 * GPyTorch (rbf and the Attentive Kernel after its authors), float64, Cholesky forced: one Adam
   step (forward + backward + step) and the exact posterior on the grid.
 
-Every figure is the median of the repeats; ratios compare figures from this run only.
+Every figure is the median of the repeats (`--stat min`: the fastest sample); ratios compare
+figures from this run only. See benchmarks/README.md.
 
     .venv/bin/python benchmarks/bench_gp.py                  # N = 500, 2000, 6500 (~10 min)
     .venv/bin/python benchmarks/bench_gp.py --quick          # smoke run (< 1 min)
     .venv/bin/python benchmarks/bench_gp.py --sizes 1000 --kernels rbf ak --json out.json
+    .venv/bin/python benchmarks/bench_gp.py --from-json out.json --stat min
     .venv/bin/python benchmarks/bench_gp.py --breakdown --sizes 2000 6500 --kernels rbf ak
 """
 
@@ -525,7 +527,8 @@ def report(rows, targets, meta, stat: str = "median", infos: Optional[list] = No
         "  training factorisation included (ours: condition+predict; sklearn: fit(optimizer=None)+predict;\n"
         "  GPyTorch: fresh prediction cache). ours local: nn predict_local, 200 clusters, 100 neighbours.\n"
         f"Ratios peer/ours > 1 mean we are faster. Figures: the {stat} of interleaved repeats"
-        f"{' (the fastest sample: robust to a busy machine, optimistic for everyone)' if stat == 'min' else ''}.")
+        + (" (the fastest sample: robust to a busy machine, optimistic for everyone)."
+           if stat == "min" else "."))
     return "\n".join([
         f"bipednav GP benchmark  {meta['date']}  git {meta['git']}  cpu_count={meta['cpu_count']}  "
         f"torch threads={meta['torch_threads']}  float64  load avg {meta['loadavg_start'][0]:.1f} -> "
@@ -671,7 +674,8 @@ def breakdown(args, say) -> dict:
                 f"fit iteration, callback excluded: {flops / 1e9:.2f} GFLOP, {nbytes / 1e9:.2f} GB)")
             total = best["fit, 1 iteration"]
             for p, v in best.items():
-                say(f"  {p:48s} {v:8.3f} s {100 * v / total:5.0f}%   median {statistics.median(samples[p]):8.3f} s")
+                med = statistics.median(samples[p])
+                say(f"  {p:48s} {v:8.3f} s {100 * v / total:5.0f}%   median {med:8.3f} s")
             out[f"{n}/{name}"] = {"min_s": best, "samples_s": samples, "xla_flops": flops,
                                   "xla_bytes": nbytes}
     return out
@@ -684,8 +688,9 @@ def main(argv=None) -> int:
     p.add_argument("--sizes", type=int, nargs="+", default=[500, 2000, 6500])
     p.add_argument("--kernels", nargs="+", choices=KERNELS, default=list(KERNELS))
     p.add_argument("--iterations", type=int, default=None,
-                   help="timed Adam steps per sample (default 10 / 3 / 2 for N <= 1000 / 3000 / more)")
-    p.add_argument("--repeats", type=int, default=None, help="samples per figure (default 5 / 3)")
+                   help="timed Adam steps per sample (default 10 / 3 / 1 for N <= 1000 / 3000 / more)")
+    p.add_argument("--repeats", type=int, default=None,
+                   help="interleaved samples per figure (default 5 / 3 / 3)")
     p.add_argument("--quick", action="store_true", help="smoke run: N = 150, 300, 2 steps, 2 repeats")
     p.add_argument("--threads", type=int, default=2, help="torch threads")
     p.add_argument("--blas-threads", type=int, default=None,
@@ -720,7 +725,6 @@ def main(argv=None) -> int:
     say = lambda s: print(s, flush=True)
     t_start = time.perf_counter()
     meta = meta_info(args)
-    say(f"load average at start {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
 
     if args.from_json:
         saved = json.loads(args.from_json.read_text())
@@ -728,6 +732,7 @@ def main(argv=None) -> int:
         rows = rows_from(saved["sizes"], kernels, args.stat)
         say(report(rows, targets_from(rows), saved["meta"], args.stat, saved["sizes"]))
         return 0
+    say(f"load average at start {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     if args.breakdown:
         result = {"meta": meta, "breakdown": breakdown(args, say)}
     else:
