@@ -569,31 +569,28 @@ def meta_info(args) -> dict:
 
 # ----------------------------------------------------------------------------- breakdown
 def ak_pieces(model, data, G) -> dict:
-    """The Attentive Kernel's hand-written backward (kernels._attentive_gram_bwd) in parts."""
+    """The Attentive Kernel's symmetric Gram (kernels._attentive_gram_sym) and its hand-written
+    backward timed apart; the distance cotangent is dropped, as XLA drops it when fitting."""
     from bipednav_cli.gp import kernels as kmod
 
     k = model.kernel
     inv2l2 = tuple(0.5 / l**2 for l in k.lengthscales)
-    c = jnp.asarray(inv2l2)[:, None, None]
 
     @jax.jit
     def parts(k, X):
         R = jax.vmap(lambda x: kmod.attentive_features(k.mlp, x))(X)
-        D = jnp.maximum(jnp.sum(X**2, 1)[:, None] + jnp.sum(X**2, 1)[None, :] - 2.0 * X @ X.T, 0.0)
-        return R, D
+        sq = jnp.sum(X**2, 1)
+        return R, jnp.maximum(sq[:, None] + sq[None, :] - 2.0 * X @ X.T, 0.0)
 
     R, D = ready(parts(k, data.X))
-    fwd = jax.jit(lambda a, R, D: kmod._attentive_gram_fwd(a, R, R, D, inv2l2))
+    fwd = jax.jit(lambda a, R, D: kmod._attentive_gram_sym_fwd(a, R, D, inv2l2))
     _, res = ready(fwd(k.amplitude, R, D))
-    via_s1 = jax.jit(lambda H, D, R: jnp.sum(H[None] * jnp.exp(-c * D[None]) * R.T[:, None, :], axis=2).T)
-    via_s2 = jax.jit(lambda H, D, R: jnp.sum(H.T[None] * jnp.exp(-c * D.T[None]) * R.T[:, None, :], axis=2).T)
+    bwd = jax.jit(lambda res, G: kmod._attentive_gram_sym_bwd(inv2l2, res, G)[:2])
     exps = jax.jit(lambda D: sum(jnp.sum(jnp.exp(-ci * D)) for ci in inv2l2))
-    H = ready(k.amplitude * G * res[4])
     return {
-        "AK _attentive_gram forward": lambda: ready(fwd(k.amplitude, R, D)),
-        "AK bwd via_s1 (rows, D)": lambda: ready(via_s1(H, D, R)),
-        "AK bwd via_s2 (transposed H.T, D.T)": lambda: ready(via_s2(H, D, R)),
-        "AK M=10 exp passes over n x n (reduce)": lambda: ready(exps(D)),
+        "AK symmetric gram forward (P, S)": lambda: ready(fwd(k.amplitude, R, D)),
+        "AK symmetric backward (amplitude, R)": lambda: ready(bwd(res, G)),
+        f"AK {len(inv2l2)} exp passes over n x n (one reduce)": lambda: ready(exps(D)),
     }
 
 
@@ -710,6 +707,9 @@ def main(argv=None) -> int:
     p.add_argument("--breakdown", action="store_true",
                    help="instead: time the pieces of our iteration (gram, VJP, LAPACK callback)")
     args = p.parse_args(argv)
+    from bipednav_cli.runtime import keep_freed_memory
+
+    keep_freed_memory()  # as the `bipednav` entry point does; it speeds every peer alike
     if args.quick:
         args.sizes, args.repeats = [150, 300], args.repeats or 2
         args.iterations = args.iterations or 2
