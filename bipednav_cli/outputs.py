@@ -67,19 +67,38 @@ def staged_dir(out_dir: Path) -> Iterator[Path]:
         shutil.rmtree(stage, ignore_errors=True)
 
 
-def write_json_atomic(path: Path, payload: Any) -> None:
-    """Write `payload` as indented JSON to `path` through a temporary file and a rename."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+@contextlib.contextmanager
+def atomic_file(target: Path, *, mode: int = 0o644) -> Iterator[Path]:
+    """Yield a temporary path in `target`'s folder; when the body succeeds, rename it onto `target`.
+
+    The folder is created if missing. A folder that cannot be written, or a target that is a
+    folder, raises `OutputError`; if the body raises, the temporary file is removed and
+    `target` is left as it was.
+    """
+    target = Path(target)
+    if target.is_dir():
+        raise OutputError(f"cannot write to {target}: it is a folder")
+    ensure_writable_dir(target.parent)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.partial-", dir=target.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
     try:
-        with os.fdopen(fd, "w") as fh:
+        yield tmp
+        os.chmod(tmp, mode)
+        os.replace(tmp, target)
+    except OSError as exc:
+        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from None
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def write_json_atomic(path: Path, payload: Any) -> None:
+    """Write `payload` as indented JSON to `path` through `atomic_file`."""
+    with atomic_file(Path(path)) as tmp:
+        with open(tmp, "w") as fh:
             json.dump(payload, fh, indent=2, sort_keys=False, default=_json_default)
             fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
 
 
 def _json_default(obj: Any) -> Any:

@@ -39,12 +39,7 @@ def map_command(
     if sparse is not None:
         flags.append(f"gp.sparse={'true' if sparse else 'false'}")
     cfg = merge(MapConfig(), config, flags)
-    KERNELS.get(cfg.gp.kernel)
     terr = load_named(terrain)
-    if cfg.sampling.samples > terr.grid_points().shape[0]:
-        from ..errors import ConfigError
-
-        raise ConfigError(f"--samples must be at most the {terr.grid_points().shape[0]} grid points of {terr.name}")
     check_writable(out)
     console = Console(stderr=True)
     with console.status(f"fitting {cfg.gp.kernel} GP to {cfg.sampling.samples} samples of {terr.name}"):

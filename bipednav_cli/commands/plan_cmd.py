@@ -38,8 +38,6 @@ def plan_command(
         flags.append(f"sampling.samples={samples}")
     cfg = merge(PlanConfig(), config, flags)
     terr = load_named(terrain)
-    if map_kind != "true" and cfg.sampling.samples > len(terr.grid_points()):
-        raise ConfigError(f"--samples must be at most the {len(terr.grid_points())} grid points of {terr.name}")
     check_writable(out)
     with Console(stderr=True).status(f"planning on {terr.name} ({map_kind} map)"):
         result = run_plan(terr, cfg, seed, start=start, goal=goal, map_kind=map_kind, all_targets=all_targets)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .atomic import atomic_file
+from ..outputs import atomic_file
 from .grid import Terrain
 
 

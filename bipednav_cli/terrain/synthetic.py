@@ -35,7 +35,7 @@ import numpy as np
 
 from ..errors import RegistryError, TerrainError
 from ..seeding import rng
-from .atomic import atomic_file
+from ..outputs import atomic_file
 from .grid import Terrain
 
 GRID = (50, 50)
