@@ -1,0 +1,119 @@
+"""The model-error experiment: a steady gait, then two commanded steps (c, n), on one terrain.
+
+A sample x = (d_c, dtheta_c, dz_c, d_n, dtheta_n, dz_n) is walked as a plan through the apex
+waypoints
+
+    w_0 ... w_L     L + 1 lead-in waypoints on flat ground (height 0), heading 0, nominal steps,
+    w_{L+1}         = w_L + d_c (cos theta_c, sin theta_c),          theta_c = dtheta_c,
+    w_{L+2}         = w_{L+1} + d_n (cos theta_n, sin theta_n),      theta_n = theta_c + dtheta_n,
+    w_{L+3}         = w_{L+2} + d_n (cos theta_n, sin theta_n)       (a run-out step),
+
+so step c lands on waypoint L + 1 and step n on L + 2, matching `planning.step_features`, whose
+row for the step onto waypoint i is (d, dtheta, dz) onto i and (d, dtheta, dz) onto i + 1. The
+terrain is flat at 0 except that the nearest-waypoint (Voronoi) cells of w_{L+1} and of w_{L+2}
+(and the run-out) stand at dz_c and dz_c + dz_n: every foot lies in its own waypoint's cell (it
+is the nominal lateral offset from its waypoint and the steps are longer than that), so the
+heights the planner would read at the waypoints are the heights the feet stand on.
+
+The measured quantity is Delta y at apex L + 1 (the apex step c reaches), the deviation the
+model-error GP predicts for the features of step c; its sign follows `protocol.signed_by_foot`.
+Every sample shares the lead-in up to apex L - 1 (`SHARED_APEX`): a backend may walk it once,
+keep that steady-gait state and start every sample from it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+
+from ..locomotion import LocomotionConfig, StepPlan, plan_steps
+from ..terrain import Terrain
+
+FEATURES = ("d_c", "dtheta_c", "dz_c", "d_n", "dtheta_n", "dz_n")
+"""The model-error GP's inputs, in order: m, rad, m, m, rad, m."""
+
+LEAD_IN_STEPS = 4
+"""L: flat, straight nominal steps before step c."""
+
+SHARED_APEX = LEAD_IN_STEPS - 1
+"""The last apex every sample's plan has in common (its feet and timing do not depend on x)."""
+
+MEASURED_STEP = LEAD_IN_STEPS
+"""Index of step c in the plan (apex L -> apex L + 1)."""
+
+EXTENT_M = (-1.6, 2.4, -1.6, 1.6)
+"""The sample terrain's rectangle: room for the lead-in, two steps of up to 0.52 m turning by
+up to 0.5 rad, the run-out and a margin."""
+
+RESOLUTION_M = 0.02
+"""Node spacing of the sample terrain."""
+
+
+class StepPairCase(NamedTuple):
+    """One sample's plan and terrain."""
+
+    plan: StepPlan
+    terrain: Terrain
+    waypoints: np.ndarray
+    """(L + 4, 3) apex waypoints x, y, theta."""
+    measured_step: int
+    """The plan step whose end apex is measured (`MEASURED_STEP`)."""
+
+
+def sample_waypoints(x: np.ndarray, config: LocomotionConfig) -> np.ndarray:
+    """The apex waypoints (see the module docstring) of one sample x, shape (L + 4, 3)."""
+    d_c, dtheta_c, _, d_n, dtheta_n, _ = (float(v) for v in x)
+    nominal = _nominal_step_m(config)
+    lead = np.column_stack([nominal * (np.arange(LEAD_IN_STEPS + 1) - LEAD_IN_STEPS),
+                            np.zeros(LEAD_IN_STEPS + 1), np.zeros(LEAD_IN_STEPS + 1)])
+    theta_c = dtheta_c
+    theta_n = theta_c + dtheta_n
+    w1 = lead[-1, :2] + d_c * np.array([np.cos(theta_c), np.sin(theta_c)])
+    w2 = w1 + d_n * np.array([np.cos(theta_n), np.sin(theta_n)])
+    w3 = w2 + max(d_n, nominal) * np.array([np.cos(theta_n), np.sin(theta_n)])
+    tail = np.array([[*w1, theta_c], [*w2, theta_n], [*w3, theta_n]])
+    return np.vstack([lead, tail])
+
+
+def _nominal_step_m(config: LocomotionConfig) -> float:
+    return 0.3 if config.max_step_length_m >= 0.3 else config.max_step_length_m
+
+
+def sample_terrain(waypoints: np.ndarray, heights_m: np.ndarray) -> Terrain:
+    """Nearest-waypoint (Voronoi) cells at `heights_m`, one height per waypoint, on the sample
+    rectangle at `RESOLUTION_M`."""
+    x_min, x_max, y_min, y_max = EXTENT_M
+    nx = int(round((x_max - x_min) / RESOLUTION_M)) + 1
+    ny = int(round((y_max - y_min) / RESOLUTION_M)) + 1
+    gx, gy = np.meshgrid(np.linspace(x_min, x_max, nx), np.linspace(y_min, y_max, ny))
+    d2 = (gx[..., None] - waypoints[:, 0]) ** 2 + (gy[..., None] - waypoints[:, 1]) ** 2
+    z = np.asarray(heights_m, dtype=np.float64)[np.argmin(d2, axis=-1)]
+    return Terrain("step-pair", z, extent_m=EXTENT_M, source="model-error sample",
+                   default_start=tuple(waypoints[0]), default_goal=tuple(waypoints[-1, :2]))
+
+
+def step_pair_case(x: np.ndarray, config: LocomotionConfig | None = None) -> StepPairCase:
+    """The plan and terrain of sample x = (d_c, dtheta_c, dz_c, d_n, dtheta_n, dz_n)."""
+    cfg = LocomotionConfig() if config is None else config
+    x = np.asarray(x, dtype=np.float64).reshape(-1)
+    if x.shape != (6,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"a sample has six finite features {FEATURES}, got {x}")
+    wp = sample_waypoints(x, cfg)
+    heights = np.zeros(len(wp))
+    heights[LEAD_IN_STEPS + 1] = x[2]
+    heights[LEAD_IN_STEPS + 2:] = x[2] + x[5]
+    terrain = sample_terrain(wp, heights)
+    plan = plan_steps(wp, lambda xs, ys: terrain.height(np.stack([xs, ys], axis=-1)), cfg)
+    return StepPairCase(plan, terrain, wp, MEASURED_STEP)
+
+
+@dataclasses.dataclass(frozen=True)
+class StepPairResult:
+    """Measured deviations of a batch of samples."""
+
+    deviation_m: np.ndarray
+    """(n,) signed Delta y at apex L + 1 (NaN where the robot fell)."""
+    fell: np.ndarray
+    """(n,) bool: the robot fell before apex L + 1."""
