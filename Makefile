@@ -10,7 +10,7 @@ export BIPEDNAV_TERRAIN_PATH
 setup:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --upgrade pip
-	$(BIN)/pip install -e '.[dev]'
+	$(BIN)/pip install -e '.[dev,ray]'
 
 test:
 	$(BIN)/python -m pytest -q

@@ -36,11 +36,14 @@ def _root(
 
 
 def _register() -> None:
-    from . import map_cmd, plan_cmd, terrains
+    from . import benchmark_cmd, map_cmd, plan_cmd, report_cmd, simulate_cmd, terrains
 
     app.add_typer(terrains.app, name="terrains")
     app.command("map")(map_cmd.map_command)
     app.command("plan")(plan_cmd.plan_command)
+    app.command("simulate")(simulate_cmd.simulate_command)
+    app.command("benchmark")(benchmark_cmd.benchmark_command)
+    app.command("report")(report_cmd.report_command)
 
 
 _register()

@@ -21,6 +21,9 @@ class GPConfig:
     ak_lengthscales: tuple[float, float] = (0.1, 0.5)
     ak_num_lengthscales: int = 10
     sparse: bool = False
+    max_fit_points: int | None = None
+    """Fit the hyperparameters on at most this many observations (a seeded random subset of the
+    data, drawn anew at each retrain); the posterior still conditions on all of them. None: all."""
     num_inducing: int = 512
     nn_local: bool = True
     nn_clusters: int = 200
@@ -32,6 +35,8 @@ class GPConfig:
                      "buckets_per_octave", "ak_num_lengthscales"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1")
+        if self.max_fit_points is not None and self.max_fit_points < 1:
+            raise ValueError("max_fit_points must be at least 1 (or None)")
         if self.iterations_retrain < 0:
             raise ValueError("iterations_retrain must be non-negative")
         for name in ("lr_hyper", "lr_mlp", "init_lengthscale", "init_noise_variance", "nn_bias"):

@@ -142,7 +142,7 @@ class TerrainGP:
         t0 = time.perf_counter()
         c0 = self._compiled.seconds
         if iterations > 0:
-            result = self._compiled(fit, self.model, data, Z, iterations=iterations,
+            result = self._compiled(fit, self.model, self._fit_data(data), Z, iterations=iterations,
                                     lr_hyper=self.config.lr_hyper, lr_mlp=self.config.lr_mlp)
             self.model = result.model
             self.losses.extend(np.asarray(result.losses).tolist())
@@ -150,6 +150,17 @@ class TerrainGP:
         self._condition()
         jax.block_until_ready(self._post)
         self._fit_s += time.perf_counter() - t0 - (self._compiled.seconds - c0)
+
+    def _fit_data(self, data: TrainData) -> TrainData:
+        """The data the hyperparameters are fitted on: all of it, or a random subset of
+        `max_fit_points` (the exact posterior's cost is cubic; the hyperparameters settle on far
+        fewer points than the map needs)."""
+        cap = self.config.max_fit_points
+        n = len(self._y)
+        if self.config.sparse or cap is None or n <= cap:
+            return data
+        idx = np.sort(self._rng.choice(n, size=cap, replace=False))
+        return pad_data(self._X[idx], self._y[idx], self._bucket(cap))
 
     def _choose_inducing(self) -> np.ndarray:
         n, m = len(self._y), self.config.num_inducing

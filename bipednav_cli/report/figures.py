@@ -10,9 +10,11 @@ from ..terrain import Terrain
 
 
 def map_figure(terrain: Terrain, X_train: np.ndarray, mean: np.ndarray, var: np.ndarray,
-               out_path: Path, *, title: str = "", path_xy: np.ndarray | None = None) -> Path:
+               out_path: Path, *, title: str = "", path_xy: np.ndarray | None = None,
+               footholds_xy: np.ndarray | None = None, goal_xy: np.ndarray | None = None) -> Path:
     """Four panels over the grid: ground truth, GP mean, GP std and |mean - truth|, the observed
-    locations marked (and a robot path, if given), written as a PNG to `out_path`."""
+    locations marked (and a robot path, its footholds and the goal, if given), written as a PNG
+    to `out_path`."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -37,6 +39,10 @@ def map_figure(terrain: Terrain, X_train: np.ndarray, mean: np.ndarray, var: np.
         ax.scatter(X_train[:, 0], X_train[:, 1], s=3, c="white", edgecolors="black", linewidths=0.2)
         if path_xy is not None:
             ax.plot(path_xy[:, 0], path_xy[:, 1], color="red", lw=1.2)
+        if footholds_xy is not None and len(footholds_xy):
+            ax.scatter(footholds_xy[:, 0], footholds_xy[:, 1], s=2, c="black")
+        if goal_xy is not None:
+            ax.plot(goal_xy[0], goal_xy[1], marker="*", color="gold", markersize=12, markeredgecolor="black")
         ax.set_title(label)
         ax.set_xlabel("x (m)")
         if i == 0:

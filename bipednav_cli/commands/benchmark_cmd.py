@@ -1,0 +1,78 @@
+"""`bipednav benchmark`: the sweep of episodes over kernels, terrains and seeds, with a progress bar."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from .options import ConfigFile, Overrides
+
+
+def benchmark_command(
+    *,
+    kernel: Annotated[Optional[list[str]], typer.Option("--kernel", help="Kernel: ak, rbf, nn or all (repeatable; default all).")] = None,
+    terrain: Annotated[Optional[list[str]], typer.Option("--terrain", help="Terrain name or file, or all (repeatable; default the embedded hills, rolling, ridge).")] = None,
+    seeds: Annotated[int, typer.Option("--seeds", help="Seeds 0 .. N-1 per kernel and terrain (and per cadence with --protocol paper).")] = 3,
+    protocol: Annotated[str, typer.Option("--protocol", help="fixed: every run once at retrain_every; paper: retrain more often (40, 30, 20, 15, 10, 5 steps) until three runs reach the goal.")] = "fixed",
+    executor: Annotated[str, typer.Option("--executor", help="local (a process pool) or ray.")] = "local",
+    jobs: Annotated[Optional[int], typer.Option("--jobs", help="Workers (default: the CPU count; 1 runs in this process).")] = None,
+    address: Annotated[Optional[str], typer.Option("--address", help="Address of an existing Ray cluster (with --executor ray).")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the interrupted sweep in --out, running only its missing runs.")] = False,
+    out: Annotated[Path, typer.Option("--out", help="Sweep folder: sweep.json, runs.csv, cadences.csv, runs/<run>/.")],
+    config: ConfigFile = None,
+    overrides: Overrides = None,
+) -> None:
+    """Run episodes over kernels x terrains x seeds; record each run as it ends (see README)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from ..errors import ConfigError
+    from ..experiment.executors import check_executor, make_executor
+    from ..experiment.sweep import (
+        PROTOCOLS,
+        RunFinished,
+        Scheduled,
+        Sweep,
+        SweepSpec,
+        open_sweep,
+        run_sweep,
+        sweep_kernels,
+        sweep_terrains,
+    )
+
+    if seeds < 1:
+        raise ConfigError("--seeds must be at least 1")
+    PROTOCOLS.get(protocol)
+    check_executor(executor, jobs, address)
+    spec = SweepSpec(kernels=sweep_kernels(kernel), terrains=sweep_terrains(terrain), seeds=seeds,
+                     protocol=protocol, overrides=tuple(overrides or ()),
+                     config_file=str(config) if config is not None else None)
+    sweep = Sweep(spec)
+    done = open_sweep(sweep, out, resume=resume)
+    pool = make_executor(executor, jobs, address)
+    try:
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TimeElapsedColumn(), TextColumn("{task.fields[last]}"), console=Console(stderr=True)) as progress:
+            task = progress.add_task(f"{protocol} sweep", total=None, last="")
+
+            def on_event(event) -> None:
+                if isinstance(event, Scheduled):
+                    progress.update(task, total=event.total, completed=event.done)
+                elif isinstance(event, RunFinished):
+                    row = event.row
+                    verdict = "goal" if str(row.get("reached_goal")) == "True" else (row.get("reason") or "")
+                    tag = "resumed " if event.resumed else ""
+                    progress.update(task, completed=event.done, last=f"{tag}{event.run_id}: {verdict}"[:90])
+
+            summary = run_sweep(sweep, out, pool, done, on_event=on_event)
+    finally:
+        pool.close()
+    for o in summary.groups:
+        what = (f"reached at retrain every {o.retrain_every_steps} steps" if o.reached
+                else f"not reached (last cadence {o.retrain_every_steps} steps)")
+        typer.echo(f"{o.kernel} on {o.terrain}: {o.successes}/{o.runs_at_cadence} reached the goal; {what}")
+    typer.echo(f"{summary.total} runs ({summary.ran} run now, {summary.resumed} resumed): "
+               f"{summary.reached_goal} reached the goal, {summary.errors} raised")
+    typer.echo(f"wrote {Path(out) / 'runs.csv'}")

@@ -1,0 +1,260 @@
+"""`bipednav benchmark`: records, resume, failed runs, executors and CLI errors.
+
+The real episodes run with a tiny config (few GP iterations, a 20-step budget, planners bound
+by iterations, not wall time, so that the records do not depend on machine load)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from cli_helpers import run_cli
+
+from bipednav_cli.commands.app import main
+from bipednav_cli.experiment import episode, sweep
+from bipednav_cli.experiment.executors import InProcessExecutor
+from bipednav_cli.experiment.sweep import RunFinished, RunOutput, Sweep, SweepSpec, open_sweep, run_sweep
+
+TINY = ("gp.iterations_initial=30", "gp.iterations_retrain=5", "max_steps=20", "retrain_every=10",
+        "sampling.samples=200", "model_error=zero", "global_planner.iterations=600",
+        "global_planner.time_budget_s=1000", "local_planner.iterations=600", "local_planner.time_budget_s=1000")
+SETS = [arg for pair in TINY for arg in ("--set", pair)]
+BASE = ["benchmark", "--kernel", "rbf", "--terrain", "hills", "--seeds", "2"]
+TIMING_COLUMNS = ["total_time_s", "fit_time_s", "predict_time_s"]
+NOT_RECORDS = {"timings", "versions", "git_revision", "host"}
+
+
+def _invoke(argv: list[str]) -> int:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+        raise SystemExit(0)
+    return exc.value.code or 0
+
+
+@pytest.fixture(scope="module")
+def baseline(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("sweep") / "base"
+    assert _invoke(BASE + ["--jobs", "1", "--out", str(out)] + SETS) == 0
+    return out
+
+
+def _rows(folder: Path) -> pd.DataFrame:
+    return pd.read_csv(folder / "runs.csv").drop(columns=TIMING_COLUMNS)
+
+
+def _strip(obj):
+    """A record without its timings and provenance, NaN as None (NaN != NaN)."""
+    if isinstance(obj, dict):
+        return {k: _strip(v) for k, v in obj.items() if k not in NOT_RECORDS and not k.endswith("_s")}
+    if isinstance(obj, list):
+        return [_strip(v) for v in obj]
+    if isinstance(obj, float) and math.isnan(obj):
+        return None
+    return obj
+
+
+def _records(folder: Path) -> dict[str, dict]:
+    return {d.name: _strip(json.loads((d / "run.json").read_text())) for d in sorted((folder / "runs").iterdir())}
+
+
+def test_tiny_sweep_writes_one_row_and_one_record_per_run(baseline):
+    rows = pd.read_csv(baseline / "runs.csv")
+    assert list(rows["run_id"]) == ["rbf__hills__seed0", "rbf__hills__seed1"]
+    assert list(rows.columns) == ["run_id", "protocol", *episode.SUMMARY_COLUMNS]
+    assert set(rows["kernel"]) == {"rbf"} and set(rows["terrain"]) == {"hills"} and list(rows["seed"]) == [0, 1]
+    assert set(rows["retrain_every_steps"]) == {10} and (rows["steps"] <= 20).all()
+    for run_id in rows["run_id"]:
+        folder = baseline / "runs" / run_id
+        assert sorted(p.name for p in folder.iterdir()) == ["epochs.csv", "row.json", "run.json", "run.png"]
+        record = json.loads((folder / "run.json").read_text())
+        assert record["kernel"] == "rbf" and record["config"]["retrain_every"] == 10
+        assert episode.summary_row(record)["reason"] == rows.set_index("run_id").loc[run_id, "reason"]
+    manifest = json.loads((baseline / "sweep.json").read_text())
+    assert manifest["arguments"]["kernels"] == ["rbf"] and manifest["arguments"]["seeds"] == 2
+    assert [j["run_id"] for j in manifest["jobs"]] == list(rows["run_id"])
+    cadences = pd.read_csv(baseline / "cadences.csv")
+    assert len(cadences) == 1 and cadences.loc[0, "retrain_every_steps"] == 10
+    assert not [p for p in baseline.rglob(".*")], "no half-written file is left"
+
+
+def test_report_formats_hold_the_kernel_rows_and_the_paper_column(baseline, tmp_path, capsys):
+    code, out, err = run_cli(["report", str(baseline)], capsys)
+    assert code == 0, err
+    assert "RBF (ours)" in out and "RBF (paper)" in out and "avg error (env), sum over cells [m]" in out
+    assert "49.61" in out and "Runs that reached the goal" in out
+    assert (baseline / "fig9.png").read_bytes()[:4] == b"\x89PNG"
+    code, _, err = run_cli(["report", str(baseline), "--format", "csv", "--out", str(tmp_path / "t.csv")], capsys)
+    assert code == 0, err
+    table = pd.read_csv(tmp_path / "t.csv")
+    env = table[(table["table"] == "kernel_table") & (table["scope"] == "overall") & (table["metric"] == "env_error_sum_m")]
+    assert list(env["kernel"]) == ["rbf"] and env["paper"].iloc[0] == pytest.approx(49.61)
+    assert (tmp_path / "t_fig9.png").is_file()
+    code, _, err = run_cli(["report", str(baseline), "--format", "latex", "--out", str(tmp_path / "t.tex")], capsys)
+    tex = (tmp_path / "t.tex").read_text()
+    assert code == 0 and r"\begin{tabular}" in tex and "RBF (paper)" in tex and "retrain every" in tex
+
+
+def test_interrupted_sweep_resumes_each_missing_run_once(baseline, tmp_path, capsys):
+    out = tmp_path / "cut"
+    spec = SweepSpec(kernels=("rbf",), terrains=("hills",), seeds=2, overrides=TINY)
+    sw = Sweep(spec)
+    done = open_sweep(sw, out, resume=False)
+
+    def stop_after_first(event):
+        if isinstance(event, RunFinished):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(sw, out, InProcessExecutor(), done, on_event=stop_after_first)
+    assert list(pd.read_csv(out / "runs.csv")["run_id"]) == ["rbf__hills__seed0"]
+    first = (out / "runs" / "rbf__hills__seed0" / "run.json").stat()
+
+    # Resume through the CLI on a process pool: the job count must not change the records.
+    code, stdout, err = run_cli(BASE + ["--jobs", "2", "--resume", "--out", str(out)] + SETS, capsys)
+    assert code == 0, err
+    assert "2 runs (1 run now, 1 resumed)" in stdout
+    again = (out / "runs" / "rbf__hills__seed0" / "run.json").stat()
+    assert (again.st_ino, again.st_mtime_ns) == (first.st_ino, first.st_mtime_ns)
+    pd.testing.assert_frame_equal(_rows(out), _rows(baseline))
+    assert _records(out) == _records(baseline)
+
+    code, stdout, _ = run_cli(BASE + ["--jobs", "1", "--resume", "--out", str(out)] + SETS, capsys)
+    assert code == 0 and "2 runs (0 run now, 2 resumed)" in stdout
+
+
+def test_a_run_that_raises_is_recorded_and_the_sweep_goes_on(monkeypatch, tmp_path, capsys):
+    calls = []
+
+    def broken(terrain, config, seed, **kwargs):
+        calls.append(seed)
+        raise RuntimeError(f"boom at seed {seed}\nsecond line")
+
+    monkeypatch.setattr(episode, "run_episode", broken)
+    out = tmp_path / "broken"
+    code, stdout, err = run_cli(BASE + ["--jobs", "1", "--out", str(out)] + SETS, capsys)
+    assert code == 0, err
+    assert calls == [0, 1] and "2 raised" in stdout
+    rows = pd.read_csv(out / "runs.csv")
+    assert list(rows["reason"]) == ["error: RuntimeError: boom at seed 0", "error: RuntimeError: boom at seed 1"]
+    assert not rows["reached_goal"].any() and list(rows["retrain_every_steps"]) == [10, 10]
+    record = json.loads((out / "runs" / "rbf__hills__seed1" / "run.json").read_text())
+    assert record["error"]["type"] == "RuntimeError" and "Traceback" in record["error"]["traceback"]
+    code, report, _ = run_cli(["report", str(out)], capsys)
+    assert code == 0 and "0/2 (0 %, 2 raised)" in report
+
+
+def _fake_job(job: sweep.RunJob) -> RunOutput:
+    """Reaches the goal when retraining at least every 20 steps (ak) or 10 (rbf), seed 2 never."""
+    limit = {"ak": 20, "rbf": 10}[job.kernel]
+    ok = job.retrain_every <= limit and job.seed != 2
+    row = {c: None for c in episode.SUMMARY_COLUMNS}
+    row.update(kernel=job.kernel, terrain=job.terrain_name, seed=job.seed, backend="pipm", reached_goal=ok,
+               reason="reached" if ok else "fell", steps=100 + job.seed, retrain_every_steps=job.retrain_every,
+               env_error_sum_m=50.0 + job.seed)
+    return RunOutput(job.run_id, row, {"run.json": b"{}\n"}, None)
+
+
+def test_paper_protocol_raises_the_retrain_frequency_until_enough_runs_succeed(tmp_path):
+    spec = SweepSpec(kernels=("ak", "rbf"), terrains=("hills",), seeds=3, protocol="paper", overrides=TINY)
+    sw = Sweep(spec)
+    assert sw.required_successes == 3
+    spec2 = SweepSpec(kernels=("ak", "rbf"), terrains=("hills",), seeds=4, protocol="paper", overrides=TINY)
+    out = tmp_path / "paper"
+    sw2 = Sweep(spec2)
+    summary = run_sweep(sw2, out, InProcessExecutor(), open_sweep(sw2, out, resume=False), job_fn=_fake_job)
+    cad = pd.read_csv(out / "cadences.csv").set_index("kernel")
+    assert cad.loc["ak", "retrain_every_steps"] == 20 and bool(cad.loc["ak", "reached"])
+    assert cad.loc["rbf", "retrain_every_steps"] == 10 and cad.loc["rbf", "levels_tried"] == 5
+    assert cad.loc["ak", "attempts"] == 3 * 4 and cad.loc["ak", "successes"] == 3
+    rows = pd.read_csv(out / "runs.csv")
+    ak_ids = list(rows[rows["kernel"] == "ak"]["run_id"])
+    assert ak_ids[:4] == [f"ak__hills__seed{s}__r40" for s in range(4)] and ak_ids[-1] == "ak__hills__seed3__r20"
+    assert summary.total == len(rows) == 12 + 20
+
+    # Interrupted after five runs and resumed: the same rows, the missing runs once each.
+    cut = tmp_path / "cut"
+    ran: list[str] = []
+
+    def counting(job):
+        ran.append(job.run_id)
+        if len(ran) == 6:
+            raise KeyboardInterrupt
+        return _fake_job(job)
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(sw2, cut, InProcessExecutor(), open_sweep(sw2, cut, resume=False), job_fn=counting)
+    before = list(ran[:5])
+    ran.clear()
+    run_sweep(sw2, cut, InProcessExecutor(), open_sweep(sw2, cut, resume=True), job_fn=_fake_job_counted(ran))
+    assert sorted(ran + before) == sorted(rows["run_id"]) and not set(ran) & set(before)
+    pd.testing.assert_frame_equal(pd.read_csv(cut / "runs.csv"), rows)
+    pd.testing.assert_frame_equal(pd.read_csv(cut / "cadences.csv"), pd.read_csv(out / "cadences.csv"))
+
+
+def _fake_job_counted(ran: list[str]):
+    def fn(job):
+        ran.append(job.run_id)
+        return _fake_job(job)
+
+    return fn
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed")
+@pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")  # Ray's start-up fork+exec, not a fork of JAX
+def test_ray_executor_gives_the_records_of_the_local_one(baseline, tmp_path, capsys):
+    out = tmp_path / "ray"
+    code, stdout, err = run_cli(BASE + ["--executor", "ray", "--jobs", "1", "--out", str(out)] + SETS, capsys)
+    assert code == 0, err
+    assert "2 runs (2 run now, 0 resumed)" in stdout
+    pd.testing.assert_frame_equal(_rows(out), _rows(baseline))
+    assert _records(out) == _records(baseline)
+
+
+def test_ray_missing_is_a_one_line_error(monkeypatch, tmp_path, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)
+    code, _, err = run_cli(BASE + ["--executor", "ray", "--out", str(tmp_path / "r")] + SETS, capsys)
+    assert code == 1 and err.strip() == "error: the ray executor needs Ray: pip install 'bipednav[ray]'"
+
+
+def test_existing_folders_need_resume_and_the_same_arguments(baseline, tmp_path, capsys):
+    code, _, err = run_cli(BASE + ["--jobs", "1", "--out", str(baseline)] + SETS, capsys)
+    assert code == 1 and "is not empty; add --resume" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run_cli(["benchmark", "--kernel", "rbf", "--terrain", "hills", "--seeds", "3", "--resume",
+                            "--out", str(baseline)] + SETS, capsys)
+    assert code == 1 and "other arguments (seeds" in err and len(err.strip().splitlines()) == 1
+    stranger = tmp_path / "stranger"
+    stranger.mkdir()
+    (stranger / "notes.txt").write_text("x")
+    code, _, err = run_cli(BASE + ["--resume", "--out", str(stranger)] + SETS, capsys)
+    assert code == 1 and "not a sweep folder" in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["benchmark", "--kernel", "matern"], "unknown kernel 'matern'"),
+    (["benchmark", "--terrain", "atlantis"], "unknown terrain 'atlantis'"),
+    (["benchmark", "--executor", "dask"], "unknown executor 'dask'"),
+    (["benchmark", "--protocol", "lucky"], "unknown protocol 'lucky'"),
+    (["benchmark", "--seeds", "0"], "--seeds must be at least 1"),
+    (["benchmark", "--jobs", "0"], "--jobs must be at least 1"),
+    (["benchmark", "--address", "1.2.3.4:6379"], "--address is for --executor ray only"),
+    (["benchmark", "--set", "gp.kernal=ak"], "unknown config key 'gp.kernal'"),
+    (["report", "{tmp}/missing"], "no such folder"),
+    (["report", "{tmp}"], "holds no run records"),
+    (["report", "{tmp}", "--format", "html"], "unknown format 'html'"),
+])
+def test_bad_input_is_one_line_error(argv, message, tmp_path, capsys):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    if argv[0] == "benchmark":
+        argv += ["--out", str(tmp_path / "out")]
+    code, _, err = run_cli(argv, capsys)
+    assert code != 0
+    assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err
+    assert not (tmp_path / "out").exists()
