@@ -166,12 +166,34 @@ def test_video_writes_a_gif(tmp_path):
         if "cannot render" in str(exc):
             pytest.skip(f"no headless rendering here: {exc}")
         raise
-    assert ex.completed
-    assert path.stat().st_size > 0
+    assert ex.completed and not path.exists()
+    sim.execute(_plan(FLAT, 3, 0.146), FLAT, seed=1, limits=LIMITS)
+    assert sim.close_video() == path and path.stat().st_size > 0
     from PIL import Image
 
     with Image.open(path) as image:
-        assert image.n_frames >= 2 and image.size == (64, 48)
+        frames_two_walks = image.n_frames
+        assert frames_two_walks >= 4 and image.size == (64, 48)
+    one = MujocoSimulator(MujocoConfig(video_size=(64, 48), video_fps=4.0), video=tmp_path / "one.gif")
+    one.execute(_plan(FLAT, 4, 0.146), FLAT, seed=0, limits=LIMITS)
+    one.close_video()
+    with Image.open(tmp_path / "one.gif") as image:
+        assert image.n_frames < frames_two_walks
+
+
+def test_video_writes_an_mp4(tmp_path):
+    pytest.importorskip("imageio_ffmpeg")
+    path = tmp_path / "walk.mp4"
+    sim = MujocoSimulator(MujocoConfig(video_size=(64, 48), video_fps=4.0), video=path)
+    try:
+        sim.execute(_plan(FLAT, 3, 0.146), FLAT, seed=0, limits=LIMITS)
+    except ConfigError as exc:
+        if "cannot render" in str(exc):
+            pytest.skip(f"no headless rendering here: {exc}")
+        raise
+    assert sim.close_video() == path
+    assert path.read_bytes()[4:8] == b"ftyp"
+    assert not [p for p in tmp_path.iterdir() if "partial" in p.name]
 
 
 def test_unsupported_video_suffix_is_a_config_error(tmp_path):

@@ -44,6 +44,9 @@ def _register() -> None:
     app.command("simulate")(simulate_cmd.simulate_command)
     app.command("benchmark")(benchmark_cmd.benchmark_command)
     app.command("report")(report_cmd.report_command)
+    from . import train_cmd
+
+    app.command("train-model-error")(train_cmd.train_model_error_command)
 
 
 _register()

@@ -71,8 +71,17 @@ _GLOBAL_ITERATIONS = 1000
 embedded terrains, and 1,000 give a path within about 6 % of 4,000's at a quarter of the time;
 the episode re-plans every epoch, so the global path need not be polished."""
 
+_GLOBAL_RETRY_FACTOR = 4
+"""A global plan that did not reach the goal is made again with this many times the iterations."""
+
 _FIT_POINTS = 600
 """Hyperparameters are refitted on at most this many observations (`GPConfig.max_fit_points`)."""
+
+_BUCKETS_PER_OCTAVE = 2
+"""Training-set size buckets per doubling in an episode (`GPConfig.buckets_per_octave`): the data
+grow through every size from 500 to a few thousand, and each bucket compiles the posterior and
+the prediction again (about a second each), while padding by up to 41 % costs far less at these
+sizes."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,7 +96,7 @@ class EpisodeConfig:
     local_planner: LocalPlannerConfig = LocalPlannerConfig(time_budget_s=_SAFETY_NET_S)
     sampling: SamplingConfig = SamplingConfig()
     sensor: SensorConfig = SensorConfig()
-    gp: GPConfig = GPConfig(max_fit_points=_FIT_POINTS)
+    gp: GPConfig = GPConfig(max_fit_points=_FIT_POINTS, buckets_per_octave=_BUCKETS_PER_OCTAVE)
     backend: str = "pipm"
     """Simulator backend: a name in `sim.SIMULATORS`."""
     model_error: str = "default"
@@ -233,7 +242,7 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
                                **_env_metrics(terrain, current_map.mean, current_map.var)}
         gp_t = gp.timings
         t0 = time.perf_counter()
-        gplan = plan_global(current_map.grid, current, goal_a, g_cfg, rng=global_rng)
+        gplan = _plan_global(current_map.grid, current, goal_a, g_cfg, global_rng)
         row["global_plan_s"] = time.perf_counter() - t0
         row["global_status"] = gplan.status.name
         outcome = _epoch_body(row, gplan, current, goal_a, current_map, l_cfg, local_rng, predictor, config,
@@ -319,6 +328,17 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
     return EpisodeResult(terrain, config, seed, start_a, goal_a, reached, reason, epochs, executed,
                          np.array(com_path), np.array(footholds).reshape(-1, 3), np.vstack(samples),
                          current_map.mean, current_map.var, metrics, timings)
+
+
+def _plan_global(grid: GridMap, current: np.ndarray, goal: np.ndarray, config: GlobalPlannerConfig,
+                 generator: np.random.Generator):
+    """LDA-G-RRT* with its iteration budget, run again with `_GLOBAL_RETRY_FACTOR` times the budget
+    when that did not reach the goal (APPROXIMATE) or did not leave the start (TIMEOUT)."""
+    gplan = plan_global(grid, current, goal, config, rng=generator)
+    if gplan.status in (PlannerStatus.APPROXIMATE, PlannerStatus.TIMEOUT):
+        bigger = dataclasses.replace(config, iterations=config.iterations * _GLOBAL_RETRY_FACTOR)
+        gplan = plan_global(grid, current, goal, bigger, rng=generator)
+    return gplan
 
 
 def _epoch_body(row, gplan, current, goal, current_map, l_cfg, local_rng, predictor, config, velocity, stance,

@@ -36,6 +36,7 @@ from ..planning import ZeroModelError
 from ..planning.local_rrt import step_features
 from ..seeding import rng
 from ..terrain import Terrain
+from .point_mass import PointMassSampler
 from .protocol import Execution, StepOutcome
 
 
@@ -137,3 +138,8 @@ class PipmSimulator:
                 break
         sim_time = float(sum(o.duration_s for o in outcomes))
         return Execution(self.name, tuple(outcomes), n_planned, time.perf_counter() - t0, sim_time)
+
+    def step_pair_deviations(self, samples: np.ndarray, *, seed: int):
+        """The model-error experiment on the exact point mass (`sim.point_mass`), not on this
+        backend's GP-perturbed steps (which would learn the model from itself)."""
+        return PointMassSampler().step_pair_deviations(samples, seed=seed)

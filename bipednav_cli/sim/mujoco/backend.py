@@ -322,18 +322,23 @@ class _Walker:
 class MujocoSimulator:
     """The `mujoco` backend (module docstring): `execute` walks a plan, `step_pair_deviations`
     measures the model-error experiment. `video` (a .gif, or .mp4 with imageio-ffmpeg) records
-    every `execute` from the tracking camera."""
+    every `execute` from the tracking camera into one file, published by `close_video`."""
 
     name = "mujoco"
 
     def __init__(self, config: MujocoConfig | None = None, *, video: str | Path | None = None) -> None:
         self.config = config if config is not None else MujocoConfig()
         self.video = None if video is None else Path(video)
+        self._writer = None
         if self.video is not None:
-            from .video import check_video_path
+            from .video import VideoWriter
 
-            check_video_path(self.video)
+            self._writer = VideoWriter(self.video, fps=self.config.video_fps, size=self.config.video_size)
         self._step_pair_walker: _Walker | None = None
+
+    def close_video(self) -> Path | None:
+        """Publish the video of every walk so far (one file, in order); None without one."""
+        return None if self._writer is None else self._writer.close()
 
     def _walker(self, spec: HfieldSpec, data: np.ndarray) -> _Walker:
         os.environ.setdefault("MUJOCO_GL", "egl")
@@ -365,8 +370,7 @@ class MujocoSimulator:
         else:
             from .video import VideoRecorder
 
-            with VideoRecorder(walker.model, walker.data, self.video, fps=self.config.video_fps,
-                               size=self.config.video_size) as recorder:
+            with VideoRecorder(walker.model, walker.data, self._writer) as recorder:
                 walker.walk(m, limits, outcomes, frame=recorder.maybe_capture)
         first_bad = next((i for i, o in enumerate(outcomes) if not o.ok), None)
         if first_bad is not None:

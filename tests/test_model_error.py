@@ -1,0 +1,205 @@
+"""The model-error GP: the point-mass sampler, the dataset (determinism, resumption), the fit,
+the NumPy-only saved model, and `bipednav train-model-error` through the real entry point."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cli_helpers import run_cli
+
+from bipednav_cli.errors import ConfigError
+from bipednav_cli.model_error import (DatasetConfig, FeatureRanges, default_model, generate_dataset,
+                                      load_model, ranges_from_mapping)
+from bipednav_cli.model_error.dataset import COLUMNS, dataset_csv, design
+from bipednav_cli.sim.point_mass import PointMassSampler, point_mass_deviation_m
+from bipednav_cli.sim.step_pair import FEATURES
+
+CFG = DatasetConfig(samples=40, seed=5, backend="pipm", chunk_samples=8)
+
+
+@pytest.fixture(scope="module")
+def dataset_one_job(tmp_path_factory):
+    return generate_dataset(CFG, tmp_path_factory.mktemp("ds") / "work", jobs=1)
+
+
+@pytest.fixture(scope="module")
+def fitted(tmp_path_factory):
+    from bipednav_cli.model_error.fit import FitConfig, fit_model_error
+
+    cfg = DatasetConfig(samples=150, seed=2, backend="pipm")
+    data = generate_dataset(cfg, tmp_path_factory.mktemp("fit") / "work", jobs=1)
+    return data, fit_model_error(data, FitConfig())
+
+
+def test_point_mass_is_exact_on_straight_flat_steps_and_deviates_when_turning():
+    for x in ([0.3, 0, 0, 0.3, 0, 0], [0.15, 0, 0.05, 0.5, 0, -0.05], [0.52, 0, 0, 0.12, 0, 0]):
+        assert abs(point_mass_deviation_m(np.array(x))) < 1e-9
+    left = point_mass_deviation_m(np.array([0.3, 0.1, 0, 0.3, 0, 0]))
+    right = point_mass_deviation_m(np.array([0.3, -0.1, 0, 0.3, 0, 0]))
+    # Inertia carries the CoM straight on: right of a left turn, left of a right turn.
+    assert left < -0.01 and right > 0.01
+
+
+def test_sampler_result_shape_and_determinism():
+    x = design(CFG)[:5]
+    a = PointMassSampler().step_pair_deviations(x, seed=0)
+    b = PointMassSampler().step_pair_deviations(x, seed=9)
+    assert a.deviation_m.shape == (5,) and not a.fell.any()
+    np.testing.assert_array_equal(a.deviation_m, b.deviation_m)
+
+
+def test_design_fills_the_ranges_and_depends_on_the_seed():
+    x = design(DatasetConfig(samples=500, seed=0, backend="pipm"))
+    r = FeatureRanges()
+    assert np.all(x >= r.low) and np.all(x <= r.high)
+    # space-filling: every tenth of every range is visited
+    for j in range(6):
+        bins = np.floor((x[:, j] - r.low[j]) / (r.high[j] - r.low[j]) * 10)
+        assert len(np.unique(bins)) == 10
+    assert not np.array_equal(x, design(DatasetConfig(samples=500, seed=1, backend="pipm")))
+
+
+def test_dataset_is_deterministic_and_independent_of_jobs(dataset_one_job, tmp_path):
+    again = generate_dataset(CFG, tmp_path / "a", jobs=2)
+    assert dataset_csv(again) == dataset_csv(dataset_one_job)
+    d = dataset_one_job
+    assert d.features.shape == (40, 6) and d.valid.all()
+    np.testing.assert_array_equal(d.abs_deviation_m, np.abs(d.deviation_m))
+    sign = 1.0 if d.stance_foot == "left" else -1.0
+    np.testing.assert_array_equal(d.signed_deviation_m, sign * d.abs_deviation_m)
+    # A deterministic backend does not depend on the chunking either.
+    rechunked = generate_dataset(DatasetConfig(samples=40, seed=5, backend="pipm", chunk_samples=13),
+                                 tmp_path / "b", jobs=1)
+    np.testing.assert_array_equal(rechunked.deviation_m, d.deviation_m)
+
+
+def test_interrupted_generation_resumes_to_the_identical_dataset(dataset_one_job, tmp_path):
+    work = tmp_path / "work"
+    calls = []
+
+    def stop_after_two_chunks(progress):
+        calls.append(progress)
+        if progress.completed_chunks == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        generate_dataset(CFG, work, jobs=1, on_progress=stop_after_two_chunks)
+    assert len(list(work.glob("chunk-*.csv"))) == 2
+    seen = []
+    resumed = generate_dataset(CFG, work, jobs=1, on_progress=seen.append)
+    assert seen[0].resumed_chunks == 2 and seen[-1].completed_samples == 40
+    assert dataset_csv(resumed) == dataset_csv(dataset_one_job)
+
+
+def test_a_different_config_in_the_same_folder_is_an_error(tmp_path):
+    work = tmp_path / "work"
+    small = DatasetConfig(samples=16, seed=5, backend="pipm", chunk_samples=8)
+    generate_dataset(small, work, jobs=1)
+    with pytest.raises(ConfigError, match="another config"):
+        generate_dataset(DatasetConfig(samples=16, seed=6, backend="pipm", chunk_samples=8), work, jobs=1)
+
+
+def test_ranges_validation():
+    good = {name: [0.1, 0.2] for name in FEATURES}
+    assert ranges_from_mapping(good).d_c_m == (0.1, 0.2)
+    with pytest.raises(ConfigError, match="inverted"):
+        ranges_from_mapping(good | {"dtheta_c": [0.1, -0.1]})
+    with pytest.raises(ConfigError, match="unknown feature 'speed'"):
+        ranges_from_mapping(good | {"speed": [0, 1]})
+    with pytest.raises(ConfigError, match="missing"):
+        ranges_from_mapping({k: v for k, v in good.items() if k != "dz_n"})
+    with pytest.raises(ConfigError, match="at least 10"):
+        DatasetConfig(samples=5, backend="pipm")
+
+
+def test_gp_fits_the_point_mass_dataset(fitted):
+    data, outcome = fitted
+    m = outcome.metrics
+    assert m["heldout_mae_m"] < 0.1 * m["mean_abs_perturbation_m"]
+    assert len(outcome.split.heldout) == 30 and len(outcome.split.train) == 120
+    assert not set(outcome.split.heldout) & set(outcome.split.train)
+    x = np.random.default_rng(0).uniform(FeatureRanges().low - 0.05, FeatureRanges().high + 0.05, (300, 6))
+    assert np.all(outcome.model.predict(x) >= 0) and np.all(outcome.model.predict_var(x) > 0)
+
+
+def test_saved_model_round_trips_with_numpy_only(fitted, tmp_path):
+    _, outcome = fitted
+    outcome.model.save(tmp_path)
+    x = design(DatasetConfig(samples=30, seed=11, backend="pipm"))
+    np.testing.assert_array_equal(load_model(tmp_path).predict(x), outcome.model.predict(x))
+    np.testing.assert_array_equal(load_model(tmp_path / "model.json").predict_var(x), outcome.model.predict_var(x))
+    np.save(tmp_path / "x.npy", x)
+    np.save(tmp_path / "expected.npy", outcome.model.predict(x))
+    # A fresh interpreter that blocks JAX loads and evaluates the model.
+    script = (
+        "import sys; sys.modules['jax'] = None\n"
+        "import numpy as np\n"
+        "from bipednav_cli.model_error import load_model\n"
+        f"m = load_model({str(tmp_path)!r})\n"
+        f"x = np.load({str(tmp_path / 'x.npy')!r})\n"
+        f"assert np.array_equal(m.predict(x), np.load({str(tmp_path / 'expected.npy')!r}))\n"
+        "assert 'jax' not in sys.modules or sys.modules['jax'] is None\n"
+    )
+    subprocess.run([sys.executable, "-c", script], check=True, cwd=Path(__file__).resolve().parents[1])
+
+
+def test_default_model_loads_and_predicts():
+    model = default_model()
+    x = np.array([[0.3, 0.0, 0.0, 0.3, 0.0, 0.0], [0.4, 0.09, 0.05, 0.3, -0.05, 0.0]])
+    p = model.predict(x)
+    assert p.shape == (2,) and np.all(p >= 0) and np.all(model.predict_var(x) > 0)
+    assert p[0] < 0.005 < p[1]
+    assert model.metadata["heldout_mae_m"] < 0.1 * model.metadata["mean_abs_perturbation_m"]
+
+
+def test_cli_tiny_run_writes_the_three_outputs(tmp_path, capsys):
+    out = tmp_path / "me"
+    code, stdout, err = run_cli(["train-model-error", "--samples", "60", "--backend", "pipm", "--seed", "1",
+                                 "--jobs", "1", "--out", str(out)], capsys)
+    assert code == 0, err
+    record = json.loads((out / "model.json").read_text())
+    for key in ("mean_abs_perturbation_m", "heldout_mae_m", "heldout_rmse_m", "heldout_ratio", "n_train",
+                "n_heldout", "ranges", "backend", "seed", "provenance", "formula", "hyperparameters"):
+        assert key in record, key
+    assert record["n_train"] == 48 and record["n_heldout"] == 12 and record["backend"] == "pipm"
+    assert set(record["ranges"]) == set(FEATURES)
+    header = (out / "dataset.csv").read_text().splitlines()[0].split(",")
+    assert tuple(header) == COLUMNS
+    assert len((out / "dataset.csv").read_text().splitlines()) == 61
+    assert not (out / "dataset.partial").exists()
+    assert not list(tmp_path.glob(".*partial*"))
+    # the same folder with another seed is a one-line error
+    code, _, err = run_cli(["train-model-error", "--samples", "60", "--backend", "pipm", "--seed", "2",
+                            "--jobs", "1", "--out", str(out)], capsys)
+    assert code == 1 and err.startswith("error:") and "another config" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("ranges, extra, message", [
+    ({"dtheta_c": [0.1, -0.1]}, [], "inverted"),
+    ({"step_height": [0.0, 0.1]}, [], "unknown feature"),
+    (None, ["--samples", "5"], "at least 10"),
+])
+def test_cli_bad_input_is_a_one_line_error(tmp_path, capsys, ranges, extra, message):
+    args = ["train-model-error", "--backend", "pipm", "--samples", "20", "--out", str(tmp_path / "o"), *extra]
+    if ranges is not None:
+        mapping = FeatureRanges().as_mapping() | ranges
+        path = tmp_path / "ranges.yaml"
+        path.write_text("".join(f"{k}: {v}\n" for k, v in mapping.items()))
+        args += ["--ranges", str(path)]
+    code, _, err = run_cli(args, capsys)
+    assert code == 1 and err.startswith("error:") and message in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_unwritable_out_is_a_one_line_error(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    code, _, err = run_cli(["train-model-error", "--backend", "pipm", "--samples", "20",
+                            "--out", str(blocker / "out")], capsys)
+    assert code == 1 and err.startswith("error:") and err.count("\n") == 1
