@@ -48,8 +48,12 @@ def simulate_command(
     if model_error is not None:
         flags.append(f"model_error={model_error}")
     cfg = merge(EpisodeConfig(), config, flags + list(overrides or []))
-    if video is not None and cfg.backend != "mujoco":
-        raise ConfigError("--video needs --backend mujoco")
+    if video is not None:
+        if cfg.backend != "mujoco":
+            raise ConfigError("--video needs --backend mujoco")
+        from ..sim.mujoco.video import check_video_path
+
+        check_video_path(video)
     terr = load_named(terrain)
     check_writable(out)
     console = Console(stderr=True)
@@ -58,8 +62,10 @@ def simulate_command(
             status.update(f"{terr.name} / {kernel}: epoch {row['epoch'] + 1}, {row['steps'] + row['steps_walked']} steps, "
                           f"{row['n_train']} samples, env error {row['env_error_sum_m']:.1f} m")
 
-        result = run_episode(terr, cfg, seed, start=start, goal=goal, on_epoch=on_epoch)
+        result = run_episode(terr, cfg, seed, start=start, goal=goal, on_epoch=on_epoch, video=video)
         paths = write_episode(result, out)
+    if video is not None:
+        paths.append(video)
     for p in paths:
         typer.echo(f"wrote {p}")
     m = result.metrics

@@ -12,7 +12,7 @@ One episode:
 3. after every step the range sensor takes its samples around the robot; at each retrain the GP
    conditions on the new samples, refits its hyperparameters (warm-started) and predicts the
    grid again;
-until the robot is within the local planner's goal radius of the goal (success), steps on
+until the robot is within `goal_radius_m` of the goal (success), steps on
 untraversable ground or falls (failure, recorded), a planner fails (recorded), or the step
 budget runs out.
 
@@ -66,13 +66,15 @@ _SAFETY_NET_S = 120.0
 """The planners' wall-clock budgets in an episode: a safety net only, so that their iteration
 budgets bind and a run is the same on a loaded machine as on an idle one."""
 
-_GLOBAL_ITERATIONS = 1000
-"""LDA-G-RRT* iterations per epoch: its first solution comes within about 100 iterations on the
-embedded terrains, and 1,000 give a path within about 6 % of 4,000's at a quarter of the time;
-the episode re-plans every epoch, so the global path need not be polished."""
-
 _GLOBAL_RETRY_FACTOR = 4
 """A global plan that did not reach the goal is made again with this many times the iterations."""
+
+_TURN_MARGIN = 1.1
+"""A local target must lie this many turning radii from the centres of the robot's turning
+circles (`reachable_local_waypoint`)."""
+
+_AT_GOAL = "at the goal"
+"""The epoch's answer when the robot already stands at the goal's local target."""
 
 _FIT_POINTS = 600
 """Hyperparameters are refitted on at most this many observations (`GPConfig.max_fit_points`)."""
@@ -91,8 +93,7 @@ class EpisodeConfig:
 
     limits: SafetyLimits = dataclasses.field(default_factory=default_limits)
     locomotion: LocomotionConfig = LocomotionConfig()
-    global_planner: GlobalPlannerConfig = GlobalPlannerConfig(iterations=_GLOBAL_ITERATIONS,
-                                                              time_budget_s=_SAFETY_NET_S)
+    global_planner: GlobalPlannerConfig = GlobalPlannerConfig(time_budget_s=_SAFETY_NET_S)
     local_planner: LocalPlannerConfig = LocalPlannerConfig(time_budget_s=_SAFETY_NET_S)
     sampling: SamplingConfig = SamplingConfig()
     sensor: SensorConfig = SensorConfig()
@@ -109,10 +110,15 @@ class EpisodeConfig:
     """Planning-epoch budget of the episode."""
     target_shift_max_m: float = 0.5
     """How far a local target without room for the feet may move to a point that has it."""
+    goal_radius_m: float = 0.3
+    """The goal is reached when the robot's waypoint is this near it (the global planner's goal
+    radius: nearer than that, LDA-G-RRT* has no waypoint left to give)."""
 
     def __post_init__(self) -> None:
         if self.retrain_every < 0:
             raise ConfigError("retrain_every must be non-negative")
+        if not self.goal_radius_m > 0:
+            raise ConfigError("goal_radius_m must be positive")
         if self.max_steps < 1 or self.max_epochs < 1:
             raise ConfigError("max_steps and max_epochs must be at least 1")
 
@@ -201,14 +207,18 @@ class _Map:
 
 def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
                 start: tuple[float, float, float] | None = None, goal: tuple[float, float] | None = None,
-                model_error=None, on_epoch: Callable[[dict[str, Any]], None] | None = None) -> EpisodeResult:
+                model_error=None, on_epoch: Callable[[dict[str, Any]], None] | None = None,
+                video: Path | None = None) -> EpisodeResult:
     """Run Algorithm 1 (see the module docstring). `model_error` overrides `config.model_error`;
-    `on_epoch` hears each epoch's record as it ends (for progress bars)."""
+    `on_epoch` hears each epoch's record as it ends (for progress bars); `video` (mujoco backend
+    only) records the whole walk into one file, written when the episode ends."""
     t_start = time.perf_counter()
     start_a = np.asarray(start if start is not None else terrain.default_start, np.float64)
     goal_a = np.asarray(goal if goal is not None else terrain.default_goal, np.float64)
     predictor = model_error if model_error is not None else load_model_error(config.model_error)
-    simulator = make_simulator(config.backend, predictor)
+    if video is not None and config.backend != "mujoco":
+        raise ConfigError("a video needs the mujoco backend")
+    simulator = make_simulator(config.backend, predictor, **({"video": video} if video is not None else {}))
     g_cfg, l_cfg = config.planners()
     loc = config.locomotion
     sensor = RangeSensor(terrain, config.sensor, rng(seed, "sensor"))
@@ -288,9 +298,11 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
             timings[key] += row[key]
         row.setdefault("steps_walked", 0)
         row.setdefault("local_status", None)
-        if failure is not None:
+        if failure == _AT_GOAL:
+            reached, reason = True, f"reached the goal's nearest point with room for the feet in {steps} steps"
+        elif failure is not None:
             reason = failure
-        elif np.hypot(*(current[:2] - goal_a)) <= l_cfg.goal_radius_m:
+        elif np.hypot(*(current[:2] - goal_a)) <= config.goal_radius_m:
             reached, reason = True, f"reached the goal in {steps} steps"
         elif steps >= config.max_steps:
             reason = f"step budget of {config.max_steps} steps ran out"
@@ -313,6 +325,8 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
     else:
         reason = f"epoch budget of {config.max_epochs} planning epochs ran out"
 
+    if video is not None:
+        simulator.close_video()
     timings["fit_s"] = gp.timings.fit_s
     timings["predict_s"] = gp.timings.predict_s
     timings["compile_s"] = gp.timings.compile_s
@@ -328,6 +342,27 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
     return EpisodeResult(terrain, config, seed, start_a, goal_a, reached, reason, epochs, executed,
                          np.array(com_path), np.array(footholds).reshape(-1, 3), np.vstack(samples),
                          current_map.mean, current_map.var, metrics, timings)
+
+
+def reachable_local_waypoint(waypoints: np.ndarray, pose: np.ndarray, d_safe: float, dtheta_safe: float,
+                             margin: float = _TURN_MARGIN) -> np.ndarray | None:
+    """The first of the local waypoints (q, 2) the robot at pose (x, y, theta) can walk to
+    without turning on the spot, or the last one if none is.
+
+    Steps of d_safe turning by at most dtheta_safe trace arcs of radius at least
+    R = d_safe / (2 sin(dtheta_safe / 2)); a point inside either circle of radius R tangent to
+    the heading at the robot (centres at the robot +- R (-sin theta, cos theta)) can be reached
+    only by looping round, which the local planner cannot plan. A waypoint qualifies when its
+    distance from both centres is at least `margin` R."""
+    if len(waypoints) == 0:
+        return None
+    radius = d_safe / (2.0 * np.sin(dtheta_safe / 2.0))
+    left = np.array([-np.sin(pose[2]), np.cos(pose[2])])
+    centres = np.stack([pose[:2] + radius * left, pose[:2] - radius * left])
+    dist = np.linalg.norm(waypoints[:, None, :] - centres[None], axis=-1)
+    ok = np.all(dist >= margin * radius, axis=1)
+    pick = int(np.argmax(ok)) if ok.any() else len(waypoints) - 1
+    return np.asarray(waypoints[pick], dtype=np.float64).copy()
 
 
 def _plan_global(grid: GridMap, current: np.ndarray, goal: np.ndarray, config: GlobalPlannerConfig,
@@ -348,12 +383,18 @@ def _epoch_body(row, gplan, current, goal, current_map, l_cfg, local_rng, predic
 
     if gplan.status is not PlannerStatus.EXACT:
         return None, None, 0, _global_message(gplan.result, current, goal)
-    waypoint = gplan.next_local_waypoint
+    ahead = gplan.local_waypoint_indices[gplan.local_waypoint_indices > 0]
+    waypoint = reachable_local_waypoint(gplan.path[ahead], current, l_cfg.d_safe, l_cfg.dtheta_safe)
     if waypoint is None:
         return None, None, 0, "the global plan has no local waypoint beyond the robot"
     target = current_map.foot.nearest_clear(waypoint, l_cfg.z_safe, config.target_shift_max_m)
     if target is None:
         return None, None, 0, f"local target ({waypoint[0]:.2f}, {waypoint[1]:.2f}) has no room for the feet"
+    if np.hypot(*(target - current[:2])) <= l_cfg.goal_radius_m:
+        # Already at the target: only the goal's own foot-room point can be left (every other
+        # local waypoint lies beyond the robot), so the robot stands as near the goal as its feet allow.
+        return None, None, 0, _AT_GOAL if np.hypot(*(waypoint - goal)) <= config.goal_radius_m else \
+            f"the robot stands at local target ({target[0]:.2f}, {target[1]:.2f}) with no other waypoint ahead"
     t0 = time.perf_counter()
     lplan = plan_local(current_map.foot, current, target, dataclasses.replace(l_cfg, first_foot=stance),
                        rng=local_rng, uncertainty=current_map.grid, model_error=predictor)

@@ -1,0 +1,140 @@
+"""`bipednav simulate` and the episode loop: reaching the goal with every kernel, failures
+recorded rather than raised, determinism from the seed, the records and the CLI's errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from cli_helpers import run_cli
+
+from bipednav_cli.config import merge
+from bipednav_cli.experiment.episode import (
+    EPOCH_COLUMNS,
+    SUMMARY_COLUMNS,
+    EpisodeConfig,
+    episode_record,
+    run_episode,
+    summary_row,
+)
+from bipednav_cli.terrain import Terrain, load_named
+
+# A short crossing of the rolling terrain, with a cheap GP schedule: the loop, not the GP, is
+# under test here.
+START = (-5.0, -6.0, math.pi / 4)
+GOAL = (-2.5, -3.5)
+FAST = ["sampling.samples=200", "gp.iterations_initial=40", "gp.iterations_retrain=5", "retrain_every=10",
+        "model_error=zero", "max_steps=200"]
+
+
+def _config(kernel: str, *extra: str) -> EpisodeConfig:
+    return merge(EpisodeConfig(), None, [f"gp.kernel={kernel}", *FAST, *extra])
+
+
+@pytest.fixture(scope="module")
+def rolling():
+    return load_named("rolling")
+
+
+@pytest.fixture(scope="module")
+def rbf_run(rolling):
+    return run_episode(rolling, _config("rbf"), 0, start=START, goal=GOAL)
+
+
+def _strip_timings(record: dict) -> dict:
+    drop = {"timings", "total_time_s", "git_revision", "host", "versions"}
+    out = {k: v for k, v in record.items() if k not in drop}
+    out["metrics"] = {k: v for k, v in record["metrics"].items() if k != "total_time_s"}
+    out["epochs"] = [{k: v for k, v in e.items() if not k.endswith("_s")} for e in record["epochs"]]
+    return out
+
+
+@pytest.mark.parametrize("kernel", ["rbf", "nn", "ak"])
+def test_each_kernel_reaches_the_goal(kernel, rolling, rbf_run):
+    res = rbf_run if kernel == "rbf" else run_episode(rolling, _config(kernel), 0, start=START, goal=GOAL)
+    assert res.reached_goal, res.reason
+    assert np.hypot(*(res.com_path[-1, :2] - np.array(GOAL))) < 0.5
+    m = res.metrics
+    assert m["steps"] == len(res.executed) == len(res.footholds) > 10
+    assert all(not s["fell"] and not s["untraversable"] for s in res.executed)
+    assert np.all(res.footholds[:, 2] <= 0.15)
+    assert 0 <= m["path_error_m2"] < 0.01 and 0 < m["path_std_m"] < 0.2
+    assert m["env_error_sum_m"] == pytest.approx(m["env_error_mean_m"] * 2500)
+    assert m["retrains"] >= 1 and res.epochs[-1]["n_train"] > 200
+
+
+def test_path_error_is_measured_before_the_step_is_observed(rbf_run, rolling):
+    ex = rbf_run.executed
+    z = np.array([s["terrain_height_m"] for s in ex])
+    mu = np.array([s["predicted_height_m"] for s in ex])
+    np.testing.assert_allclose(rbf_run.metrics["path_error_m2"], np.mean((mu - z) ** 2))
+    np.testing.assert_allclose(z, rolling.height(np.array([s["foothold_m"][:2] for s in ex])))
+    # Each epoch's env error is that epoch's map scored on the true grid, never overwritten by samples.
+    assert all(e["env_error_sum_m"] > 0 for e in rbf_run.epochs)
+
+
+def test_same_seed_same_run(rbf_run, rolling):
+    again = run_episode(rolling, _config("rbf"), 0, start=START, goal=GOAL)
+    assert _strip_timings(episode_record(again)) == _strip_timings(episode_record(rbf_run))
+    other = run_episode(rolling, _config("rbf"), 1, start=START, goal=GOAL)
+    assert _strip_timings(episode_record(other)) != _strip_timings(episode_record(rbf_run))
+
+
+def test_walking_onto_an_unseen_wall_is_recorded_not_raised():
+    z = np.zeros((50, 50))
+    x = np.linspace(-10, 10, 50)
+    z[:, np.argmin(np.abs(x - 0.0))] = 0.4
+    z[:8, :] = 0.0  # a way round exists, so the global planner has a goal to aim at
+    wall = Terrain("wall", z, default_start=(-3.0, 0.0, 0.0), default_goal=(3.0, 0.0))
+    # The robot never senses (and the prior is a handful of points), so its map misses the wall.
+    cfg = _config("rbf", "sampling.samples=20", "sensor.samples_per_step=0")
+    res = run_episode(wall, cfg, 0)
+    assert not res.reached_goal
+    assert res.reason.startswith("untraversable:") and "z_safe" in res.reason
+    assert res.executed[-1]["untraversable"] and res.executed[-1]["terrain_height_m"] > 0.15
+
+
+def test_simulate_cli_writes_the_records(tmp_path, capsys):
+    out = tmp_path / "run"
+    code, stdout, stderr = run_cli(
+        ["simulate", "--terrain", "rolling", "--kernel", "rbf", "--seed", "0", "--start", "-5", "-6", str(math.pi / 4),
+         "--goal", "-2.5", "-3.5", "--out", str(out), *sum((["--set", f] for f in FAST), [])], capsys)
+    assert code == 0, stderr
+    record = json.loads((out / "run.json").read_text())
+    assert record["outcome"]["reached_goal"] is True and record["outcome"]["reason"]
+    for key in ("config", "seed", "versions", "git_revision", "host", "steps", "total_time_s", "epochs", "metrics"):
+        assert key in record
+    with open(out / "epochs.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert tuple(rows[0]) == EPOCH_COLUMNS and len(rows) == len(record["epochs"])
+    assert (out / "run.png").read_bytes()[:4] == b"\x89PNG"
+    row = summary_row(record)
+    assert tuple(row) == SUMMARY_COLUMNS and row["kernel"] == "rbf" and row["terrain"] == "rolling"
+    assert "reached the goal" in stdout
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--set", "gp.no_such_key=1"], "no_such_key"),
+    (["--terrain", "atlantis"], "atlantis"),
+    (["--kernel", "matern"], "matern"),
+    (["--backend", "bullet"], "bullet"),
+    (["--video", "walk.gif"], "--video needs --backend mujoco"),
+    (["--retrain-every", "-1"], "retrain_every"),
+])
+def test_simulate_bad_input_is_one_line(argv, message, tmp_path, capsys):
+    code, _, stderr = run_cli(["simulate", "--out", str(tmp_path / "x"), *argv], capsys)
+    assert code != 0
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0]
+    assert not (tmp_path / "x").exists()
+
+
+def test_malformed_yaml_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("gp: [unclosed\n")
+    code, _, stderr = run_cli(["simulate", "--config", str(bad), "--out", str(tmp_path / "x")], capsys)
+    assert code != 0 and stderr.strip().startswith("error:") and len(stderr.strip().splitlines()) == 1
