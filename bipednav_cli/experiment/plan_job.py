@@ -15,6 +15,14 @@ Stages, each with its own status in the record:
 4. the phase-space plan (PIPM) of the apex waypoints: footsteps, apex states, step timings.
 A plan succeeds when the global stages are EXACT, the local stages EXACT (or APPROXIMATE on the
 way, with `all_targets`), the goal is reached (with `all_targets`) and every step is feasible.
+
+`run_plan` only plans. `execute_plan` then walks the phase-space plan on the TRUE terrain with a
+simulator backend (`sim.SIMULATORS`), and `plan_record` / `write_plan` add what it walked:
+- a feasible plan is walked to its end; an infeasible one up to (not including) its first
+  infeasible step, since the plan itself says that step has no foot switch and the robot would
+  fall on it by construction; a plan without a phase-space plan (an earlier stage failed) walks
+  nothing;
+- the walk itself stops at the first fall or untraversable foothold (`sim.protocol`).
 """
 
 from __future__ import annotations
@@ -42,6 +50,7 @@ from ..planning import (
     plan_local,
 )
 from ..seeding import rng
+from ..sim import Execution, make_simulator
 from ..terrain import Terrain
 from .mapping import SamplingConfig, prior_samples
 from .maps import FootprintMap, GridMap
@@ -204,6 +213,139 @@ def _global_message(result, start: np.ndarray, goal: np.ndarray) -> str:
     return f"global plan {status.name}: {where.get(status, status.name)}"
 
 
+VIDEO_BACKEND = "mujoco"
+"""The backend that can record a video of its walk."""
+
+MODEL_ERROR_BACKENDS = ("pipm",)
+"""Backends whose walk the model-error GP perturbs (mujoco's deviations come from its physics)."""
+
+
+class PlanExecution(NamedTuple):
+    """A plan walked by a simulator backend (`execute_plan`)."""
+
+    execution: Execution
+    """The backend's outcome: one `StepOutcome` per step walked, `planned_steps` the plan's."""
+    backend: str
+    """The backend's name in `sim.SIMULATORS`."""
+    model_error: str | None
+    """The model-error GP that perturbed the walk ('default', 'zero' or a path); None for a
+    backend that does not use one."""
+    seed: int
+    """The seed the backend walked with."""
+    steps_attempted: int
+    """Steps asked of the backend: all of a feasible plan, those before the first infeasible
+    step of an infeasible one, none without a phase-space plan."""
+    stop_reason: str
+    """Why fewer steps than planned were asked for ('' when all were)."""
+    video: Path | None
+    """The video published, or None."""
+
+    @property
+    def completed(self) -> bool:
+        """Every planned step asked for and walked with no fall and no untraversable foothold."""
+        return not self.stop_reason and self.execution.completed
+
+    @property
+    def failed(self) -> bool:
+        """The robot fell or stepped on untraversable ground (or off the map)."""
+        return self.execution.fell or self.execution.untraversable
+
+    @property
+    def reason(self) -> str:
+        """Why the walk ended early: the backend's reason, else why it was cut short; '' when it
+        completed."""
+        return self.execution.reason or self.stop_reason
+
+
+def check_execution(backend: str, model_error: str | None = None, video: Path | None = None) -> None:
+    """Raise `BipednavError` now, before any planning, for arguments `execute_plan` would
+    refuse: an unknown backend, a model-error GP for a backend that does not use one or that
+    cannot be loaded, a video from a backend that cannot record one or in an unknown format."""
+    from ..errors import ConfigError
+    from ..sim import SIMULATORS
+
+    SIMULATORS.get(backend)
+    if model_error is not None:
+        if backend not in MODEL_ERROR_BACKENDS:
+            raise ConfigError(f"the {backend} backend uses no model-error GP (only {', '.join(MODEL_ERROR_BACKENDS)})")
+        from .episode import load_model_error
+
+        load_model_error(model_error)
+    if video is not None:
+        if backend != VIDEO_BACKEND:
+            raise ConfigError(f"only the {VIDEO_BACKEND} backend records a video, not {backend}")
+        from ..sim.mujoco.video import check_video_path
+
+        check_video_path(Path(video))
+
+
+def steps_to_walk(step_plan: StepPlan | None) -> tuple[int, str]:
+    """(number of steps to walk, why fewer than planned): every step of a feasible plan; an
+    infeasible plan up to its first infeasible step, which has no foot switch to walk; none
+    without a plan."""
+    if step_plan is None:
+        return 0, "no phase-space plan to walk"
+    k = step_plan.first_infeasible
+    if k is None:
+        return len(step_plan.foot) - 1, ""
+    return k, f"stopped before step {k}, which the plan found infeasible"
+
+
+def execute_plan(result: PlanResult, backend: str, *, seed: int, model_error: str | None = None,
+                 video: Path | None = None) -> PlanExecution:
+    """Walk `result.step_plan` on the true terrain `result.terrain` with the backend `backend`
+    (`sim.SIMULATORS`) under `result.config.limits`, deterministically from `seed`: as many steps
+    as `steps_to_walk` allows, stopping at the first fall or untraversable foothold.
+
+    `model_error` ('default', 'zero' or a model path; default 'default') is the model-error GP
+    that perturbs a backend in `MODEL_ERROR_BACKENDS`. `video` (mujoco only, .gif or .mp4) records
+    the walk from the camera that follows the robot and is published when the walk ends; a
+    walk of no steps writes none."""
+    from ..errors import ConfigError
+    from .episode import load_model_error
+
+    check_execution(backend, None, video)
+    uses_model_error = backend in MODEL_ERROR_BACKENDS
+    if model_error is not None and not uses_model_error:
+        raise ConfigError(f"the {backend} backend uses no model-error GP (only {', '.join(MODEL_ERROR_BACKENDS)})")
+    spec = (model_error or "default") if uses_model_error else None
+    predictor = load_model_error(spec) if uses_model_error else None
+    options = {} if video is None else {"video": Path(video)}
+    simulator = make_simulator(backend, predictor, **options)
+    sp = result.step_plan
+    m, stop_reason = steps_to_walk(sp)
+    if sp is None:
+        execution = Execution(backend, (), 0, 0.0, 0.0)
+    else:
+        execution = simulator.execute(sp, result.terrain, seed=seed, limits=result.config.limits, max_steps=m)
+    published = simulator.close_video() if video is not None else None
+    return PlanExecution(execution, backend, spec, int(seed), m, stop_reason, published)
+
+
+def execution_summary(pe: PlanExecution) -> dict[str, Any]:
+    """The `execution` block of plan.json: outcome, deviation statistics (m) and timings (s).
+
+    `real_time_factor` is simulated over wall-clock time (above 1: faster than real time);
+    deviation statistics are over the steps with a finite achieved apex (None without one)."""
+    ex = pe.execution
+    dy = ex.lateral_deviations_m()
+    dy = dy[np.isfinite(dy)]
+    world = np.array([s.deviation_world_m for s in ex.steps], dtype=np.float64).reshape(-1, 2)
+    norm = np.hypot(world[:, 0], world[:, 1])
+    norm = norm[np.isfinite(norm)]
+    return {
+        "backend": pe.backend, "model_error": pe.model_error, "seed": pe.seed,
+        "completed": pe.completed, "fell": ex.fell, "untraversable": ex.untraversable, "reason": pe.reason,
+        "steps_planned": ex.planned_steps, "steps_attempted": pe.steps_attempted, "steps_walked": len(ex.steps),
+        "mean_abs_lateral_deviation_m": float(np.mean(np.abs(dy))) if dy.size else None,
+        "max_abs_lateral_deviation_m": float(np.max(np.abs(dy))) if dy.size else None,
+        "max_deviation_m": float(np.max(norm)) if norm.size else None,
+        "wall_s": float(ex.wall_s), "sim_time_s": float(ex.sim_time_s),
+        "real_time_factor": float(ex.sim_time_s / ex.wall_s) if ex.wall_s > 0 and ex.sim_time_s > 0 else None,
+        "video": None if pe.video is None else str(pe.video),
+    }
+
+
 def _result_record(result) -> dict[str, Any]:
     return {"status": result.status.name, "iterations": int(result.iterations),
             "collision_checks": int(result.collision_checks),
@@ -212,8 +354,10 @@ def _result_record(result) -> dict[str, Any]:
             "wall_s": float(result.wall_s)}
 
 
-def plan_record(res: PlanResult) -> dict[str, Any]:
-    """The JSON record of a plan (plan.json)."""
+def plan_record(res: PlanResult, execution: PlanExecution | None = None) -> dict[str, Any]:
+    """The JSON record of a plan (plan.json); with `execution`, also `executed` (one
+    `StepOutcome.record()` per step walked) and the `execution` summary (`execution_summary`),
+    both None without one."""
     t = res.terrain
     g = res.global_plan
     local = []
@@ -251,17 +395,20 @@ def plan_record(res: PlanResult) -> dict[str, Any]:
         "local": local,
         "footsteps": footsteps,
         "steps": steps,
+        "executed": None if execution is None else execution.execution.records(),
+        "execution": None if execution is None else execution_summary(execution),
         "timings": res.timings,
         "config": to_dict(res.config),
         **provenance(),
     }
 
 
-def write_plan(res: PlanResult, out_dir: Path) -> list[Path]:
-    """Write plan.json and plan.png into `out_dir`, all or nothing."""
+def write_plan(res: PlanResult, out_dir: Path, execution: PlanExecution | None = None) -> list[Path]:
+    """Write plan.json and plan.png (with the walk, given `execution`) into `out_dir`, all or
+    nothing."""
     from ..report.plan_figure import plan_figure
 
     with staged_dir(out_dir) as stage:
-        write_json_atomic(stage / "plan.json", plan_record(res))
-        plan_figure(res, stage / "plan.png")
+        write_json_atomic(stage / "plan.json", plan_record(res, execution))
+        plan_figure(res, stage / "plan.png", execution=None if execution is None else execution.execution)
     return [Path(out_dir) / "plan.json", Path(out_dir) / "plan.png"]
