@@ -69,10 +69,6 @@ budgets bind and a run is the same on a loaded machine as on an idle one."""
 _GLOBAL_RETRY_FACTOR = 4
 """A global plan that did not reach the goal is made again with this many times the iterations."""
 
-_TURN_MARGIN = 1.1
-"""A local target must lie this many turning radii from the centres of the robot's turning
-circles (`reachable_local_waypoint`)."""
-
 _AT_GOAL = "at the goal"
 """The epoch's answer when the robot already stands at the goal's local target."""
 
@@ -344,27 +340,6 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
                          current_map.mean, current_map.var, metrics, timings)
 
 
-def reachable_local_waypoint(waypoints: np.ndarray, pose: np.ndarray, d_safe: float, dtheta_safe: float,
-                             margin: float = _TURN_MARGIN) -> np.ndarray | None:
-    """The first of the local waypoints (q, 2) the robot at pose (x, y, theta) can walk to
-    without turning on the spot, or the last one if none is.
-
-    Steps of d_safe turning by at most dtheta_safe trace arcs of radius at least
-    R = d_safe / (2 sin(dtheta_safe / 2)); a point inside either circle of radius R tangent to
-    the heading at the robot (centres at the robot +- R (-sin theta, cos theta)) can be reached
-    only by looping round, which the local planner cannot plan. A waypoint qualifies when its
-    distance from both centres is at least `margin` R."""
-    if len(waypoints) == 0:
-        return None
-    radius = d_safe / (2.0 * np.sin(dtheta_safe / 2.0))
-    left = np.array([-np.sin(pose[2]), np.cos(pose[2])])
-    centres = np.stack([pose[:2] + radius * left, pose[:2] - radius * left])
-    dist = np.linalg.norm(waypoints[:, None, :] - centres[None], axis=-1)
-    ok = np.all(dist >= margin * radius, axis=1)
-    pick = int(np.argmax(ok)) if ok.any() else len(waypoints) - 1
-    return np.asarray(waypoints[pick], dtype=np.float64).copy()
-
-
 def _plan_global(grid: GridMap, current: np.ndarray, goal: np.ndarray, config: GlobalPlannerConfig,
                  generator: np.random.Generator):
     """LDA-G-RRT* with its iteration budget, run again with `_GLOBAL_RETRY_FACTOR` times the budget
@@ -383,8 +358,7 @@ def _epoch_body(row, gplan, current, goal, current_map, l_cfg, local_rng, predic
 
     if gplan.status is not PlannerStatus.EXACT:
         return None, None, 0, _global_message(gplan.result, current, goal)
-    ahead = gplan.local_waypoint_indices[gplan.local_waypoint_indices > 0]
-    waypoint = reachable_local_waypoint(gplan.path[ahead], current, l_cfg.d_safe, l_cfg.dtheta_safe)
+    waypoint = gplan.reachable_local_waypoint(current, l_cfg.d_safe, l_cfg.dtheta_safe)
     if waypoint is None:
         return None, None, 0, "the global plan has no local waypoint beyond the robot"
     target = current_map.foot.nearest_clear(waypoint, l_cfg.z_safe, config.target_shift_max_m)

@@ -4,7 +4,8 @@ Stages, each with its own status in the record:
 1. the map the planners see: the true terrain, or a GP fitted to prior samples (`--map`);
 2. LDA-G-RRT* from the start (x, y, theta) to the goal, and its local waypoints;
 3. LDA-L-RRT* (m candidates, the argmax of -alpha error + beta info) to the first local
-   waypoint, or on to the goal (`all_targets`), each local plan starting where the last ended;
+   waypoint the robot can reach without looping round (`GlobalPlan.reachable_local_waypoint`),
+   or on to the goal (`all_targets`), each local plan starting where the last ended;
    with `all_targets` the global plan is made again from where each local plan ends (as the
    paper's Algorithm 1 does after every local plan), so its safety barriers start from the
    robot's heading, and an APPROXIMATE local plan (it made progress but could not turn in time)
@@ -157,7 +158,7 @@ def run_plan(terrain: Terrain, config: PlanConfig, seed: int, *, start: tuple[fl
     current = start_a.copy()
     plan_now = gplan
     for epoch in range(config.max_epochs if all_targets else 1):
-        waypoint = plan_now.next_local_waypoint
+        waypoint = plan_now.reachable_local_waypoint(current, l_cfg.d_safe, l_cfg.dtheta_safe)
         if waypoint is None:
             break
         target = foot_map.nearest_clear(waypoint, l_cfg.z_safe, config.target_shift_max_m)

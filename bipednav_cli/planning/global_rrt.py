@@ -220,6 +220,11 @@ def extract_local_waypoints(path: np.ndarray, regions: RegionGrid) -> np.ndarray
     return np.append(np.flatnonzero(change), path.shape[0] - 1).astype(np.intp)
 
 
+TURN_MARGIN = 1.1
+"""`GlobalPlan.reachable_local_waypoint`: a target must lie this many turning radii from the
+centres of the robot's turning circles."""
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class GlobalPlan:
     """The global planner's answer."""
@@ -255,6 +260,28 @@ class GlobalPlan:
         """The first local waypoint other than v_0 (the local planner's next target), if any."""
         later = self.local_waypoint_indices[self.local_waypoint_indices > 0]
         return self.result.path[later[0]].copy() if later.size else None
+
+    def reachable_local_waypoint(self, pose: np.ndarray, d_safe: float, dtheta_safe: float,
+                                 margin: float = TURN_MARGIN) -> np.ndarray | None:
+        """The first local waypoint beyond v_0 that the robot at pose (x, y, theta) can walk to
+        without looping round, or the last one (the path's end) if none is; None without any.
+
+        Steps of d_safe turning by at most dtheta_safe trace arcs of radius at least
+        R = d_safe / (2 sin(dtheta_safe / 2)); a point inside either circle of radius R tangent
+        to the heading at the robot (centres at the robot +- R (-sin theta, cos theta)) can only
+        be reached by looping round it, which the local planner rarely finds and the robot
+        should not walk. A waypoint qualifies when it is at least `margin` R from both centres."""
+        later = self.local_waypoint_indices[self.local_waypoint_indices > 0]
+        if not later.size:
+            return None
+        points = self.result.path[later]
+        radius = d_safe / (2.0 * np.sin(dtheta_safe / 2.0))
+        pose = np.asarray(pose, dtype=np.float64)
+        left = np.array([-np.sin(pose[2]), np.cos(pose[2])])
+        centres = np.stack([pose[:2] + radius * left, pose[:2] - radius * left])
+        dist = np.linalg.norm(points[:, None, :] - centres[None], axis=-1)
+        ok = np.all(dist >= margin * radius, axis=1)
+        return points[int(np.argmax(ok)) if ok.any() else len(points) - 1].copy()
 
 
 def plan_global(
