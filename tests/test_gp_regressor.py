@@ -103,6 +103,36 @@ def test_retrain_continues_and_stays_accurate(terrain, name):
     assert _rmse(gp.predict(X_query), X_query) < 0.25 * np.std(z)
 
 
+def test_add_and_retrain_equals_add_then_retrain(terrain):
+    X, z, X_query = terrain
+    a = TerrainGP(_config("rbf"), EXTENT_M, SEED)
+    a.fit(X[:N_PRIOR], z[:N_PRIOR])
+    a.add(X[N_PRIOR:N_PRIOR + 30], z[N_PRIOR:N_PRIOR + 30])
+    a.retrain()
+    b = TerrainGP(_config("rbf"), EXTENT_M, SEED)
+    b.fit(X[:N_PRIOR], z[:N_PRIOR])
+    b.add_and_retrain(X[N_PRIOR:N_PRIOR + 30], z[N_PRIOR:N_PRIOR + 30])
+    assert b.n_train == a.n_train == N_PRIOR + 30
+    assert_allclose(b.predict(X_query).mean, a.predict(X_query).mean, factor=1e4)
+    assert b.losses == a.losses
+
+
+def test_hyperparameters_fitted_on_a_capped_subset_posterior_on_all(terrain):
+    X, z, X_query = terrain
+    capped = TerrainGP(_config("rbf", max_fit_points=60), EXTENT_M, SEED)
+    capped.fit(X[:N_PRIOR], z[:N_PRIOR])
+    full = TerrainGP(_config("rbf"), EXTENT_M, SEED)
+    full.fit(X[:N_PRIOR], z[:N_PRIOR])
+    assert capped.n_train == N_PRIOR
+    # other data, other hyperparameters; the posterior still uses every point, so it interpolates
+    # the observations about as well
+    assert capped.losses != full.losses
+    at_data = capped.predict(X[:N_PRIOR]).mean
+    assert np.sqrt(np.mean((at_data - z[:N_PRIOR]) ** 2)) < 0.25 * np.std(z)
+    with pytest.raises(ValueError, match="max_fit_points"):
+        _config("rbf", max_fit_points=0)
+
+
 def test_same_seed_same_map_and_another_seed_another_network(terrain, fitted):
     X, z, X_query = terrain
     again = TerrainGP(_config("ak"), EXTENT_M, SEED)

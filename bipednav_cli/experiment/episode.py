@@ -12,7 +12,9 @@ One episode:
 3. after every step the range sensor takes its samples around the robot; at each retrain the GP
    conditions on the new samples, refits its hyperparameters (warm-started) and predicts the
    grid again;
-until the robot is within `goal_radius_m` of the goal (success), steps on
+until the robot is within `goal_radius_m` of the goal (success; a goal without room for the feet
+on the current map is replaced by the nearest point that has it, at most `target_shift_max_m`
+away), steps on
 untraversable ground or falls (failure, recorded), a planner fails (recorded), or the step
 budget runs out.
 
@@ -68,6 +70,12 @@ budgets bind and a run is the same on a loaded machine as on an idle one."""
 
 _GLOBAL_RETRY_FACTOR = 4
 """A global plan that did not reach the goal is made again with this many times the iterations."""
+
+_LEAVE_RAYS = 5
+"""Headings tried by `can_leave` across the safety barriers' cone."""
+
+_LEAVE_STEP_M = 0.05
+"""Sampling step along `can_leave`'s rays."""
 
 _AT_GOAL = "at the goal"
 """The epoch's answer when the robot already stands at the goal's local target."""
@@ -248,10 +256,12 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
                                **_env_metrics(terrain, current_map.mean, current_map.var)}
         gp_t = gp.timings
         t0 = time.perf_counter()
-        gplan = _plan_global(current_map.grid, current, goal_a, g_cfg, global_rng)
+        goal_seen = current_map.foot.nearest_clear(goal_a, l_cfg.z_safe, config.target_shift_max_m)
+        goal_seen = goal_a if goal_seen is None else goal_seen
+        gplan = _plan_global(current_map.grid, current, goal_seen, g_cfg, global_rng)
         row["global_plan_s"] = time.perf_counter() - t0
         row["global_status"] = gplan.status.name
-        outcome = _epoch_body(row, gplan, current, goal_a, current_map, l_cfg, local_rng, predictor, config,
+        outcome = _epoch_body(row, gplan, current, goal_seen, current_map, g_cfg, l_cfg, local_rng, predictor, config,
                               velocity, stance, steps, since_retrain, simulator, terrain, seed, epoch)
         ex, sp, n_walk, failure = outcome
         if ex is not None:
@@ -298,17 +308,16 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
             reached, reason = True, f"reached the goal's nearest point with room for the feet in {steps} steps"
         elif failure is not None:
             reason = failure
-        elif np.hypot(*(current[:2] - goal_a)) <= config.goal_radius_m:
+        elif np.hypot(*(current[:2] - goal_seen)) <= config.goal_radius_m:
             reached, reason = True, f"reached the goal in {steps} steps"
         elif steps >= config.max_steps:
             reason = f"step budget of {config.max_steps} steps ran out"
         retrained = False
         if not reason and (config.retrain_every == 0 or since_retrain >= config.retrain_every):
             t_fit = gp.timings
-            if pending_X:
-                gp.add(np.vstack(pending_X), np.concatenate(pending_y))
-                pending_X, pending_y = [], []
-            gp.retrain()
+            gp.add_and_retrain(np.vstack(pending_X) if pending_X else np.empty((0, 2)),
+                               np.concatenate(pending_y) if pending_y else np.empty(0))
+            pending_X, pending_y = [], []
             current_map = _Map(terrain, gp, loc.lateral_foot_offset_m)
             since_retrain, retrained = 0, True
             row["fit_time_s"] += gp.timings.fit_s - t_fit.fit_s
@@ -340,6 +349,28 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
                          current_map.mean, current_map.var, metrics, timings)
 
 
+def can_leave(grid: GridMap, pose: np.ndarray, config: GlobalPlannerConfig, rays: int = _LEAVE_RAYS) -> bool:
+    """Whether LDA-G-RRT* can place a first vertex from `pose` (x, y, theta): some ray of length
+    d_step at a heading within +-dtheta_safe of theta (`rays` of them, evenly spread) lies on the
+    map at or below z_safe all along (sampled every `_LEAVE_STEP_M`)."""
+    angles = pose[2] + np.linspace(-config.dtheta_safe, config.dtheta_safe, rays)
+    r = np.arange(1, int(np.ceil(config.d_step / _LEAVE_STEP_M)) + 1) * (config.d_step / np.ceil(config.d_step / _LEAVE_STEP_M))
+    pts = pose[:2] + r[None, :, None] * np.stack([np.cos(angles), np.sin(angles)], axis=-1)[:, None, :]
+    inside = grid.contains(pts)
+    ok = inside & (grid.height(np.where(inside[..., None], pts, pose[:2])) <= config.z_safe)
+    return bool(np.any(np.all(ok, axis=1)))
+
+
+def _last_pose_to_leave(grid: GridMap, path: np.ndarray, n_walk: int, config: GlobalPlannerConfig) -> int:
+    """The most steps, at most n_walk, after which the robot can still leave its pose
+    (`can_leave`): a walk that ends facing an obstacle nearer than d_step leaves the next global
+    plan no first vertex inside its safety barriers. n_walk when no pose qualifies."""
+    for k in range(n_walk, 0, -1):
+        if can_leave(grid, path[k], config):
+            return k
+    return n_walk
+
+
 def _plan_global(grid: GridMap, current: np.ndarray, goal: np.ndarray, config: GlobalPlannerConfig,
                  generator: np.random.Generator):
     """LDA-G-RRT* with its iteration budget, run again with `_GLOBAL_RETRY_FACTOR` times the budget
@@ -351,7 +382,7 @@ def _plan_global(grid: GridMap, current: np.ndarray, goal: np.ndarray, config: G
     return gplan
 
 
-def _epoch_body(row, gplan, current, goal, current_map, l_cfg, local_rng, predictor, config, velocity, stance,
+def _epoch_body(row, gplan, current, goal, current_map, g_cfg, l_cfg, local_rng, predictor, config, velocity, stance,
                 steps, since_retrain, simulator, terrain, seed, epoch) -> tuple[Execution | None, Any, int, str | None]:
     """Plan locally and walk one epoch. Returns (execution, step plan, steps asked, failure or None)."""
     from .plan_job import _global_message
@@ -386,6 +417,7 @@ def _epoch_body(row, gplan, current, goal, current_map, l_cfg, local_rng, predic
     if config.retrain_every > 0:
         n_walk = min(n_walk, config.retrain_every - since_retrain)
     n_walk = max(1, min(n_walk, config.max_steps - steps))
+    n_walk = _last_pose_to_leave(current_map.grid, lplan.path, n_walk, g_cfg)
     ex = simulator.execute(sp, terrain, seed=_epoch_seed(seed, epoch), limits=config.limits, max_steps=n_walk)
     failure = None
     if not ex.steps:

@@ -136,6 +136,16 @@ class TerrainGP:
         self._require_fitted()
         self._train(self.config.iterations_retrain if iterations is None else iterations)
 
+    def add_and_retrain(self, X_m: np.ndarray, z_m: np.ndarray, iterations: int | None = None) -> None:
+        """`add` then `retrain` in one: the new observations join the data and the warm-started
+        refit conditions on all of it once (no factor update that the refit would discard)."""
+        self._require_fitted()
+        X_m, z_m = _check_xy(X_m, z_m)
+        if len(z_m):
+            self._X = np.concatenate([self._X, self.input_scaler(X_m)])
+            self._y = np.concatenate([self._y, self.output_scaler(z_m)])
+        self.retrain(iterations)
+
     def _train(self, iterations: int) -> None:
         data = self._padded()
         Z = self._choose_inducing() if self.config.sparse else None
