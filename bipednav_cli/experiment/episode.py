@@ -80,6 +80,12 @@ _LEAVE_STEP_M = 0.05
 _AT_GOAL = "at the goal"
 """The epoch's answer when the robot already stands at the goal's local target."""
 
+_INITIAL_ITERATIONS = 150
+_LR_HYPER = 0.03
+"""The first fit in an episode: 150 Adam steps at a learning rate of 0.03 reach the maps of the
+research code's 450 at 0.01 (`bipednav map` on hills: rmse 0.0302 / 0.0304 m for RBF, 0.0824 /
+0.0822 for NN, 0.0302 / 0.0304 for AK; on N37W112 AK 0.0272 / 0.0277) in a third of the time."""
+
 _FIT_POINTS = 600
 """Hyperparameters are refitted on at most this many observations (`GPConfig.max_fit_points`)."""
 
@@ -101,7 +107,8 @@ class EpisodeConfig:
     local_planner: LocalPlannerConfig = LocalPlannerConfig(time_budget_s=_SAFETY_NET_S)
     sampling: SamplingConfig = SamplingConfig()
     sensor: SensorConfig = SensorConfig()
-    gp: GPConfig = GPConfig(max_fit_points=_FIT_POINTS, buckets_per_octave=_BUCKETS_PER_OCTAVE)
+    gp: GPConfig = GPConfig(iterations_initial=_INITIAL_ITERATIONS, lr_hyper=_LR_HYPER,
+                            max_fit_points=_FIT_POINTS, buckets_per_octave=_BUCKETS_PER_OCTAVE)
     backend: str = "pipm"
     """Simulator backend: a name in `sim.SIMULATORS`."""
     model_error: str = "default"

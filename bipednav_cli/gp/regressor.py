@@ -25,6 +25,9 @@ from .model import GPModel, Prediction, TrainData, bucket_size, pad_data
 from .scaling import InputScaler, OutputScaler
 from .sparse import condition_sparse, predict_sparse
 
+_QUERY_BUCKET_MIN = 64
+"""Smallest padded query block of `TerrainGP.predict`."""
+
 _gram_jit = jax.jit(gram)
 _condition_jit = jax.jit(condition)
 _condition_sparse_jit = jax.jit(condition_sparse)
@@ -241,8 +244,14 @@ class TerrainGP:
         self._require_fitted()
         X_m = np.asarray(X_m, np.float64).reshape(-1, 2)
         Xq = self.input_scaler(X_m)
+        n_query = len(Xq)
         t0 = time.perf_counter()
         c0 = self._compiled.seconds
+        if self.config.sparse or not self._uses_local:
+            # Queries are padded to a size bucket as the data are: a run asks for a few footholds
+            # at a time, and every new count would otherwise compile the prediction again.
+            size = bucket_size(max(n_query, 1), self.config.buckets_per_octave, minimum=_QUERY_BUCKET_MIN)
+            Xq = np.concatenate([Xq, np.repeat(Xq[:1] if n_query else np.zeros((1, 2)), size - n_query, axis=0)])
         if self.config.sparse:
             p = self._compiled(_predict_sparse_jit, self.model, self._post, jnp.asarray(Xq),
                                include_noise=include_noise)
@@ -254,8 +263,8 @@ class TerrainGP:
         else:
             p = self._compiled(_predict_jit, self.model, self._data, self._post, jnp.asarray(Xq),
                                include_noise=include_noise)
-        mean = np.asarray(p.mean) * self.output_scaler.std_m + self.output_scaler.mean_m
-        var = np.asarray(p.var) * self.output_scaler.std_m ** 2
+        mean = np.asarray(p.mean)[:n_query] * self.output_scaler.std_m + self.output_scaler.mean_m
+        var = np.asarray(p.var)[:n_query] * self.output_scaler.std_m ** 2
         self._predict_s += time.perf_counter() - t0 - (self._compiled.seconds - c0)
         return Prediction(mean, var)
 
