@@ -17,6 +17,9 @@ test:
 
 bench:
 	$(BIN)/python benchmarks/bench_gp.py
+	$(BIN)/python benchmarks/bench_planning.py
+	$(BIN)/python benchmarks/bench_sim.py
+	$(BIN)/python benchmarks/bench_episode.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

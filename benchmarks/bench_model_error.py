@@ -46,7 +46,7 @@ def _sklearn_fit(X_train, t_train, X_held, seed):
     return gpr.predict(X_held), fit_s, str(gpr.kernel_)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     from bipednav_cli.model_error.dataset import DatasetConfig, generate_dataset
     from bipednav_cli.model_error.fit import FitConfig, fit_model_error, target_values
 
@@ -57,7 +57,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-sklearn", action="store_true", help="skip the scikit-learn peer")
     parser.add_argument("--json", type=Path, help="also write the figures here")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
 
     print(f"cores: {os.cpu_count()}  jobs: {args.jobs}  backend: {args.backend}  samples: {args.samples}  "
           f"load average: {os.getloadavg()[0]:.2f}")

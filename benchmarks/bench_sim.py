@@ -7,7 +7,11 @@ Figures (medians over `--repeats` runs, one process, one core's worth of work):
 * steps per second of both backends (`make_simulator("pipm")` and `make_simulator("mujoco")`)
   on that same plan, side by side, and their ratio;
 * step-pair samples per second (`MujocoSimulator.step_pair_deviations`, samples drawn uniformly
-  from the model-error dataset's default input range), the lead-in walk included.
+  from the model-error dataset's default input range), the lead-in walk included;
+* without --quick, for each backend of --dataset: the wall time of a 2,000-sample model-error
+  dataset on all cores (target <= 2 minutes on 2) and the model-error GP's held-out error
+  against the mean perturbation (target <= 1.2 %, 10 % at the very least), through
+  `bench_model_error.py` (which also compares the fit with scikit-learn).
 
     .venv/bin/python benchmarks/bench_sim.py            # 100-step plan, 5 repeats, 60 samples
     .venv/bin/python benchmarks/bench_sim.py --quick    # 40-step plan, 2 repeats, 16 samples
@@ -100,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=None, help="plan length (default 100; 40 with --quick)")
     parser.add_argument("--repeats", type=int, default=None, help="timed runs per figure (default 5; 2 with --quick)")
     parser.add_argument("--samples", type=int, default=None, help="step-pair samples (default 60; 16 with --quick)")
+    parser.add_argument("--dataset", nargs="*", default=["pipm", "mujoco"], choices=["pipm", "mujoco"],
+                        help="backends whose 2,000-sample dataset and model-error GP are timed and scored "
+                             "(bench_model_error.py, all cores; none with --quick)")
     args = parser.parse_args(argv)
     steps = args.steps or (40 if args.quick else 100)
     repeats = args.repeats or (2 if args.quick else 5)
@@ -121,6 +128,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\nstep_pair_deviations, {samples} samples, median of {repeats}:")
     print(f"  {pairs['samples_per_s']:.1f} samples/s on one core ({pairs['fell']} of {samples} fell)")
     print(f"  a 2,000-sample dataset on 2 cores: about {2000 / (2 * pairs['samples_per_s']):.0f} s")
+    if not args.quick:
+        import bench_model_error
+
+        for backend in args.dataset:
+            print(f"\nmodel-error dataset and GP, {backend} backend:")
+            bench_model_error.main(["--backend", backend, "--samples", "2000", "--no-sklearn"])
     return 0
 
 

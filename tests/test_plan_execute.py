@@ -143,7 +143,9 @@ def test_mujoco_walks_the_short_plan(tmp_path, capsys):
 
 def test_mujoco_video_gif(tmp_path, capsys):
     out, video = tmp_path / "video", tmp_path / "walk.gif"
-    code, stdout, err = run_cli(["plan", "--execute", "mujoco", "--video", str(video), "--out", str(out)], capsys)
+    # A short walk (about 0.7 m): rendering, not simulation, is what a video costs.
+    code, stdout, err = run_cli(["plan", "--execute", "mujoco", "--video", str(video), "--start", "-5", "-6",
+                                 "0.7853981634", "--goal", "-4.5", "-5.5", "--out", str(out)], capsys)
     if code != 0 and "cannot render" in err:
         pytest.skip(f"no headless rendering here: {err.strip()}")
     assert code == 0, err

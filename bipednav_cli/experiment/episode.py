@@ -61,6 +61,7 @@ from ..sim import Execution, make_simulator, plan_waypoints
 from ..terrain import Terrain
 from .mapping import SamplingConfig, prior_samples
 from .maps import FootprintMap, GridMap
+from .plan_job import global_failure_message, planners_under
 from .provenance import provenance
 
 
@@ -135,11 +136,7 @@ class EpisodeConfig:
 
     def planners(self) -> tuple[GlobalPlannerConfig, LocalPlannerConfig]:
         """The planner configs with the limits in force."""
-        lim = self.limits
-        g = dataclasses.replace(self.global_planner, dtheta_safe=lim.dtheta_safe, z_safe=lim.z_safe)
-        loc = dataclasses.replace(self.local_planner, d_safe=lim.d_safe, dtheta_safe=lim.dtheta_safe,
-                                  z_safe=lim.z_safe)
-        return g, loc
+        return planners_under(self.limits, self.global_planner, self.local_planner)
 
 
 EPOCH_COLUMNS = (
@@ -392,10 +389,8 @@ def _plan_global(grid: GridMap, current: np.ndarray, goal: np.ndarray, config: G
 def _epoch_body(row, gplan, current, goal, current_map, g_cfg, l_cfg, local_rng, predictor, config, velocity, stance,
                 steps, since_retrain, simulator, terrain, seed, epoch) -> tuple[Execution | None, Any, int, str | None]:
     """Plan locally and walk one epoch. Returns (execution, step plan, steps asked, failure or None)."""
-    from .plan_job import _global_message
-
     if gplan.status is not PlannerStatus.EXACT:
-        return None, None, 0, _global_message(gplan.result, current, goal)
+        return None, None, 0, global_failure_message(gplan.result, current, goal)
     waypoint = gplan.reachable_local_waypoint(current, l_cfg.d_safe, l_cfg.dtheta_safe)
     if waypoint is None:
         return None, None, 0, "the global plan has no local waypoint beyond the robot"

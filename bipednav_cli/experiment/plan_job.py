@@ -76,11 +76,17 @@ class PlanConfig:
 
     def planners(self) -> tuple[GlobalPlannerConfig, LocalPlannerConfig]:
         """The planner configs with the limits in force."""
-        lim = self.limits
-        g = dataclasses.replace(self.global_planner, dtheta_safe=lim.dtheta_safe, z_safe=lim.z_safe)
-        loc = dataclasses.replace(self.local_planner, d_safe=lim.d_safe, dtheta_safe=lim.dtheta_safe,
-                                  z_safe=lim.z_safe)
-        return g, loc
+        return planners_under(self.limits, self.global_planner, self.local_planner)
+
+
+def planners_under(limits: SafetyLimits, global_planner: GlobalPlannerConfig,
+                   local_planner: LocalPlannerConfig) -> tuple[GlobalPlannerConfig, LocalPlannerConfig]:
+    """Both planner configs with the step-safety limits in force: dtheta_safe and z_safe for
+    LDA-G-RRT*, d_safe, dtheta_safe and z_safe for LDA-L-RRT*."""
+    g = dataclasses.replace(global_planner, dtheta_safe=limits.dtheta_safe, z_safe=limits.z_safe)
+    loc = dataclasses.replace(local_planner, d_safe=limits.d_safe, dtheta_safe=limits.dtheta_safe,
+                              z_safe=limits.z_safe)
+    return g, loc
 
 
 class PlanResult(NamedTuple):
@@ -152,7 +158,7 @@ def run_plan(terrain: Terrain, config: PlanConfig, seed: int, *, start: tuple[fl
                           targets, replans, step_plan, timings, ok, message, samples)
 
     if gplan.status is not PlannerStatus.EXACT:
-        return finish(False, _global_message(gplan.result, start_a, goal_a))
+        return finish(False, global_failure_message(gplan.result, start_a, goal_a))
     local_rng = rng(seed, "local_rrt")
     foot_map = FootprintMap(grid_map, config.locomotion.lateral_foot_offset_m)
     current = start_a.copy()
@@ -183,7 +189,7 @@ def run_plan(terrain: Terrain, config: PlanConfig, seed: int, *, start: tuple[fl
             timings["global_plan_s"] += time.perf_counter() - t0
             replans.append(plan_now.status.name)
             if plan_now.status is not PlannerStatus.EXACT:
-                return finish(False, "re-" + _global_message(plan_now.result, current, goal_a))
+                return finish(False, "re-" + global_failure_message(plan_now.result, current, goal_a))
     else:
         if all_targets:
             return finish(False, f"the goal was not reached within {config.max_epochs} local plans")
@@ -199,7 +205,8 @@ def run_plan(terrain: Terrain, config: PlanConfig, seed: int, *, start: tuple[fl
     return finish(True, f"planned {len(local_plans)} local target(s), {n} footsteps")
 
 
-def _global_message(result, start: np.ndarray, goal: np.ndarray) -> str:
+def global_failure_message(result, start: np.ndarray, goal: np.ndarray) -> str:
+    """A one-line reason for a global plan that is not EXACT, naming the start or goal at fault."""
     status = result.status
     if status is PlannerStatus.INFEASIBLE and result.terminated_by == "stall":
         return (f"global plan INFEASIBLE: the tree stopped growing from ({start[0]:.2f}, {start[1]:.2f}); "
