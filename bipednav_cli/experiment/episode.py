@@ -87,6 +87,12 @@ _LR_HYPER = 0.03
 research code's 450 at 0.01 (`bipednav map` on hills: rmse 0.0302 / 0.0304 m for RBF, 0.0824 /
 0.0822 for NN, 0.0302 / 0.0304 for AK; on N37W112 AK 0.0272 / 0.0277) in a third of the time."""
 
+_CONE_WIDENING = (2.0, 4.0)
+"""Factors by which a stalled global plan widens its safety barriers, in turn (`_plan_global`)."""
+
+_MAX_CONE_RAD = 0.5
+"""The widest half-angle a widened barrier may reach."""
+
 _FIT_POINTS = 600
 """Hyperparameters are refitted on at most this many observations (`GPConfig.max_fit_points`)."""
 
@@ -143,7 +149,7 @@ EPOCH_COLUMNS = (
     "epoch", "steps", "n_train", "retrained", "fit_time_s", "predict_time_s", "global_plan_s",
     "local_plan_s", "psp_s", "sim_s", "env_error_sum_m", "env_error_mean_m", "env_std_m",
     "path_error_m2", "path_error_mean_abs_m", "path_std_m", "steps_walked", "global_status",
-    "local_status",
+    "global_cone_factor", "local_status", "local_map",
 )
 """Columns of epochs.csv, one row per planning epoch (the map of that epoch is the one measured)."""
 
@@ -262,7 +268,7 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
         t0 = time.perf_counter()
         goal_seen = current_map.foot.nearest_clear(goal_a, l_cfg.z_safe, config.target_shift_max_m)
         goal_seen = goal_a if goal_seen is None else goal_seen
-        gplan = _plan_global(current_map.grid, current, goal_seen, g_cfg, global_rng)
+        gplan, row["global_cone_factor"] = _plan_global(current_map.grid, current, goal_seen, g_cfg, global_rng)
         row["global_plan_s"] = time.perf_counter() - t0
         row["global_status"] = gplan.status.name
         outcome = _epoch_body(row, gplan, current, goal_seen, current_map, g_cfg, l_cfg, local_rng, predictor, config,
@@ -308,6 +314,7 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
             timings[key] += row[key]
         row.setdefault("steps_walked", 0)
         row.setdefault("local_status", None)
+        row.setdefault("local_map", None)
         if failure == _AT_GOAL:
             reached, reason = True, f"reached the goal's nearest point with room for the feet in {steps} steps"
         elif failure is not None:
@@ -378,12 +385,24 @@ def _last_pose_to_leave(grid: GridMap, path: np.ndarray, n_walk: int, config: Gl
 def _plan_global(grid: GridMap, current: np.ndarray, goal: np.ndarray, config: GlobalPlannerConfig,
                  generator: np.random.Generator):
     """LDA-G-RRT* with its iteration budget, run again with `_GLOBAL_RETRY_FACTOR` times the budget
-    when that did not reach the goal (APPROXIMATE) or did not leave the start (TIMEOUT)."""
+    when that did not reach the goal (APPROXIMATE) or did not leave the start (TIMEOUT); when its
+    tree cannot leave the start inside the safety barriers (INFEASIBLE by stall: the robot faces
+    ground the retrained map now marks untraversable), run again with the barriers' half-angle
+    widened by each factor of `_CONE_WIDENING` in turn. The local planner still turns at most
+    dtheta_safe a step, so a wider cone only lets the global path bend sooner. Returns
+    (plan, the cone factor used)."""
     gplan = plan_global(grid, current, goal, config, rng=generator)
     if gplan.status in (PlannerStatus.APPROXIMATE, PlannerStatus.TIMEOUT):
         bigger = dataclasses.replace(config, iterations=config.iterations * _GLOBAL_RETRY_FACTOR)
         gplan = plan_global(grid, current, goal, bigger, rng=generator)
-    return gplan
+    factor = 1.0
+    for widen in _CONE_WIDENING:
+        if not (gplan.status is PlannerStatus.INFEASIBLE and gplan.result.terminated_by == "stall"):
+            break
+        factor = widen
+        wider = dataclasses.replace(config, dtheta_safe=min(config.dtheta_safe * widen, _MAX_CONE_RAD))
+        gplan = plan_global(grid, current, goal, wider, rng=generator)
+    return gplan, factor
 
 
 def _epoch_body(row, gplan, current, goal, current_map, g_cfg, l_cfg, local_rng, predictor, config, velocity, stance,
@@ -403,8 +422,16 @@ def _epoch_body(row, gplan, current, goal, current_map, g_cfg, l_cfg, local_rng,
         return None, None, 0, _AT_GOAL if np.hypot(*(waypoint - goal)) <= config.goal_radius_m else \
             f"the robot stands at local target ({target[0]:.2f}, {target[1]:.2f}) with no other waypoint ahead"
     t0 = time.perf_counter()
-    lplan = plan_local(current_map.foot, current, target, dataclasses.replace(l_cfg, first_foot=stance),
-                       rng=local_rng, uncertainty=current_map.grid, model_error=predictor)
+    local_cfg = dataclasses.replace(l_cfg, first_foot=stance)
+    lplan = plan_local(current_map.foot, current, target, local_cfg, rng=local_rng, uncertainty=current_map.grid,
+                       model_error=predictor)
+    row["local_map"] = "footprint"
+    if lplan.status is PlannerStatus.INVALID_START:
+        # The retrained map puts ground above z_safe within a foot's offset of where the robot
+        # stands: it stands there all the same, so it plans its way out on the centre-line map.
+        lplan = plan_local(current_map.grid, current, target, local_cfg, rng=local_rng,
+                           uncertainty=current_map.grid, model_error=predictor)
+        row["local_map"] = "centre line"
     row["local_plan_s"] = time.perf_counter() - t0
     row["local_status"] = lplan.status.name
     if lplan.chosen_index is None or lplan.status not in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE) \
