@@ -84,8 +84,8 @@ def one_episode(name: str, kernel: str, seed: int, overrides: list[str]) -> dict
 def run_study(names: tuple[str, ...], seeds: int, out: Path, jobs: int | None) -> None:
     """Time `bipednav benchmark` + `bipednav report` end to end, as a user runs them."""
     exe = Path(sys.executable).with_name("bipednav")
-    cmd = [str(exe), "benchmark", "--kernel", "all", "--terrain", *names, "--seeds", str(seeds),
-           "--protocol", "fixed", "--executor", "local", "--out", str(out)]
+    cmd = [str(exe), "benchmark", "--kernel", "all", *(a for n in names for a in ("--terrain", n)),
+           "--seeds", str(seeds), "--protocol", "fixed", "--executor", "local", "--out", str(out)]
     if jobs:
         cmd += ["--jobs", str(jobs)]
     t0 = time.perf_counter()
