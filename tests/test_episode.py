@@ -65,6 +65,10 @@ def test_each_kernel_reaches_the_goal(kernel, rolling, rbf_run):
     assert 0 <= m["path_error_m2"] < 0.01 and 0 < m["path_std_m"] < 0.2
     assert m["env_error_sum_m"] == pytest.approx(m["env_error_mean_m"] * 2500)
     assert m["retrains"] >= 1 and res.epochs[-1]["n_train"] > 200
+    # refits, not the first fit; each epoch's fit time is that of the map it planned on
+    assert m["retrains"] == sum(e["retrained"] for e in res.epochs) - 1
+    assert res.epochs[0]["fit_time_s"] > 0
+    assert all((e["fit_time_s"] > 0) == e["retrained"] for e in res.epochs)
 
 
 def test_path_error_is_measured_before_the_step_is_observed(rbf_run, rolling):

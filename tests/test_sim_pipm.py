@@ -147,3 +147,36 @@ def test_sensor_samples_within_reach_on_the_map_with_noise():
     assert 0.005 < resid.std() < 0.03
     X2, z2 = RangeSensor(terrain, SensorConfig(), rng(0, "sensor")).sense(centres)
     np.testing.assert_array_equal(X, X2)
+
+
+class _NextStepAware:
+    """A predictor whose deviation depends on the next step's length d_n."""
+
+    def predict(self, features: np.ndarray) -> np.ndarray:
+        return 0.01 + 0.05 * np.asarray(features)[:, 3]
+
+
+def test_a_walk_cut_short_deviates_as_the_same_steps_of_the_whole_walk():
+    terrain = _flat()
+    wp = _straight(10)
+    plan = plan_steps(wp, np.zeros(len(wp)), limits=LIMITS)
+    sim = make_simulator("pipm", _NextStepAware())
+    whole = sim.execute(plan, terrain, seed=0, limits=LIMITS).lateral_deviations_m()
+    prefix = sim.execute(plan, terrain, seed=0, limits=LIMITS, max_steps=3).lateral_deviations_m()
+    np.testing.assert_array_equal(prefix, whole[:3])
+
+
+def test_a_foot_outside_the_placement_range_is_walked_not_a_fall():
+    import dataclasses
+
+    from bipednav_cli.locomotion import StepStatus
+
+    terrain = _flat()
+    wp = _straight(8)
+    plan = plan_steps(wp, np.zeros(len(wp)), limits=LIMITS)
+    status = list(plan.status)
+    status[2] = StepStatus.LATERAL_RANGE
+    flagged = dataclasses.replace(plan, status=tuple(status))
+    ex = make_simulator("pipm").execute(flagged, terrain, seed=0, limits=LIMITS)
+    assert ex.completed and not ex.fell
+

@@ -151,7 +151,10 @@ EPOCH_COLUMNS = (
     "path_error_m2", "path_error_mean_abs_m", "path_std_m", "steps_walked", "global_status",
     "global_cone_factor", "local_status", "local_map",
 )
-"""Columns of epochs.csv, one row per planning epoch (the map of that epoch is the one measured)."""
+"""Columns of epochs.csv, one row per planning epoch. The map of the epoch is the one measured;
+`retrained` says it was fitted for this epoch (the first fit for epoch 0), and `fit_time_s` /
+`predict_time_s` are what that fit and its grid prediction cost, plus the epoch's own foothold
+predictions."""
 
 
 class EpisodeResult(NamedTuple):
@@ -259,7 +262,9 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
     path_mean: list[float] = []
     path_std: list[float] = []
     reached, reason = False, ""
-    retrained = True
+    retrained, refits = True, 0
+    # The cost of the map each epoch plans on: the first fit for epoch 0, then each refit.
+    map_fit_s, map_predict_s = gp.timings.fit_s, gp.timings.predict_s
 
     for epoch in range(config.max_epochs):
         row: dict[str, Any] = {"epoch": epoch, "steps": steps, "n_train": gp.n_train, "retrained": retrained,
@@ -284,9 +289,10 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
                 for s, m_k, s_k in zip(walked, fmean, fstd):
                     executed.append({**s.record(), "epoch": epoch, "predicted_height_m": float(m_k),
                                      "predicted_std_m": float(s_k)})
-                path_true.extend(fx[:, 2].tolist())
-                path_mean.extend(fmean.tolist())
-                path_std.extend(fstd.tolist())
+                on_map = np.isfinite(fx[:, 2])  # a foot off the map has no true height to score
+                path_true.extend(fx[on_map, 2].tolist())
+                path_mean.extend(fmean[on_map].tolist())
+                path_std.extend(fstd[on_map].tolist())
                 footholds.extend(fx)
                 com_path.extend(np.array([s.achieved_apex_m for s in walked]))
                 t0 = time.perf_counter()
@@ -307,8 +313,8 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
             row["steps_walked"] = len(walked)
             row["sim_s"] = ex.wall_s
         row.update(_path_metrics(np.array(path_true), np.array(path_mean), np.array(path_std)))
-        row["fit_time_s"] = gp.timings.fit_s - gp_t.fit_s
-        row["predict_time_s"] = gp.timings.predict_s - gp_t.predict_s
+        row["fit_time_s"] = map_fit_s if retrained else 0.0
+        row["predict_time_s"] = (map_predict_s if retrained else 0.0) + gp.timings.predict_s - gp_t.predict_s
         for key in ("global_plan_s", "local_plan_s", "psp_s", "sim_s"):
             row.setdefault(key, 0.0)
             timings[key] += row[key]
@@ -330,9 +336,9 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
                                np.concatenate(pending_y) if pending_y else np.empty(0))
             pending_X, pending_y = [], []
             current_map = _Map(terrain, gp, loc.lateral_foot_offset_m)
-            since_retrain, retrained = 0, True
-            row["fit_time_s"] += gp.timings.fit_s - t_fit.fit_s
-            row["predict_time_s"] += gp.timings.predict_s - t_fit.predict_s
+            since_retrain, retrained, refits = 0, True, refits + 1
+            map_fit_s = gp.timings.fit_s - t_fit.fit_s
+            map_predict_s = gp.timings.predict_s - t_fit.predict_s
         epochs.append({c: row.get(c) for c in EPOCH_COLUMNS})
         if on_epoch is not None:
             on_epoch(epochs[-1])
@@ -350,8 +356,10 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
     metrics = {**_path_metrics(np.array(path_true), np.array(path_mean), np.array(path_std)),
                **_env_metrics(terrain, current_map.mean, current_map.var),
                "steps": steps, "epochs": len(epochs),
-               "retrain_every_steps": config.retrain_every,
-               "retrains": int(sum(1 for e in epochs if e["retrained"])),
+               # retrain_every = 0 retrains at each local waypoint: report the cadence that gave
+               "retrain_every_steps": config.retrain_every if config.retrain_every > 0
+               else (steps / refits if refits else float("nan")),
+               "retrains": refits,
                "mean_abs_deviation_m": float(np.mean([abs(e["lateral_deviation_m"]) for e in executed]))
                if executed else float("nan"),
                "total_time_s": timings["total_s"]}

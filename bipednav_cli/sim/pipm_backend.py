@@ -40,6 +40,13 @@ from .point_mass import PointMassSampler
 from .protocol import Execution, StepOutcome
 
 
+_WALKABLE = (StepStatus.FEASIBLE, StepStatus.FOOTHOLD_TOO_HIGH, StepStatus.STEP_TOO_LONG,
+             StepStatus.LATERAL_RANGE)
+"""Plan steps with a foot switch (the others have none: the pendulum falls); a foothold above
+z_safe is judged on the true terrain, and a long step or a foot outside the placement range is
+walked as planned."""
+
+
 @dataclasses.dataclass(frozen=True)
 class PipmConfig:
     """The reduced-order backend's settings."""
@@ -89,7 +96,9 @@ class PipmSimulator:
         if m == 0:
             return Execution(self.name, (), n_planned, time.perf_counter() - t0, 0.0)
         waypoints = plan_waypoints(plan)
-        features = step_features(waypoints[: m + 1], terrain)
+        # Features of the whole plan, then the walked steps: a walk cut short still knows the
+        # step that follows its last one (the last row of a path has no next step).
+        features = step_features(waypoints, terrain)[:m]
         mean, var = _deviation_model(self.model_error, features)
         eps = rng(seed, "simulator").standard_normal(m) if self.config.stochastic else np.zeros(m)
         magnitude = np.abs(mean + np.sqrt(var) * eps)
@@ -108,8 +117,7 @@ class PipmSimulator:
         for k in range(m):
             fell, untraversable, reason = False, False, ""
             status = plan.status[k]
-            if status not in (StepStatus.FEASIBLE, StepStatus.FOOTHOLD_TOO_HIGH,
-                              StepStatus.STEP_TOO_LONG) or not np.isfinite(duration[k]):
+            if status not in _WALKABLE or not np.isfinite(duration[k]):
                 fell, reason = True, f"step {k} has no foot switch in the plan ({plan.reason[k]})"
             elif not on_map[k]:
                 untraversable, reason = True, f"step {k} lands off the map"
