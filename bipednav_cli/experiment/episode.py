@@ -278,7 +278,7 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
         row["global_status"] = gplan.status.name
         outcome = _epoch_body(row, gplan, current, goal_seen, current_map, g_cfg, l_cfg, local_rng, predictor, config,
                               velocity, stance, steps, since_retrain, simulator, terrain, seed, epoch)
-        ex, sp, n_walk, failure = outcome
+        ex, sp, failure = outcome
         if ex is not None:
             walked = ex.steps
             wp = plan_waypoints(sp)
@@ -414,20 +414,20 @@ def _plan_global(grid: GridMap, current: np.ndarray, goal: np.ndarray, config: G
 
 
 def _epoch_body(row, gplan, current, goal, current_map, g_cfg, l_cfg, local_rng, predictor, config, velocity, stance,
-                steps, since_retrain, simulator, terrain, seed, epoch) -> tuple[Execution | None, Any, int, str | None]:
-    """Plan locally and walk one epoch. Returns (execution, step plan, steps asked, failure or None)."""
+                steps, since_retrain, simulator, terrain, seed, epoch) -> tuple[Execution | None, Any, str | None]:
+    """Plan locally and walk one epoch. Returns (execution, step plan, failure or None)."""
     if gplan.status is not PlannerStatus.EXACT:
-        return None, None, 0, global_failure_message(gplan.result, current, goal)
+        return None, None, global_failure_message(gplan.result, current, goal)
     waypoint = gplan.reachable_local_waypoint(current, l_cfg.d_safe, l_cfg.dtheta_safe)
     if waypoint is None:
-        return None, None, 0, "the global plan has no local waypoint beyond the robot"
+        return None, None, "the global plan has no local waypoint beyond the robot"
     target = current_map.foot.nearest_clear(waypoint, l_cfg.z_safe, config.target_shift_max_m)
     if target is None:
-        return None, None, 0, f"local target ({waypoint[0]:.2f}, {waypoint[1]:.2f}) has no room for the feet"
+        return None, None, f"local target ({waypoint[0]:.2f}, {waypoint[1]:.2f}) has no room for the feet"
     if np.hypot(*(target - current[:2])) <= l_cfg.goal_radius_m:
         # Already at the target: only the goal's own foot-room point can be left (every other
         # local waypoint lies beyond the robot), so the robot stands as near the goal as its feet allow.
-        return None, None, 0, _AT_GOAL if np.hypot(*(waypoint - goal)) <= config.goal_radius_m else \
+        return None, None, _AT_GOAL if np.hypot(*(waypoint - goal)) <= config.goal_radius_m else \
             f"the robot stands at local target ({target[0]:.2f}, {target[1]:.2f}) with no other waypoint ahead"
     t0 = time.perf_counter()
     local_cfg = dataclasses.replace(l_cfg, first_foot=stance)
@@ -444,7 +444,7 @@ def _epoch_body(row, gplan, current, goal, current_map, g_cfg, l_cfg, local_rng,
     row["local_status"] = lplan.status.name
     if lplan.chosen_index is None or lplan.status not in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE) \
             or len(lplan.path) < 2:
-        return None, None, 0, f"local plan to ({target[0]:.2f}, {target[1]:.2f}) ended {lplan.status.name}"
+        return None, None, f"local plan to ({target[0]:.2f}, {target[1]:.2f}) ended {lplan.status.name}"
     t0 = time.perf_counter()
     sp = plan_steps(lplan.path, lambda xs, ys: current_map.grid.height(np.stack([xs, ys], axis=-1)),
                     config.locomotion, limits=config.limits, initial_apex_velocity_m_s=velocity,
@@ -462,7 +462,7 @@ def _epoch_body(row, gplan, current, goal, current_map, g_cfg, l_cfg, local_rng,
     elif not ex.steps[-1].ok:
         bad = ex.steps[-1]
         failure = ("fell: " if bad.fell else "untraversable: ") + bad.reason
-    return ex, sp, n_walk, failure
+    return ex, sp, failure
 
 
 def episode_record(result: EpisodeResult) -> dict[str, Any]:
