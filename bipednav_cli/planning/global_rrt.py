@@ -255,12 +255,6 @@ class GlobalPlan:
         """(q, 2) the local waypoints, in order; the last is the path's end."""
         return self.result.path[self.local_waypoint_indices]
 
-    @property
-    def next_local_waypoint(self) -> np.ndarray | None:
-        """The first local waypoint other than v_0 (the local planner's next target), if any."""
-        later = self.local_waypoint_indices[self.local_waypoint_indices > 0]
-        return self.result.path[later[0]].copy() if later.size else None
-
     def reachable_local_waypoint(self, pose: np.ndarray, d_safe: float, dtheta_safe: float,
                                  margin: float = TURN_MARGIN) -> np.ndarray | None:
         """The first local waypoint beyond v_0 that the robot at pose (x, y, theta) can walk to

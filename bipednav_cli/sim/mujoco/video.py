@@ -123,3 +123,6 @@ class VideoRecorder:
     def __exit__(self, exc_type, exc, tb) -> None:
         if self.renderer is not None:
             self.renderer.close()
+        if exc_type is not None:
+            # A walk that raised publishes nothing: drop its frames and any partial MP4.
+            self.writer.discard()
