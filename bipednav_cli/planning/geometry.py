@@ -7,19 +7,10 @@ import math
 
 import numpy as np
 
+from ..locomotion.features import wrap_angle, wrap_angle_at  # noqa: F401  (re-exported)
 from .protocols import GriddedHeightMap, HeightMap, PointHeightMap
 
 DEFAULT_SEGMENT_RESOLUTION_M = 0.05
-
-
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
-    """The angle mapped to [-pi, pi): wrap(a) = (a + pi) mod 2 pi - pi."""
-    return np.mod(np.asarray(angle, dtype=np.float64) + np.pi, 2 * np.pi) - np.pi
-
-
-def wrap_angle_at(angle: float) -> float:
-    """`wrap_angle` of one Python float (Python's float % is NumPy's mod: the same result)."""
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def heading_changes(path: np.ndarray) -> np.ndarray:

@@ -42,6 +42,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..locomotion.features import step_features
 from ..registry import Registry
 from .core import (
     Extension,
@@ -502,26 +503,6 @@ def _polyline_ok(height_map, a, b, extra, z_safe, resolution) -> bool:
 
 
 # ----- candidate scoring -----------------------------------------------------------------------
-
-
-def step_features(path: np.ndarray, height_map: HeightMap) -> np.ndarray:
-    """Model-error GP inputs, one row per step onto waypoint i = 1, ..., p - 1; shape (p - 1, 6).
-
-    Row i - 1 is (d_c, dtheta_c, dz_c, d_n, dtheta_n, dz_n) with
-      d_c = ||xy_i - xy_{i-1}||, dtheta_c = wrap(theta_i - theta_{i-1}), dz_c = mu_z(xy_i) - mu_z(xy_{i-1}),
-    and the same from waypoint i to i + 1 for subscript n; the last step has no next one, so its
-    (d_n, dtheta_n, dz_n) = (0, 0, 0) (the robot stops there).
-    """
-    path = np.asarray(path, dtype=np.float64)
-    if path.shape[0] < 2:
-        return np.zeros((0, 6))
-    z = np.asarray(height_map.height(path[:, :2]), dtype=np.float64)
-    delta = np.diff(path[:, :2], axis=0)
-    current = np.column_stack(
-        [np.hypot(delta[:, 0], delta[:, 1]), wrap_angle(np.diff(path[:, 2])), np.diff(z)]
-    )
-    following = np.vstack([current[1:], np.zeros((1, 3))])
-    return np.hstack([current, following])
 
 
 def lateral_offsets(path: np.ndarray, deviations: np.ndarray, first_foot: str = "left") -> np.ndarray:

@@ -10,6 +10,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ..locomotion.features import ModelErrorPredictor, ZeroModelError  # noqa: F401  (re-exported)
+
 
 @runtime_checkable
 class HeightMap(Protocol):
@@ -75,31 +77,6 @@ class UncertaintyMap(Protocol):
     def std(self, xy: np.ndarray) -> np.ndarray:
         """sigma_z at points `xy` of shape (..., 2); returns shape (...)."""
         ...
-
-
-@runtime_checkable
-class ModelErrorPredictor(Protocol):
-    """The model-error GP: the absolute lateral deviation |Delta y_1| of a step, in metres.
-
-    Features, one row per step, are (d_c, dtheta_c, dz_c, d_n, dtheta_n, dz_n): distance (m),
-    heading change (rad) and height change (m) from the previous waypoint to the current one
-    (subscript c) and from the current waypoint to the next one (subscript n).
-    """
-
-    def predict(self, features: np.ndarray) -> np.ndarray:
-        """|Delta y_1| in metres for `features` of shape (n, 6); returns shape (n,)."""
-        ...
-
-
-class ZeroModelError:
-    """A model-error predictor that predicts no deviation: |Delta y_1| = 0 for every step."""
-
-    def predict(self, features: np.ndarray) -> np.ndarray:
-        """Zeros of shape (n,) for `features` of shape (n, 6)."""
-        features = np.asarray(features, dtype=np.float64)
-        if features.ndim != 2 or features.shape[1] != 6:
-            raise ValueError(f"features must have shape (n, 6), got {features.shape}")
-        return np.zeros(features.shape[0])
 
 
 class ConstantUncertainty:

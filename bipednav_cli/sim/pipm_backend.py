@@ -3,7 +3,7 @@ model-error GP.
 
 Step k of a plan lands foot k + 1 and ends at apex k + 1. The backend draws the step's lateral
 deviation from the model-error GP at the step's features x_k = (d_c, dtheta_c, dz_c, d_n,
-dtheta_n, dz_n) (`planning.step_features` on the plan's waypoints and the TRUE terrain heights):
+dtheta_n, dz_n) (`locomotion.step_features` on the plan's waypoints and the TRUE terrain heights):
 
     |Delta y_k| = | mu(x_k) + sigma(x_k) eps_k |,   eps_k ~ N(0, 1) from the seed's simulator stream,
     Delta y_k   = s_k |Delta y_k|,                  s_k = +1 (left stance at apex k + 1) or -1,
@@ -32,8 +32,7 @@ import numpy as np
 
 from ..locomotion import SafetyLimits, StepPlan, StepStatus
 from ..locomotion.pipm import H_APEX_M
-from ..planning import ZeroModelError
-from ..planning.local_rrt import step_features
+from ..locomotion.features import ZeroModelError, step_features
 from ..seeding import rng
 from ..terrain import Terrain
 from .point_mass import PointMassSampler

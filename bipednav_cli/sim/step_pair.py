@@ -8,7 +8,7 @@ waypoints
     w_{L+2}         = w_{L+1} + d_n (cos theta_n, sin theta_n),      theta_n = theta_c + dtheta_n,
     w_{L+3}         = w_{L+2} + d_n (cos theta_n, sin theta_n)       (a run-out step),
 
-so step c lands on waypoint L + 1 and step n on L + 2, matching `planning.step_features`, whose
+so step c lands on waypoint L + 1 and step n on L + 2, matching `locomotion.step_features`, whose
 row for the step onto waypoint i is (d, dtheta, dz) onto i and (d, dtheta, dz) onto i + 1. The
 terrain is flat at 0 except that the nearest-waypoint (Voronoi) cells of w_{L+1} and of w_{L+2}
 (and the run-out) stand at dz_c and dz_c + dz_n: every foot lies in its own waypoint's cell (it
