@@ -290,6 +290,8 @@ class KernelSpec:
     name: str
     description: str
     make: Any
+    label: str
+    """How tables and figures name the kernel (the paper's abbreviation)."""
 
 
 def _make_rbf(key, *, lengthscale=0.1, signal_variance=1.0, **_):
@@ -309,9 +311,10 @@ def _make_ak(key, *, ak_lengthscales=(0.1, 0.5), ak_num_lengthscales=10, ak_hidd
 
 
 KERNELS: Registry[KernelSpec] = Registry("kernel")
-KERNELS.register("rbf", KernelSpec("rbf", "squared-exponential (stationary)", _make_rbf))
-KERNELS.register("nn", KernelSpec("nn", "neural-network arcsin kernel (non-stationary), local approximation", _make_nn))
-KERNELS.register("ak", KernelSpec("ak", "Attentive Kernel (non-stationary, learned MLP)", _make_ak))
+KERNELS.register("rbf", KernelSpec("rbf", "squared-exponential (stationary)", _make_rbf, "RBF"))
+KERNELS.register("nn", KernelSpec("nn", "neural-network arcsin kernel (non-stationary), local approximation",
+                                  _make_nn, "NN"))
+KERNELS.register("ak", KernelSpec("ak", "Attentive Kernel (non-stationary, learned MLP)", _make_ak, "AK"))
 
 
 def make_kernel(name: str, key: jax.Array, **options) -> Kernel:
