@@ -25,6 +25,8 @@ from .psp import (
     two_step_lateral_foot,
 )
 from .safety import (
+    Z_SAFE_M,
+    LimitsConfig,
     LocomotionConfig,
     SafetyLimits,
     default_limits,
@@ -35,10 +37,10 @@ from .safety import (
 )
 
 __all__ = [
-    "GRAVITY_M_S2", "H_APEX_M", "HeightSource", "LateralPlacement", "LocomotionConfig",
+    "GRAVITY_M_S2", "H_APEX_M", "HeightSource", "LateralPlacement", "LimitsConfig", "LocomotionConfig",
     "SafetyLimits", "SagittalSwitch", "StepPlan", "StepStatus", "acceleration",
     "apex_velocity_cost", "default_limits", "derive_limits", "feasible_step_length_m", "flow",
     "half_step_time_s", "lateral_placement", "omega", "omega_range_per_s", "orbital_energy",
     "pendulum_height_m", "periodic_sway_m", "plan_steps", "safe_heading_change_rad",
-    "sagittal_switch", "travel_time_s", "two_step_lateral_foot",
+    "sagittal_switch", "travel_time_s", "two_step_lateral_foot", "Z_SAFE_M",
 ]

@@ -104,8 +104,6 @@ class LocomotionConfig:
     """Longest step the foot-placement range allows (the TAMP step primitives)."""
     h_apex_m: float = H_APEX_M
     """Apex CoM height above the stance foot."""
-    z_safe_m: float = 0.15
-    """Highest traversable terrain elevation (becomes SafetyLimits.z_safe)."""
     d_safe_margin_fraction: float = 0.10
     """d_safe = (1 + margin) d_min."""
     first_stance_foot: Literal["left", "right"] = "left"
@@ -122,30 +120,34 @@ class LocomotionConfig:
             raise ConfigError(
                 "lateral_foot_offset_range_m must satisfy 0 < low < lateral_foot_offset_m < high")
         for name in ("max_apex_velocity_change_m_s", "apex_velocity_grid_step_m_s",
-                     "max_step_length_m", "h_apex_m", "z_safe_m"):
+                     "max_step_length_m", "h_apex_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"{name} must be positive and finite, got {value!r}")
         for name in ("lateral_regulation_weight", "d_safe_margin_fraction"):
             if not getattr(self, name) >= 0.0:
                 raise ConfigError(f"{name} must be non-negative")
-        if self.z_safe_m >= self.h_apex_m:
-            raise ConfigError("z_safe_m must be smaller than h_apex_m")
         if self.first_stance_foot not in ("left", "right"):
             raise ConfigError("first_stance_foot must be 'left' or 'right'")
 
 
-def omega_range_per_s(config: LocomotionConfig) -> tuple[float, float]:
+Z_SAFE_M = 0.15
+"""The paper's z_safe: ground above 0.15 m is untraversable."""
+
+
+def omega_range_per_s(config: LocomotionConfig, z_safe: float = Z_SAFE_M) -> tuple[float, float]:
     """(sqrt(g / (h + z_safe)), sqrt(g / (h - z_safe))): the admissible PIPM omegas, 1/s."""
-    h, dz = config.h_apex_m, config.z_safe_m
+    h, dz = config.h_apex_m, z_safe
+    if not 0.0 < dz < h:
+        raise ConfigError(f"z_safe must lie in (0, h_apex_m = {h} m), got {dz!r}")
     return math.sqrt(GRAVITY_M_S2 / (h + dz)), math.sqrt(GRAVITY_M_S2 / (h - dz))
 
 
-def feasible_step_length_m(config: LocomotionConfig) -> float:
+def feasible_step_length_m(config: LocomotionConfig, z_safe: float = Z_SAFE_M) -> float:
     """d_min = sqrt(dv (2 v_max - dv)) / omega_min: every admissible step longer is feasible."""
     v_lo, v_hi = config.apex_velocity_range_m_s
     dv = min(config.max_apex_velocity_change_m_s, v_hi - v_lo)
-    return math.sqrt(dv * (2.0 * v_hi - dv)) / omega_range_per_s(config)[0]
+    return math.sqrt(dv * (2.0 * v_hi - dv)) / omega_range_per_s(config, z_safe)[0]
 
 
 def safe_heading_change_rad(step_length_m: float, config: LocomotionConfig) -> float:
@@ -160,20 +162,48 @@ def safe_heading_change_rad(step_length_m: float, config: LocomotionConfig) -> f
     return min(inward, outward, math.pi / 2.0)
 
 
-def derive_limits(config: LocomotionConfig) -> SafetyLimits:
+def derive_limits(config: LocomotionConfig, z_safe: float = Z_SAFE_M) -> SafetyLimits:
     """SafetyLimits(d_safe = (1 + margin) d_min, dtheta_safe at max_step_length_m, z_safe)
     from the PIPM; the derivation is in this module's docstring.
 
     Raises ConfigError when no step up to max_step_length_m is safe for the velocity range."""
-    d_safe = (1.0 + config.d_safe_margin_fraction) * feasible_step_length_m(config)
+    d_safe = (1.0 + config.d_safe_margin_fraction) * feasible_step_length_m(config, z_safe)
     if d_safe > config.max_step_length_m:
         raise ConfigError(
             f"no safe step length: the apex-velocity range needs steps of {d_safe:.3f} m, "
             f"longer than max_step_length_m = {config.max_step_length_m} m")
     dtheta_safe = safe_heading_change_rad(config.max_step_length_m, config)
-    return SafetyLimits(d_safe=d_safe, dtheta_safe=dtheta_safe, z_safe=config.z_safe_m)
+    return SafetyLimits(d_safe=d_safe, dtheta_safe=dtheta_safe, z_safe=z_safe)
 
 
 def default_limits() -> SafetyLimits:
     """derive_limits(LocomotionConfig())."""
     return derive_limits(LocomotionConfig())
+
+
+@dataclasses.dataclass(frozen=True)
+class LimitsConfig:
+    """The step-safety limits a run plans and walks under: z_safe as set, d_safe and
+    dtheta_safe derived from the locomotion settings (`derive_limits`) unless set outright.
+    A run's record holds the resolved values (`resolve`), never a None."""
+
+    z_safe: float = Z_SAFE_M
+    """Highest traversable terrain elevation, m (the paper's 0.15)."""
+    d_safe: float | None = None
+    """Safe step length, m; None: (1 + margin) d_min from the locomotion settings."""
+    dtheta_safe: float | None = None
+    """Safe heading change per step, rad; None: derived from the foot-placement range."""
+
+    def __post_init__(self) -> None:
+        for name in ("z_safe", "d_safe", "dtheta_safe"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"limits.{name} must be positive and finite, got {value!r}")
+
+    def resolve(self, locomotion: LocomotionConfig) -> SafetyLimits:
+        """The limits in force: `derive_limits(locomotion, z_safe)` with the fields set here
+        taking the place of the derived ones."""
+        derived = derive_limits(locomotion, self.z_safe)
+        return SafetyLimits(d_safe=derived.d_safe if self.d_safe is None else self.d_safe,
+                            dtheta_safe=derived.dtheta_safe if self.dtheta_safe is None else self.dtheta_safe,
+                            z_safe=self.z_safe)
