@@ -263,13 +263,13 @@ def test_dtheta_safe_puts_the_turned_foot_on_the_edge_of_the_range():
     assert safe_heading_change_rad(0.2, CFG) > LIMITS.dtheta_safe
 
 
-@pytest.mark.parametrize("change", [
-    {"apex_velocity_range_m_s": (0.10, 0.90)},
-    {"max_apex_velocity_change_m_s": 0.15},
-    {"z_safe_m": 0.25},
+@pytest.mark.parametrize("change, z_safe", [
+    ({"apex_velocity_range_m_s": (0.10, 0.90)}, 0.15),
+    ({"max_apex_velocity_change_m_s": 0.15}, 0.15),
+    ({}, 0.25),
 ])
-def test_d_safe_grows_with_the_velocity_range_and_the_omega_band(change):
-    assert derive_limits(dataclasses.replace(CFG, **change)).d_safe > LIMITS.d_safe
+def test_d_safe_grows_with_the_velocity_range_and_the_omega_band(change, z_safe):
+    assert derive_limits(dataclasses.replace(CFG, **change), z_safe).d_safe > LIMITS.d_safe
 
 
 @pytest.mark.parametrize("lateral_range, strictly", [

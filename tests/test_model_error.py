@@ -14,8 +14,9 @@ import pytest
 from cli_helpers import run_cli
 
 from bipednav_cli.errors import ConfigError
-from bipednav_cli.model_error import (DatasetConfig, FeatureRanges, default_model, generate_dataset,
-                                      load_model, ranges_from_mapping)
+from bipednav_cli.locomotion.features import ZeroModelError
+from bipednav_cli.model_error import (DatasetConfig, FeatureRanges, ModelErrorGP, default_model, default_model_dir,
+                                      generate_dataset, load_model, load_predictor, ranges_from_mapping)
 from bipednav_cli.model_error.dataset import COLUMNS, dataset_csv, design
 from bipednav_cli.sim.point_mass import PointMassSampler, point_mass_deviation_m
 from bipednav_cli.sim.step_pair import FEATURES
@@ -203,3 +204,84 @@ def test_cli_unwritable_out_is_a_one_line_error(tmp_path, capsys):
     code, _, err = run_cli(["train-model-error", "--backend", "pipm", "--samples", "20",
                             "--out", str(blocker / "out")], capsys)
     assert code == 1 and err.startswith("error:") and err.count("\n") == 1
+
+
+def test_load_predictor_names_the_shipped_the_zero_and_a_saved_model():
+    assert isinstance(load_predictor("zero"), ZeroModelError)
+    x = np.array([[0.4, 0.09, 0.05, 0.3, -0.05, 0.0]])
+    shipped = load_predictor("default")
+    assert isinstance(shipped, ModelErrorGP)
+    np.testing.assert_array_equal(shipped.predict(x), default_model().predict(x))
+    folder = default_model_dir()
+    for spec in (str(folder), str(folder / "model.npz"), str(folder / "model.json")):
+        np.testing.assert_array_equal(load_predictor(spec).predict_var(x), shipped.predict_var(x))
+
+
+def test_a_missing_model_file_is_named_as_given(tmp_path):
+    missing = str(tmp_path / "x" / "missing.npz")
+    with pytest.raises(ConfigError) as exc:
+        load_predictor(missing)
+    message = str(exc.value)
+    assert message == f"cannot load a model-error GP: {missing} does not exist"
+    assert "model.npz" not in message
+
+
+def _corrupt_models(folder: Path) -> dict[str, tuple[Path, str]]:
+    """Broken model files and the reason each error gives."""
+    shipped = (default_model_dir() / "model.npz").read_bytes()
+    arrays = dict(np.load(default_model_dir() / "model.npz"))
+    cases = {}
+    (folder / "text.npz").write_bytes(b"not an archive at all")
+    cases["text"] = (folder / "text.npz", "text.npz is not a NumPy .npz archive")
+    (folder / "truncated.npz").write_bytes(shipped[: len(shipped) // 2])
+    cases["truncated"] = (folder / "truncated.npz", "truncated.npz is not a NumPy .npz archive")
+    damaged = bytearray(shipped)
+    damaged[5000:5100] = bytes(100)
+    (folder / "damaged.npz").write_bytes(bytes(damaged))
+    cases["damaged"] = (folder / "damaged.npz", "damaged.npz is damaged")
+    np.savez(folder / "objects.npz", **(arrays | {"basis": np.array([{"a": 1}], dtype=object)}))
+    cases["objects"] = (folder / "objects.npz", "basis in objects.npz is not an array of numbers")
+    np.savez(folder / "shape.npz", **(arrays | {"basis": arrays["basis"][:, :5]}))
+    cases["shape"] = (folder / "shape.npz", "basis has shape (512, 5), expected (m, 6)")
+    np.savez(folder / "incomplete.npz", **{k: v for k, v in arrays.items() if k != "weights"})
+    cases["incomplete"] = (folder / "incomplete.npz", "incomplete.npz has no weights")
+    np.savez(folder / "other.npz", **(arrays | {"format": np.asarray("other/2")}))
+    cases["format"] = (folder / "other.npz", "format 'other/2'")
+    (folder / "empty").mkdir()
+    cases["folder"] = (folder / "empty", "the folder has no model.npz")
+    return cases
+
+
+@pytest.mark.parametrize("case", ["text", "truncated", "damaged", "objects", "shape", "incomplete", "format",
+                                  "folder"])
+def test_a_corrupt_model_is_a_one_line_error_naming_the_path_given(tmp_path, case):
+    path, reason = _corrupt_models(tmp_path)[case]
+    with pytest.raises(ConfigError) as exc:
+        load_predictor(str(path))
+    message = str(exc.value)
+    assert message.startswith(f"{path} is not a bipednav model-error model (") and message.endswith(")")
+    assert reason in message and "\n" not in message and "pickle" not in message
+
+
+@pytest.mark.parametrize("name", ["missing.npz", "model.npz"])
+def test_cli_model_error_file_errors_name_the_users_path(tmp_path, capsys, name):
+    folder = tmp_path / "x"
+    folder.mkdir()
+    path = folder / name
+    if name == "model.npz":
+        path.write_bytes(b"\x00 a corrupt model")
+    out = tmp_path / "out"
+    code, _, err = run_cli(["plan", "--terrain", "ridge", "--execute", "pipm", "--model-error", str(path),
+                            "--out", str(out)], capsys)
+    assert code == 1 and err.startswith("error: ") and err.count("\n") == 1
+    assert str(path) in err and "pickle" not in err
+    assert ("does not exist" if name == "missing.npz" else "is not a bipednav model-error model") in err
+    assert not out.exists()
+
+
+def test_model_error_imports_no_experiment():
+    script = ("import sys\n"
+              "import bipednav_cli.model_error, bipednav_cli.model_error.run, bipednav_cli.model_error.samplers\n"
+              "bad = [m for m in sys.modules if m.startswith('bipednav_cli.experiment')]\n"
+              "assert not bad, bad\n")
+    subprocess.run([sys.executable, "-c", script], check=True, cwd=Path(__file__).resolve().parents[1])

@@ -3,7 +3,11 @@ model-error GP's distribution with the paper's sign convention, deterministic fr
 
 from __future__ import annotations
 
+import ast
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,9 +15,10 @@ import pytest
 from bipednav_cli.locomotion import default_limits, plan_steps
 from bipednav_cli.sensing import RangeSensor, SensorConfig
 from bipednav_cli.seeding import rng
-from bipednav_cli.sim import SIMULATORS, lateral_deviation_m, make_simulator, plan_waypoints, signed_by_foot
+from bipednav_cli.sim import (SIMULATORS, SimulatorSpec, capable_backends, check_backend_options, lateral_deviation_m,
+                              make_simulator, plan_waypoints, signed_by_foot)
 from bipednav_cli.terrain import Terrain
-from bipednav_cli.errors import RegistryError
+from bipednav_cli.errors import ConfigError, RegistryError
 
 LIMITS = default_limits()
 
@@ -50,6 +55,66 @@ def test_registry_names_both_backends():
     assert set(SIMULATORS.names()) == {"pipm", "mujoco"}
     with pytest.raises(RegistryError, match="pipm"):
         make_simulator("bullet")
+
+
+def test_registry_carries_each_backends_capabilities():
+    pipm, mujoco = SIMULATORS.get("pipm"), SIMULATORS.get("mujoco")
+    assert isinstance(pipm, SimulatorSpec) and pipm.name == "pipm" and mujoco.name == "mujoco"
+    assert pipm.uses_model_error and not pipm.records_video
+    assert mujoco.records_video and not mujoco.uses_model_error
+    assert pipm.description and mujoco.description
+    assert capable_backends("records_video") == ("mujoco",)
+    assert capable_backends("uses_model_error") == ("pipm",)
+
+
+@pytest.mark.parametrize("backend, options, error, message", [
+    ("segway", {}, RegistryError, "unknown simulator backend 'segway'; valid: pipm, mujoco"),
+    ("pipm", {"video": Path("walk.gif")}, ConfigError, "only the mujoco backend records a video, not pipm"),
+    ("mujoco", {"model_error": "zero"}, ConfigError, "the mujoco backend uses no model-error GP (only pipm)"),
+    ("mujoco", {"video": Path("walk.avi")}, ConfigError, "unsupported video format '.avi'"),
+])
+def test_check_backend_options_refuses_in_one_line(backend, options, error, message):
+    with pytest.raises(error) as exc:
+        check_backend_options(backend, **options)
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_check_backend_options_accepts_what_a_backend_can_do():
+    check_backend_options("pipm")
+    check_backend_options("pipm", model_error="/any/path/model.npz")
+    check_backend_options("mujoco", video=Path("walk.gif"))
+
+
+def test_simulators_import_neither_the_planners_nor_the_experiments():
+    import bipednav_cli.sim as sim
+
+    root = Path(sim.__file__).parent
+    modules = sorted("bipednav_cli.sim." + ".".join(p.relative_to(root).with_suffix("").parts)
+                     for p in root.rglob("*.py") if p.name != "__init__.py")
+    script = ("import sys\n" + "".join(f"import {m}\n" for m in modules)
+              + "bad = [m for m in sys.modules if m.startswith(('bipednav_cli.planning', 'bipednav_cli.experiment'))]\n"
+              + "assert not bad, bad\n")
+    subprocess.run([sys.executable, "-c", script], check=True, cwd=Path(__file__).resolve().parents[1])
+
+
+def _imported_modules(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            found |= {node.module or ""} | {f"{node.module or ''}.{a.name}".lstrip(".") for a in node.names}
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+    return found
+
+
+def test_neither_backend_imports_the_other():
+    import bipednav_cli.sim as sim
+
+    root = Path(sim.__file__).parent
+    for path in (root / "mujoco").glob("*.py"):
+        assert not any("pipm_backend" in m for m in _imported_modules(path)), path
+    assert not any("mujoco" in m for m in _imported_modules(root / "pipm_backend.py"))
 
 
 @pytest.mark.parametrize("waypoints", [_straight(), _turning()])

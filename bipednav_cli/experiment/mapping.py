@@ -22,7 +22,7 @@ from ..gp.regressor import TerrainGP
 from ..outputs import staged_dir, write_json_atomic
 from ..seeding import rng
 from ..terrain import Terrain
-from .provenance import provenance
+from ..provenance import provenance
 
 
 @dataclasses.dataclass(frozen=True)

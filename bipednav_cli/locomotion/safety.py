@@ -14,7 +14,7 @@ that direction, always has z_apex = h:
     omega_min = sqrt(g / (h + z_safe)),   omega_max = sqrt(g / (h - z_safe)).
 
 d_safe, a step length at which every admissible step has a foot switch. In the phase-space
-plan (`psp.sagittal_switch`) the switch s solves v1^2 + w1^2 (s - f1)^2 = v2^2 + w2^2 (s - f2)^2.
+plan (`sagittal.sagittal_switch`) the switch s solves v1^2 + w1^2 (s - f1)^2 = v2^2 + w2^2 (s - f2)^2.
 The difference of the two sides increases monotonically on [f1, f2], so a switch strictly
 between the feet exists if and only if
 

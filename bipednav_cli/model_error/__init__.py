@@ -5,7 +5,8 @@ saved model the planners load (NumPy only; importing this package does not impor
 - `samplers`: which object simulates the step pairs of each backend;
 - `dataset`: the space-filling design, chunked parallel simulation, resumption, the CSV;
 - `fit` (imports JAX): the held-out split, the exact / sparse GP fit, the metrics;
-- `model`: `ModelErrorGP`, its npz + json form, `load_model`, `default_model`;
+- `model`: `ModelErrorGP`, the saved model's formula and its npz + json form;
+- `loading`: `load_predictor` (default, zero or a path), `load_model`, `default_model`;
 - `run` (imports JAX): dataset, fit and outputs in one call, for the CLI.
 """
 
@@ -14,7 +15,8 @@ from __future__ import annotations
 from typing import Any
 
 from .dataset import Dataset, DatasetConfig, DatasetProgress, generate_dataset
-from .model import ModelErrorGP, default_model, default_model_dir, load_model
+from .loading import default_model, default_model_dir, load_model, load_predictor
+from .model import ModelErrorGP
 from .ranges import FeatureRanges, load_ranges, ranges_from_mapping
 
 _LAZY = {"FitConfig": "fit", "fit_model_error": "fit", "TrainConfig": "run", "train_model_error": "run",
@@ -32,4 +34,5 @@ def __getattr__(name: str) -> Any:
 
 __all__ = ["Dataset", "DatasetConfig", "DatasetProgress", "FeatureRanges", "FitConfig", "ModelErrorGP",
            "TrainConfig", "TrainEvent", "default_model", "default_model_dir", "fit_model_error",
-           "generate_dataset", "load_model", "load_ranges", "ranges_from_mapping", "train_model_error"]
+           "generate_dataset", "load_model", "load_predictor", "load_ranges", "ranges_from_mapping",
+           "train_model_error"]

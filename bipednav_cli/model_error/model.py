@@ -16,20 +16,16 @@ U is `basis` (the standardised training inputs of the exact GP, or SGPR's induci
 Kuu^-1 - Lu^-T B^-1 Lu^-1 for SGPR). Inputs are clipped to the trained ranges because the GP
 is not trusted outside them (the planner's last step, with no next step, has d_n = 0).
 `predict_var` is the predictive variance of a new step's deviation, latent plus noise, so it
-is always positive.
+is always positive. Reading a saved model back is `loading`'s job.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
-from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-
-from ..errors import ConfigError
 
 MODEL_FORMAT = "bipednav-model-error-gp/1"
 """Format tag written into model.json and model.npz."""
@@ -43,9 +39,12 @@ FORMULA = (
 )
 """The prediction formula, as model.json states it."""
 
-_ARRAYS = ("input_mean", "input_scale", "input_low", "input_high", "basis", "weights",
-           "variance_matrix", "lengthscale")
-_SCALARS = ("signal_variance", "noise_variance", "output_mean", "output_scale")
+ARRAY_NAMES = ("input_mean", "input_scale", "input_low", "input_high", "basis", "weights",
+               "variance_matrix", "lengthscale")
+"""The arrays of model.npz, besides its `format` and `target` strings."""
+
+SCALAR_NAMES = ("signal_variance", "noise_variance", "output_mean", "output_scale")
+"""The scalars of model.npz (0-d arrays)."""
 
 OUTPUT_MAPS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "signed": np.abs,
@@ -131,8 +130,8 @@ class ModelErrorGP:
 
         out_dir = Path(out_dir)
         npz, js = out_dir / "model.npz", out_dir / "model.json"
-        arrays = {name: np.asarray(getattr(self, name), dtype=np.float64) for name in _ARRAYS}
-        arrays |= {name: np.asarray(getattr(self, name), dtype=np.float64) for name in _SCALARS}
+        arrays = {name: np.asarray(getattr(self, name), dtype=np.float64) for name in ARRAY_NAMES}
+        arrays |= {name: np.asarray(getattr(self, name), dtype=np.float64) for name in SCALAR_NAMES}
         with atomic_file(npz) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, format=np.asarray(MODEL_FORMAT), target=np.asarray(self.target), **arrays)
@@ -141,37 +140,9 @@ class ModelErrorGP:
             "formula": FORMULA,
             "features": list(FEATURES),
             "target": self.target,
-            "arrays": {name: list(np.shape(arrays[name])) for name in (*_ARRAYS, *_SCALARS)},
+            "arrays": {name: list(np.shape(arrays[name])) for name in (*ARRAY_NAMES, *SCALAR_NAMES)},
             "hyperparameters": self.hyperparameters(),
             **self.metadata,
         }
         write_json_atomic(js, record)
         return npz, js
-
-
-def load_model(path: Path) -> ModelErrorGP:
-    """The ModelErrorGP in folder `path` (or of `path`/model.npz or model.json), NumPy only."""
-    path = Path(path)
-    folder = path if path.is_dir() else path.parent
-    npz, js = folder / "model.npz", folder / "model.json"
-    try:
-        with np.load(npz, allow_pickle=False) as data:
-            arrays = {name: np.array(data[name], dtype=np.float64) for name in (*_ARRAYS, *_SCALARS)}
-            fmt, target = str(data["format"]), str(data["target"])
-        metadata = json.loads(js.read_text()) if js.exists() else {}
-    except (OSError, KeyError, ValueError) as exc:
-        raise ConfigError(f"cannot load a model-error GP from {folder}: {exc}") from None
-    if fmt != MODEL_FORMAT or target not in OUTPUT_MAPS:
-        raise ConfigError(f"{npz} is not a {MODEL_FORMAT} model (format {fmt!r}, target {target!r})")
-    scalars = {name: float(arrays.pop(name)) for name in _SCALARS}
-    return ModelErrorGP(**arrays, **scalars, target=target, metadata=metadata)
-
-
-def default_model_dir() -> Path:
-    """The folder of the model that ships with the package (`model_error/default/`)."""
-    return Path(str(resources.files("bipednav_cli.model_error") / "default"))
-
-
-def default_model() -> ModelErrorGP:
-    """The shipped model-error GP (see README: how to regenerate it)."""
-    return load_model(default_model_dir())

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
 from ..errors import ConfigError
-from ..experiment.provenance import provenance
+from ..provenance import provenance
 from ..outputs import check_writable, staged_dir
 from .dataset import (Dataset, DatasetConfig, DatasetProgress, check_resumable, dataset_csv,
                       generate_dataset, read_dataset_csv, remove_work_dir)

@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from ..locomotion import SafetyLimits, StepPlan, StepStatus
+from ..locomotion import SafetyLimits, StepPlan, StepStatus, plan_waypoints
 from ..locomotion.pipm import H_APEX_M
 from ..locomotion.features import ZeroModelError, step_features
 from ..seeding import rng
@@ -57,15 +57,6 @@ class PipmConfig:
     """CoM height above the stance foot at apex."""
     stochastic: bool = True
     """Draw the deviation from N(mu, sigma^2) (True) or take the GP mean |mu| (False)."""
-
-
-def plan_waypoints(plan: StepPlan) -> np.ndarray:
-    """The apex waypoints (x, y, theta) a plan was made from: apex minus its lateral sway,
-    xy_k = apex_xy_k - Delta y_k (-sin theta_k, cos theta_k); shape (n, 3)."""
-    theta = plan.heading
-    lat = np.column_stack([-np.sin(theta), np.cos(theta)])
-    xy = plan.apex_position[:, :2] - plan.apex_lateral_deviation_m[:, None] * lat
-    return np.column_stack([xy, theta])
 
 
 def _deviation_model(model_error, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -4,6 +4,6 @@
 """
 
 from .backend import MujocoConfig, MujocoSimulator
-from .controller import ControllerConfig, ServoGains
+from .controller_config import ControllerConfig, ServoGains
 
 __all__ = ["ControllerConfig", "MujocoConfig", "MujocoSimulator", "ServoGains"]

@@ -39,8 +39,11 @@ from ...terrain import Terrain
 from ..protocol import Execution, StepOutcome, lateral_deviation_m
 from ..step_pair import EXTENT_M, MEASURED_STEP, RESOLUTION_M, SHARED_APEX, StepPairResult, step_pair_case
 from . import constants as c
-from .controller import ControllerConfig, PlanTrack, WalkController, leg_angles
+from .controller import WalkController
+from .controller_config import ControllerConfig
+from .kinematics import leg_angles
 from .model import HfieldSpec, compile_model, hfield_data, hfield_spec, set_hfield, terrain_hfield_spec
+from .placement import PlanTrack
 
 STEP_PAIR_HEIGHT_RANGE_M = (-0.6, 0.6)
 """Elevations the step-pair height field can hold (every sample shares one compiled model)."""

@@ -1,8 +1,9 @@
 """Every name and number of the prismatic-leg biped model, in one place.
 
-The model (`model.py`), the controller (`controller.py`) and the backend (`backend.py`) look
-bodies, joints, actuators, sites, sensors and the height field up by these names, never by
-literal strings of their own (mujoco_playground keeps its `*_constants.py` the same way).
+The model (`model.py`), the controller (`controller.py`, `kinematics.py`) and the backend
+(`backend.py`) look bodies, joints, actuators, sites, sensors and the height field up by these
+names, never by literal strings of their own (mujoco_playground keeps its `*_constants.py` the
+same way).
 
 The robot is a torso on two legs; each leg is a three-hinge hip (yaw, then roll, then pitch)
 carrying a telescoping (prismatic) leg that ends in a small spherical foot. Total mass about

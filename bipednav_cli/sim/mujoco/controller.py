@@ -5,27 +5,8 @@ Timing. The stance foot k carries the robot from its touchdown until the swing f
 footstep k + 1, a planned T_sw,k = t2_{k-1} + t1_k later (t1_0 from apex 0, where the walk
 starts); the clock restarts at every actual touchdown, as H-LIP's step clock does.
 
-Foot placement. The CoM state at the planned switch is predicted from the current one with the
-LIP flow about the actual stance foot f (tau = time to the switch, omega = sqrt(g / h_apex)):
-
-    c_sw = f + (c - f) cosh(omega tau) + (c' / omega) sinh(omega tau),
-    c_sw' = (c - f) omega sinh(omega tau) + c' cosh(omega tau),
-
-and the swing foot goes to the planned footstep plus a correction of the predicted errors,
-
-    f_{k+1} = f*_{k+1} + k_p (c_sw - c*_sw) + k_v (c_sw' - c*_sw'),
-
-in world coordinates. For a LIP stepping every T (the next stance, t2_k + t1_{k+1}) the errors
-(e, e') at successive switches obey e+ = (C + k_p (1 - C)) e + (S / omega + k_v (1 - C)) e',
-e+' = omega S (1 - k_p) e + (C - k_v omega S) e' (C = cosh omega T, S = sinh omega T); the gains
-
-    k_p = (C - a) / (C - 1),   k_v = (C - 2 lambda + a) / (omega S),   a = (1 + 2 lambda - lambda^2) / 2,
-
-put both eigenvalues at lambda (`placement_gains`): lambda = 0 is deadbeat in absolute position
-and velocity, unlike H-LIP's k_p = 1, which lets the absolute position drift. The difference
-between this LIP and the full robot (leg masses, a height that is only servoed onto the plane,
-a real foot contact, turns that the plan makes by rotating the apex velocity) is the model error
-the backend measures.
+Foot placement. The swing foot goes to the planned footstep corrected by the predicted errors of
+the CoM at the planned switch, with the gains of `placement` (where the law is derived).
 
 Stance leg. The CoM height is held on the PIPM plane z* = z_foot + h_apex + a_k s (s the CoM's
 offset from the stance foot along the heading, a_k the plan's slope of the step it is in) by a
@@ -49,142 +30,13 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import numpy as np
-
-from ...locomotion import StepPlan
-from ...locomotion.pipm import GRAVITY_M_S2, H_APEX_M
+from ...locomotion.features import wrap_angle_at
+from ...locomotion.pipm import GRAVITY_M_S2
 from ...terrain import Terrain
-from ..pipm_backend import plan_waypoints
 from . import constants as c
-
-
-@dataclasses.dataclass(frozen=True)
-class ServoGains:
-    """k_p (N m / rad or N / m) and k_d (N m s / rad or N s / m) of one leg's four servos, in
-    `constants.LEG_JOINTS` order."""
-
-    kp: tuple[float, float, float, float]
-    kd: tuple[float, float, float, float]
-
-
-@dataclasses.dataclass(frozen=True)
-class ControllerConfig:
-    """Gains and shapes of the walking controller."""
-
-    h_apex_m: float = H_APEX_M
-    """CoM height above the stance foot at apex (the plan's)."""
-    stance_gains: ServoGains = ServoGains(kp=(150.0, 900.0, 900.0, 15000.0), kd=(15.0, 90.0, 90.0, 1600.0))
-    swing_gains: ServoGains = ServoGains(kp=(40.0, 300.0, 300.0, 2500.0), kd=(3.0, 20.0, 20.0, 80.0))
-    sagittal_poles: tuple[float, float] = (0.5, 0.0)
-    """Eigenvalues of the step-to-step error map along the heading (`placement_gains`): the
-    speed error dies in one step, the position along the path (the plan's schedule) by half a step."""
-    lateral_poles: tuple[float, float] = (0.5, 0.0)
-    """Eigenvalues of the error map across the heading."""
-    clearance_m: float = 0.06
-    """Swing foot height above the highest ground between lift-off and target."""
-    late_descent_m_s: float = 0.3
-    """Speed at which the foot keeps descending after the planned switch until it lands."""
-    model_error_rate: float = 0.3
-    """Weight of each new step in the running model-error estimate (0 switches it off)."""
-    freeze_target_phase: float = 0.85
-    """Swing phase after which the foot target stops following the CoM prediction."""
-    touchdown_force_n: float = 5.0
-    """Normal force at which the swing foot counts as landed."""
-    min_touchdown_phase: float = 0.5
-    """Swing phase before which contact is ignored (a scuff, not a landing)."""
-    step_forward_range_m: tuple[float, float] = (-0.25, 0.65)
-    """Reach of the swing foot along the heading from the stance foot."""
-    step_lateral_range_m: tuple[float, float] = (0.08, 0.45)
-    """Reach of the swing foot across the heading, towards its own side, from the stance foot."""
-
-
-def placement_gains(step_time_s: np.ndarray, omega_per_s: float, poles: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-    """(k_p, k_v) giving the LIP step-to-step error map (module docstring) the eigenvalues
-    `poles` = (lambda_1, lambda_2): with a = (1 + lambda_1 + lambda_2 - lambda_1 lambda_2) / 2,
-
-        k_p = (C - a) / (C - 1),   k_v = (C - lambda_1 - lambda_2 + a) / (omega S),
-
-    C = cosh(omega T), S = sinh(omega T). (0, 0) is deadbeat in absolute position and velocity;
-    (1, 0) is H-LIP's k_p = 1, k_v = C / (omega S), which leaves the position free to drift."""
-    wt = omega_per_s * np.asarray(step_time_s, dtype=np.float64)
-    cosh, sinh = np.cosh(wt), np.sinh(wt)
-    trace, det = poles[0] + poles[1], poles[0] * poles[1]
-    a = 0.5 * (1.0 + trace - det)
-    return (cosh - a) / (cosh - 1.0), (cosh - trace + a) / (omega_per_s * sinh)
-
-
-@dataclasses.dataclass(frozen=True)
-class PlanTrack:
-    """A plan's arrays as Python lists, indexed by footstep k (stance k, swing to k + 1)."""
-
-    n_footsteps: int
-    foot: tuple[str, ...]
-    foot_x: list[float]
-    foot_y: list[float]
-    heading: list[float]
-    switch_x: list[float]
-    """Planned CoM at the switch of step k (footstep k to k + 1)."""
-    switch_y: list[float]
-    switch_vx: list[float]
-    switch_vy: list[float]
-    swing_time_s: list[float]
-    """Planned time from touchdown on footstep k to the switch onto k + 1 (t2_{k-1} + t1_k)."""
-    gain_p_sagittal: list[float]
-    gain_v_sagittal: list[float]
-    gain_p_lateral: list[float]
-    gain_v_lateral: list[float]
-    slope_before: list[float]
-    """CoM-plane slope of step k - 1 (the CoM is behind footstep k)."""
-    slope_after: list[float]
-    """CoM-plane slope of step k (the CoM is ahead of footstep k)."""
-    apex_time_s: list[float]
-    """Planned time from the switch onto footstep k to apex k (t2_{k-1})."""
-
-    @classmethod
-    def from_plan(cls, plan: StepPlan, config: ControllerConfig) -> "PlanTrack":
-        """Precompute every per-step quantity the controller reads (see the module docstring)."""
-        n = len(plan.foot)
-        m = n - 1
-        w = math.sqrt(GRAVITY_M_S2 / config.h_apex_m)
-        wp = plan_waypoints(plan)
-        t1 = np.nan_to_num(plan.t1_s, nan=0.3)
-        t2 = np.nan_to_num(plan.t2_s, nan=0.3)
-        along = np.zeros((max(m, 1), 2))
-        if m:
-            delta = wp[1:, :2] - wp[:-1, :2]
-            length = np.maximum(np.hypot(delta[:, 0], delta[:, 1]), 1e-9)
-            along = delta / length[:, None]
-        lateral = np.column_stack([-along[:, 1], along[:, 0]])
-        v_sw = np.nan_to_num(plan.switch_velocity_m_s, nan=0.0)[:, None] * along[:m] + \
-            np.nan_to_num(plan.switch_lateral_velocity_m_s, nan=0.0)[:, None] * lateral[:m]
-        sw = np.nan_to_num(plan.switch_position[:, :2])
-        # Index k of these lists is step k; one padding entry past the last step keeps the
-        # indexing uniform while the robot stands on the last footstep.
-        swing = np.concatenate([[t1[0] if m else 0.3], t2[:-1] + t1[1:], [2.0 * t2[-1] if m else 0.3]])
-        stance_next = np.concatenate([t2[:-1] + t1[1:], [2.0 * t2[-1]]]) if m else np.array([0.6])
-        kp_s, kv_s = placement_gains(stance_next, w, config.sagittal_poles)
-        kp_l, kv_l = placement_gains(stance_next, w, config.lateral_poles)
-        slope = np.nan_to_num(plan.slope_a, nan=0.0) if m else np.zeros(1)
-        pad = lambda a, v: list(map(float, a)) + [float(v)]  # noqa: E731
-        return cls(
-            n_footsteps=n,
-            foot=tuple(plan.foot),
-            foot_x=list(map(float, plan.footsteps[:, 0])),
-            foot_y=list(map(float, plan.footsteps[:, 1])),
-            heading=list(map(float, plan.heading)),
-            switch_x=pad(sw[:, 0], sw[-1, 0] if m else 0.0),
-            switch_y=pad(sw[:, 1], sw[-1, 1] if m else 0.0),
-            switch_vx=pad(v_sw[:, 0], 0.0),
-            switch_vy=pad(v_sw[:, 1], 0.0),
-            swing_time_s=list(map(float, swing)),
-            gain_p_sagittal=pad(kp_s, 1.0),
-            gain_v_sagittal=pad(kv_s, 0.0),
-            gain_p_lateral=pad(kp_l, 1.0),
-            gain_v_lateral=pad(kv_l, 0.0),
-            slope_before=[0.0] + list(map(float, slope)),
-            slope_after=list(map(float, slope)) + [0.0],
-            apex_time_s=[0.0] + list(map(float, t2)),
-        )
+from .controller_config import ControllerConfig
+from .kinematics import leg_angles, rotation_rows
+from .placement import PlanTrack
 
 
 @dataclasses.dataclass
@@ -235,27 +87,6 @@ class SensorLayout:
         self.touch = {s: adr(c.touch_sensor(s)) for s in c.SIDES}
         self.q = {s: [adr(f"{c.joint_name(s, j)}_q") for j in c.LEG_JOINTS] for s in c.SIDES}
         self.qd = {s: [adr(f"{c.joint_name(s, j)}_qd") for j in c.LEG_JOINTS] for s in c.SIDES}
-
-
-def rotation_rows(qw: float, qx: float, qy: float, qz: float) -> tuple[float, ...]:
-    """The rotation matrix of a unit quaternion, row-major (r00, r01, ..., r22)."""
-    return (1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy),
-            2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx),
-            2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy))
-
-
-def leg_angles(rx: float, ry: float, rz: float) -> tuple[float, float, float]:
-    """(roll, pitch, slide) that put the foot centre at (rx, ry, rz) from the hip in the hip-yaw
-    frame: (rx, ry, rz) = R_x(roll) R_y(pitch) (0, 0, -l) gives roll = atan2(ry, -rz),
-    pitch = asin(-rx / l), slide = l - l_0."""
-    length = math.sqrt(rx * rx + ry * ry + rz * rz)
-    roll = math.atan2(ry, -rz)
-    pitch = math.asin(max(-1.0, min(1.0, -rx / length)))
-    return roll, pitch, length - c.LEG_BASE_LENGTH_M
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _smooth(u: float) -> float:
@@ -424,7 +255,7 @@ class WalkController:
         hx, hy = math.cos(tr.heading[k]), math.sin(tr.heading[k])
         stance_frac = min(max(elapsed / (t_swing + 1e-9), 0.0), 1.0)
         k_next = min(k + 1, tr.n_footsteps - 1)
-        yaw_des = tr.heading[k] + _wrap(tr.heading[k_next] - tr.heading[k]) * stance_frac
+        yaw_des = tr.heading[k] + wrap_angle_at(tr.heading[k_next] - tr.heading[k]) * stance_frac
         ta = lay.torso_position
         cyaw, syaw = math.cos(yaw), math.sin(yaw)
         hip_off = c.SIDE_SIGN[stance] * c.HIP_HALF_WIDTH_M
@@ -464,7 +295,7 @@ class WalkController:
         ctrl[acts[2]] = sw_pitch + (bias[dofs[2]] + kd[2] * rates[1]) / kp[2]
         ctrl[acts[3]] = sw_slide + (bias[dofs[3]] + kd[3] * rates[4]) / kp[3]
         acts, kp, kd = self.actuators[stance], cfg.stance_gains.kp, cfg.stance_gains.kd
-        ctrl[acts[0]] = q_yaw + _wrap(yaw - yaw_des)
+        ctrl[acts[0]] = q_yaw + wrap_angle_at(yaw - yaw_des)
         ctrl[acts[1]] = st_roll + kd[1] * rates[2] / kp[1]
         ctrl[acts[2]] = st_pitch + kd[2] * rates[3] / kp[2]
         ctrl[acts[3]] = slide_des + (force + kd[3] * slide_rate) / kp[3]

@@ -3,7 +3,7 @@
 Robot (numbers in `constants`): a 37 kg torso whose origin is the hip line; per leg a hip of
 three hinges (yaw about z, then roll about x, then pitch about y) and a slide joint along the
 leg, so the foot centre sits at R_z(q_yaw) R_x(q_roll) R_y(q_pitch) (0, 0, -(l_0 + q_slide))
-from the hip (`controller.leg_angles` inverts it); point-like spherical feet. Total mass 44.5 kg,
+from the hip (`kinematics.leg_angles` inverts it); point-like spherical feet. Total mass 44.5 kg,
 CoM 1.01 m above the stance foot at a leg length of about 0.95 m. Every actuator is a servo
 
     tau = k_p (ctrl - q) - k_d q',   |tau| <= torque limit,

@@ -25,7 +25,7 @@ def package_versions() -> dict[str, str]:
 
 def git_revision() -> str | None:
     """The commit of the source tree bipednav runs from (with '-dirty' if modified), or None."""
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[1]
     try:
         rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
                              text=True, timeout=5, check=True).stdout.strip()
