@@ -144,3 +144,27 @@ def merge(cfg: C, config_file: Path | None = None, overrides: Iterable[str] = ()
     if config_file is not None:
         cfg = apply(cfg, load_yaml(config_file))
     return apply(cfg, parse_overrides(overrides))
+
+
+def _leaves(updates: dict[str, Any], prefix: str = "") -> set[str]:
+    keys: set[str] = set()
+    for name, value in updates.items():
+        key = f"{prefix}{name}"
+        keys |= _leaves(value, f"{key}.") if isinstance(value, dict) else {key}
+    return keys
+
+
+def given_keys(config_file: Path | None = None, overrides: Iterable[str] = ()) -> set[str]:
+    """The dotted keys a YAML file and the overrides set (each leaf, e.g. "gp.iterations_initial")."""
+    keys = _leaves(load_yaml(config_file)) if config_file is not None else set()
+    return keys | _leaves(parse_overrides(overrides))
+
+
+def refuse_ineffective(given: Iterable[str], rules: dict[str, str]) -> None:
+    """Raise `ConfigError` naming the first key of `given` that a rule says has no effect.
+
+    `rules` maps a dotted key, or a section ending in ".", to why setting it would change nothing."""
+    for key in sorted(given):
+        for rule, why in rules.items():
+            if key == rule or (rule.endswith(".") and key.startswith(rule)):
+                raise ConfigError(f"config key {key!r} has no effect {why}")

@@ -1,11 +1,27 @@
-"""Options shared by several subcommands."""
+"""Options shared by several subcommands, defined once.
+
+Names the registries hold are checked against the registry when a command runs, so an unknown
+one is refused with the registry's list. The simulator registry also writes its names into the
+help; the kernel registry does not (importing it loads JAX, seconds for every `--help`).
+"""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+
+from ..sim import SIMULATORS
+
+
+def _finite(value):
+    """Refuse NaN and infinities in a tuple of numbers: a usage error, not a plan."""
+    if value is not None and not all(math.isfinite(v) for v in value):
+        raise typer.BadParameter(f"{' '.join(str(v) for v in value)} is not a finite position")
+    return value
+
 
 ConfigFile = Annotated[
     Optional[Path],
@@ -17,3 +33,27 @@ Overrides = Annotated[
 ]
 Seed = Annotated[int, typer.Option("--seed", min=0, help="Run seed; every random stream derives from it.")]
 OutDir = Annotated[Path, typer.Option("--out", help="Output folder (created; files appear all at once).")]
+TerrainName = Annotated[str, typer.Option("--terrain", help="Terrain name or file (see `bipednav terrains list`).")]
+Start = Annotated[
+    Optional[tuple[float, float, float]],
+    typer.Option("--start", callback=_finite, help="Start X Y THETA (m, m, rad); default the terrain's."),
+]
+Goal = Annotated[
+    Optional[tuple[float, float]],
+    typer.Option("--goal", callback=_finite, help="Goal X Y (m); default the terrain's."),
+]
+Backend = Annotated[
+    Optional[str],
+    typer.Option("--backend", help=f"Simulator backend: {', '.join(SIMULATORS.names())}."),
+]
+ModelError = Annotated[
+    Optional[str],
+    typer.Option("--model-error", help="Model-error GP: default, zero or a model.json/model.npz path "
+                                       "(for a backend the model-error GP perturbs)."),
+]
+Kernel = Annotated[str, typer.Option("--kernel", help="Terrain GP kernel (an unknown name lists the registry's).")]
+Video = Annotated[
+    Optional[Path],
+    typer.Option("--video", help="Write a video of the walk (.gif, or .mp4 with imageio-ffmpeg), "
+                                 "for a backend that records one (mujoco).", dir_okay=False),
+]

@@ -2,25 +2,24 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from .options import ConfigFile, OutDir, Overrides, Seed
+from .options import ConfigFile, Goal, ModelError, OutDir, Overrides, Seed, Start, TerrainName, Video
 
 
 def plan_command(
     *,
-    terrain: Annotated[str, typer.Option("--terrain", help="Terrain name or file (see `bipednav terrains list`).")] = "hills",
-    map_kind: Annotated[str, typer.Option("--map", help="Map the planners see: true, rbf, nn or ak (a GP fitted to --samples).")] = "true",
+    terrain: TerrainName = "hills",
+    map_kind: Annotated[str, typer.Option("--map", help="Map the planners see: true, or a kernel's name for a GP fitted to --samples.")] = "true",
     samples: Annotated[Optional[int], typer.Option("--samples", help="Prior samples for a GP map (default 500).")] = None,
-    start: Annotated[Optional[tuple[float, float, float]], typer.Option("--start", help="Start X Y THETA (m, m, rad); default the terrain's.")] = None,
-    goal: Annotated[Optional[tuple[float, float]], typer.Option("--goal", help="Goal X Y (m); default the terrain's.")] = None,
+    start: Start = None,
+    goal: Goal = None,
     all_targets: Annotated[bool, typer.Option("--all", help="Plan locally to every local waypoint, not just the first.")] = False,
-    execute: Annotated[Optional[str], typer.Option("--execute", help="Walk the plan on the true terrain with this simulator: pipm (reduced order) or mujoco (full order).")] = None,
-    model_error: Annotated[Optional[str], typer.Option("--model-error", help="With --execute pipm: the model-error GP, default, zero or a model.json/model.npz path (default: default).")] = None,
-    video: Annotated[Optional[Path], typer.Option("--video", help="With --execute mujoco: write a video of the walk (.gif, or .mp4 with imageio-ffmpeg).", dir_okay=False)] = None,
+    execute: Annotated[Optional[str], typer.Option("--execute", help="Walk the plan on the true terrain with this simulator backend.")] = None,
+    model_error: ModelError = None,
+    video: Video = None,
     seed: Seed = 0,
     out: OutDir,
     config: ConfigFile = None,
@@ -30,36 +29,33 @@ def plan_command(
     add the outcome. Exit 1 if a stage fails or the robot falls or steps on untraversable ground."""
     from rich.console import Console
 
-    from ..config import merge
+    from ..config import given_keys, merge, refuse_ineffective
     from ..errors import BipednavError, ConfigError
-    from ..experiment.plan_job import (
-        MAP_KINDS,
-        MODEL_ERROR_BACKENDS,
-        VIDEO_BACKEND,
-        PlanConfig,
-        check_execution,
-        execute_plan,
-        run_plan,
-        write_plan,
-    )
+    from ..experiment.navigation import ineffective_rules
+    from ..experiment.plan_job import PlanConfig, check_execution, execute_plan, map_kinds, run_plan, write_plan
     from ..outputs import check_writable
-    from ..terrain import load_named
+    from ..sim import capable_backends
+    from .terrain_notice import load_terrain
 
-    if map_kind not in MAP_KINDS:
-        raise ConfigError(f"unknown map {map_kind!r}; valid: {', '.join(MAP_KINDS)}")
-    if execute is not None:
-        check_execution(execute)  # an unknown backend first, before the flag combinations
-    if model_error is not None and execute not in MODEL_ERROR_BACKENDS:
-        raise ConfigError(f"--model-error needs --execute {' or '.join(MODEL_ERROR_BACKENDS)}")
-    if video is not None and execute != VIDEO_BACKEND:
-        raise ConfigError(f"--video needs --execute {VIDEO_BACKEND}")
+    if map_kind not in map_kinds():
+        raise ConfigError(f"unknown map {map_kind!r}; valid: {', '.join(map_kinds())}")
+    if execute is None and model_error is not None:
+        raise ConfigError(f"--model-error needs --execute {' or '.join(capable_backends('uses_model_error'))}")
+    if execute is None and video is not None:
+        raise ConfigError(f"--video needs --execute {' or '.join(capable_backends('records_video'))}")
     if execute is not None:
         check_execution(execute, model_error, video)
     flags = list(overrides or [])
     if samples is not None:
         flags.append(f"sampling.samples={samples}")
     cfg = merge(PlanConfig(), config, flags)
-    terr = load_named(terrain)
+    rules = ineffective_rules(cfg)
+    if map_kind == "true":
+        rules.update({"gp.": "with --map true (no GP is fitted)", "sampling.samples": "with --map true (no prior samples)"})
+    if not all_targets:
+        rules["max_epochs"] = "without --all (one epoch is planned)"
+    refuse_ineffective(given_keys(config, flags), rules)
+    terr = load_terrain(terrain)
     check_writable(out)
     if video is not None:
         check_writable(video.parent)

@@ -2,24 +2,23 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from .options import ConfigFile, OutDir, Overrides, Seed
+from .options import Backend, ConfigFile, Goal, Kernel, ModelError, OutDir, Overrides, Seed, Start, TerrainName, Video
 
 
 def simulate_command(
     *,
-    terrain: Annotated[str, typer.Option("--terrain", help="Terrain name or file (see `bipednav terrains list`).")] = "hills",
-    kernel: Annotated[str, typer.Option("--kernel", help="Terrain GP kernel: ak, rbf or nn.")] = "ak",
-    backend: Annotated[Optional[str], typer.Option("--backend", help="Simulator: pipm (reduced order) or mujoco (full order).")] = None,
+    terrain: TerrainName = "hills",
+    kernel: Kernel = "ak",
+    backend: Backend = None,
     retrain_every: Annotated[Optional[int], typer.Option("--retrain-every", help="Steps between GP retrains; 0 = at each local waypoint (default 20).")] = None,
-    model_error: Annotated[Optional[str], typer.Option("--model-error", help="Model-error GP: default, zero or a model.json/model.npz path.")] = None,
-    start: Annotated[Optional[tuple[float, float, float]], typer.Option("--start", help="Start X Y THETA (m, m, rad); default the terrain's.")] = None,
-    goal: Annotated[Optional[tuple[float, float]], typer.Option("--goal", help="Goal X Y (m); default the terrain's.")] = None,
-    video: Annotated[Optional[Path], typer.Option("--video", help="With --backend mujoco: write a video of the walk (.mp4 or .gif).", dir_okay=False)] = None,
+    model_error: ModelError = None,
+    start: Start = None,
+    goal: Goal = None,
+    video: Video = None,
     seed: Seed = 0,
     out: OutDir,
     config: ConfigFile = None,
@@ -29,32 +28,28 @@ def simulate_command(
     Exit 1 if the robot does not reach the goal."""
     from rich.console import Console
 
-    from ..config import merge
-    from ..errors import BipednavError, ConfigError
+    from ..config import given_keys, merge, refuse_ineffective
+    from ..errors import BipednavError
     from ..experiment.episode import EpisodeConfig, run_episode, write_episode
+    from ..experiment.navigation import ineffective_rules
     from ..gp.kernels import KERNELS
     from ..outputs import check_writable
-    from ..sim import SIMULATORS
-    from ..terrain import load_named
+    from ..sim import check_backend_options
+    from .terrain_notice import load_terrain
 
-    if kernel not in KERNELS:
-        raise ConfigError(f"unknown kernel {kernel!r}; valid: {', '.join(KERNELS.names())}")
+    KERNELS.get(kernel)
     flags = [f"gp.kernel={kernel}"]
     if backend is not None:
-        SIMULATORS.get(backend)
         flags.append(f"backend={backend}")
     if retrain_every is not None:
         flags.append(f"retrain_every={retrain_every}")
     if model_error is not None:
         flags.append(f"model_error={model_error}")
-    cfg = merge(EpisodeConfig(), config, flags + list(overrides or []))
-    if video is not None:
-        if cfg.backend != "mujoco":
-            raise ConfigError("--video needs --backend mujoco")
-        from ..sim.mujoco.video import check_video_path
-
-        check_video_path(video)
-    terr = load_named(terrain)
+    flags += list(overrides or [])
+    cfg = merge(EpisodeConfig(), config, flags)
+    refuse_ineffective(given_keys(config, flags), ineffective_rules(cfg))
+    check_backend_options(cfg.backend, video=video)
+    terr = load_terrain(terrain)
     check_writable(out)
     console = Console(stderr=True)
     with console.status(f"{terr.name} / {kernel}: planning epoch 0") as status:

@@ -1,0 +1,375 @@
+"""The navigation loop that `plan --all` and `simulate` share: the paper's Algorithm 1.
+
+Each planning epoch, from the robot's state (`RobotState`) and the map in force (`MapInForce`):
+1. the goal as the map allows the feet (`recoveries.goal_with_foot_room`);
+2. LDA-G-RRT* from the robot to it, with its recoveries (a bigger budget, wider barriers);
+3. the first local waypoint the robot can reach without looping round
+   (`GlobalPlan.reachable_local_waypoint`), moved to the nearest point with room for the feet; a
+   robot already standing there ends the run (`recoveries.at_local_target`);
+4. LDA-L-RRT* (m candidates, j* = argmax -alpha error + beta info) on the footprint map, or on
+   the centre-line map when the robot's own footprint is marked untraversable;
+5. the phase-space plan (PIPM) from the robot's apex velocity and stance foot;
+6. the walk, by a `Walker` (a simulator on the true terrain, or the plan itself): at most the
+   epoch's step budget, and no further than the last pose from which the next global plan can
+   leave (`recoveries.steps_to_leave`).
+A `Learner` (the episode's sensing and retraining) sets the step budget, hears each walk and may
+replace the map in force; without one (`plan --all`) the prior map serves every epoch.
+
+The loop ends when the robot is within `goal_radius_m` of the goal (as the map allows the feet),
+stands at the goal's foot-room point, a stage fails, the robot falls or steps on untraversable
+ground, or a step or epoch budget runs out (`verdict`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any, Callable, NamedTuple, Protocol
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..gp.config import GPConfig
+from ..locomotion import LimitsConfig, LocomotionConfig, SafetyLimits, StepPlan, plan_steps
+from ..locomotion.features import ModelErrorPredictor
+from ..planning import GlobalPlan, GlobalPlannerConfig, LocalPlan, LocalPlannerConfig, PlannerStatus, plan_global, plan_local
+from ..sim import Execution
+from ..terrain import Terrain
+from . import recoveries
+from .mapping import SamplingConfig
+from .maps import FootprintMap, GridMap
+
+SAFETY_NET_S = 120.0
+"""The planners' wall-clock budgets: a safety net only, so that their iteration budgets bind and
+a run is the same on a loaded machine as on an idle one."""
+
+INITIAL_ITERATIONS = 150
+LR_HYPER = 0.03
+"""The first fit of a navigation map: 150 Adam steps at a learning rate of 0.03 reach the maps of
+the research code's 450 at 0.01 (`bipednav map` on hills: rmse 0.0302 / 0.0304 m for RBF,
+0.0824 / 0.0822 for NN, 0.0302 / 0.0304 for AK; on N37W112 AK 0.0272 / 0.0277) in a third of the
+time."""
+
+FIT_POINTS = 600
+"""Hyperparameters are refitted on at most this many observations (`GPConfig.max_fit_points`)."""
+
+BUCKETS_PER_OCTAVE = 2
+"""Training-set size buckets per doubling (`GPConfig.buckets_per_octave`): the data grow through
+every size from 500 to a few thousand, and each bucket compiles the posterior and the prediction
+again (about a second each), while padding by up to 41 % costs far less at these sizes."""
+
+
+def _global_defaults() -> GlobalPlannerConfig:
+    base = GlobalPlannerConfig()
+    return dataclasses.replace(base, search=dataclasses.replace(base.search, time_budget_s=SAFETY_NET_S))
+
+
+def _local_defaults() -> LocalPlannerConfig:
+    base = LocalPlannerConfig()
+    return dataclasses.replace(base, search=dataclasses.replace(base.search, time_budget_s=SAFETY_NET_S))
+
+
+@dataclasses.dataclass(frozen=True)
+class NavigationConfig:
+    """What the navigation loop plans with: the limits, the locomotion model, both planners, the
+    prior samples and the terrain GP, and the loop's own budgets. `plan` runs on exactly this;
+    the episode adds sensing, retraining and the walk (`episode.EpisodeConfig`)."""
+
+    limits: LimitsConfig = LimitsConfig()
+    locomotion: LocomotionConfig = LocomotionConfig()
+    global_planner: GlobalPlannerConfig = dataclasses.field(default_factory=_global_defaults)
+    local_planner: LocalPlannerConfig = dataclasses.field(default_factory=_local_defaults)
+    sampling: SamplingConfig = SamplingConfig()
+    gp: GPConfig = GPConfig(iterations_initial=INITIAL_ITERATIONS, lr_hyper=LR_HYPER,
+                            max_fit_points=FIT_POINTS, buckets_per_octave=BUCKETS_PER_OCTAVE)
+    max_epochs: int = 1000
+    """Planning-epoch budget."""
+    target_shift_max_m: float = 0.5
+    """How far a local target (or the goal) without room for the feet may move to a point that has it."""
+    goal_radius_m: float = 0.3
+    """The goal is reached when the robot's waypoint is this near it (the global planner's goal
+    radius: nearer than that, LDA-G-RRT* has no waypoint left to give)."""
+
+    def __post_init__(self) -> None:
+        if not self.goal_radius_m > 0:
+            raise ConfigError("goal_radius_m must be positive")
+        if self.max_epochs < 1:
+            raise ConfigError("max_epochs must be at least 1")
+        if self.target_shift_max_m < 0:
+            raise ConfigError("target_shift_max_m must be non-negative")
+        self.safety_limits()  # limits that cannot be derived are refused now, not mid-run
+
+    def safety_limits(self) -> SafetyLimits:
+        """The limits in force: `limits` resolved against `locomotion` (`LimitsConfig.resolve`)."""
+        return self.limits.resolve(self.locomotion)
+
+    def resolved(self) -> "NavigationConfig":
+        """This config with the limits in force written out (what a record shows)."""
+        lim = self.safety_limits()
+        return dataclasses.replace(self, limits=LimitsConfig(z_safe=lim.z_safe, d_safe=lim.d_safe,
+                                                             dtheta_safe=lim.dtheta_safe))
+
+
+def ineffective_rules(config: NavigationConfig) -> dict[str, str]:
+    """Keys that would change nothing under `config` (for `config.refuse_ineffective`): the d_safe
+    margin once d_safe is set outright."""
+    rules: dict[str, str] = {}
+    if config.limits.d_safe is not None:
+        rules["locomotion.d_safe_margin_fraction"] = "when limits.d_safe is set (the margin only derives d_safe)"
+    return rules
+
+
+@dataclasses.dataclass
+class RobotState:
+    """The robot as the loop knows it between epochs."""
+
+    pose: np.ndarray
+    """(x, y, theta) of its apex waypoint, m and rad."""
+    velocity_m_s: float
+    """Sagittal apex velocity."""
+    stance: str
+    """The stance foot at that apex, 'left' or 'right'."""
+    steps: int = 0
+    """Steps walked so far."""
+
+    @classmethod
+    def at_start(cls, start: np.ndarray, locomotion: LocomotionConfig) -> "RobotState":
+        """Standing at `start` with the nominal apex velocity on the first stance foot."""
+        return cls(np.asarray(start, np.float64).copy(), locomotion.nominal_apex_velocity_m_s,
+                   locomotion.first_stance_foot)
+
+
+class MapInForce:
+    """The map the planners see this epoch: heights and variances at the grid nodes, as the
+    centre-line `GridMap` and its `FootprintMap` (the highest height within a foot's offset)."""
+
+    def __init__(self, terrain: Terrain, mean: np.ndarray, var: np.ndarray, grid: GridMap,
+                 foot_offset_m: float) -> None:
+        self.terrain = terrain
+        self.mean, self.var = np.asarray(mean), np.asarray(var)
+        self.grid = grid
+        self.foot = FootprintMap(grid, foot_offset_m)
+
+    @classmethod
+    def from_prediction(cls, terrain: Terrain, mean: np.ndarray, var: np.ndarray,
+                        foot_offset_m: float) -> "MapInForce":
+        """A GP's predictions at `terrain.grid_points()` as the map."""
+        mean, var = np.asarray(mean), np.asarray(var)
+        return cls(terrain, mean, var, GridMap.from_prediction(terrain, mean, var), foot_offset_m)
+
+    @classmethod
+    def true_map(cls, terrain: Terrain, sigma_m: float, foot_offset_m: float) -> "MapInForce":
+        """The terrain itself, with the sensor noise as its constant std."""
+        mean = terrain.grid_heights()
+        return cls(terrain, mean, np.full_like(mean, float(sigma_m) ** 2), GridMap.true_map(terrain, sigma_m),
+                   foot_offset_m)
+
+
+class Walk(NamedTuple):
+    """What a walker did with an epoch's step plan."""
+
+    walked: int
+    """Steps walked."""
+    robot: RobotState | None
+    """The robot after the walk; None when it failed."""
+    failure: str | None
+    """Why the walk failed (a fall, an untraversable foothold, no step at all), or None."""
+    execution: Execution | None
+    """The simulator's record of the walk; None for a walk that is the plan itself."""
+
+
+class Walker(Protocol):
+    """Walks the first `n_steps` steps of an epoch's phase-space plan."""
+
+    def walk(self, path: np.ndarray, step_plan: StepPlan, n_steps: int, epoch: int, robot: RobotState) -> Walk:
+        """Walk steps 0 .. n_steps - 1 of `step_plan`, made through the apex waypoints `path`."""
+        ...
+
+
+class EpochPlan(NamedTuple):
+    """Everything one planning epoch made and did."""
+
+    index: int
+    goal_seen: np.ndarray
+    """The goal as the map allows the feet."""
+    global_plan: GlobalPlan
+    cone_factor: float
+    """By how much the safety barriers were widened (1: not at all)."""
+    waypoint: np.ndarray | None
+    """The reachable local waypoint of the global plan."""
+    target: np.ndarray | None
+    """The local target: the waypoint moved to room for the feet."""
+    local_plan: LocalPlan | None
+    local_map: str | None
+    """The map LDA-L-RRT* planned on: 'footprint' or 'centre line'."""
+    step_plan: StepPlan | None
+    walk: Walk | None
+    failure: str | None
+    """Why the epoch ended the run before walking (or the walk's failure); `recoveries.AT_GOAL`
+    when the robot stands at the goal's foot-room point."""
+    timings: dict[str, float]
+    """global_plan_s, local_plan_s, psp_s, sim_s."""
+
+
+class Navigator:
+    """One run's planners, limits, random streams and walker; `epoch` plans and walks once."""
+
+    def __init__(self, config: NavigationConfig, goal: np.ndarray, walker: Walker, *,
+                 global_rng: np.random.Generator, local_rng: np.random.Generator,
+                 model_error: ModelErrorPredictor, max_steps: int | None = None) -> None:
+        self.config = config
+        self.limits = config.safety_limits()
+        self.goal = np.asarray(goal, np.float64)
+        self.walker = walker
+        self.global_rng, self.local_rng = global_rng, local_rng
+        self.model_error = model_error
+        self.max_steps = max_steps
+
+    def epoch(self, index: int, robot: RobotState, world: MapInForce, budget: int | None = None) -> EpochPlan:
+        """Plan and walk one epoch (see the module docstring); `budget` caps the steps walked."""
+        cfg, lim = self.config, self.limits
+        timings = {"global_plan_s": 0.0, "local_plan_s": 0.0, "psp_s": 0.0, "sim_s": 0.0}
+        t0 = time.perf_counter()
+        goal_seen = recoveries.goal_with_foot_room(world.foot, self.goal, lim.z_safe, cfg.target_shift_max_m)
+        pose = robot.pose
+
+        def global_plan(g_cfg: GlobalPlannerConfig, limits: SafetyLimits) -> GlobalPlan:
+            return plan_global(world.grid, pose, goal_seen, g_cfg, limits, rng=self.global_rng)
+
+        gplan, factor = recoveries.plan_global_with_recoveries(global_plan, cfg.global_planner, lim)
+        timings["global_plan_s"] = time.perf_counter() - t0
+
+        def ended(failure: str, waypoint=None, target=None, lplan=None, local_map=None, sp=None) -> EpochPlan:
+            return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, None,
+                             failure, timings)
+
+        if gplan.status is not PlannerStatus.EXACT:
+            return ended(gplan.failure_message())
+        waypoint = gplan.reachable_local_waypoint(pose, lim.d_safe, lim.dtheta_safe)
+        if waypoint is None:
+            return ended("the global plan has no local waypoint beyond the robot")
+        target = world.foot.nearest_clear(waypoint, lim.z_safe, cfg.target_shift_max_m)
+        if target is None:
+            return ended(f"local target ({waypoint[0]:.2f}, {waypoint[1]:.2f}) has no room for the feet", waypoint)
+        there = recoveries.at_local_target(pose, waypoint, target, goal_seen, cfg.local_planner.search.goal_radius_m,
+                                           cfg.goal_radius_m)
+        if there is not None:
+            return ended(there, waypoint, target)
+        t0 = time.perf_counter()
+
+        def local_plan(height_map) -> LocalPlan:
+            return plan_local(height_map, pose, target, cfg.local_planner, lim, rng=self.local_rng,
+                              uncertainty=world.grid, model_error=self.model_error, first_foot=robot.stance)
+
+        lplan, local_map = recoveries.plan_on_centre_line(local_plan, world.foot, world.grid)
+        timings["local_plan_s"] = time.perf_counter() - t0
+        if lplan.chosen_index is None or lplan.status not in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE) \
+                or len(lplan.path) < 2:
+            return ended(f"local plan to ({target[0]:.2f}, {target[1]:.2f}) ended {lplan.status.name}",
+                         waypoint, target, lplan, local_map)
+        t0 = time.perf_counter()
+        sp = plan_steps(lplan.path, lambda xs, ys: world.grid.height(np.stack([xs, ys], axis=-1)), cfg.locomotion,
+                        limits=lim, initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance)
+        timings["psp_s"] = time.perf_counter() - t0
+        n_walk = len(lplan.path) - 1
+        if budget is not None:
+            n_walk = min(n_walk, budget)
+        if self.max_steps is not None:
+            n_walk = min(n_walk, self.max_steps - robot.steps)
+        n_walk = recoveries.steps_to_leave(world.grid, lplan.path, max(1, n_walk), cfg.global_planner.d_step, lim)
+        walk = self.walker.walk(lplan.path, sp, n_walk, index, robot)
+        if walk.execution is not None:
+            timings["sim_s"] = walk.execution.wall_s
+        return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, walk,
+                         walk.failure, timings)
+
+
+def verdict(epoch: EpochPlan, robot: RobotState, goal_radius_m: float,
+            max_steps: int | None = None) -> tuple[bool, str]:
+    """(reached the goal, why the run ends; '' while it goes on) after `epoch`, the robot now
+    `robot`: at the goal's foot-room point or within `goal_radius_m` of the goal as the map
+    allows the feet (reached), any failure, or the step budget spent."""
+    if epoch.failure == recoveries.AT_GOAL:
+        return True, f"reached the goal's nearest point with room for the feet in {robot.steps} steps"
+    if epoch.failure is not None:
+        return False, epoch.failure
+    if np.hypot(*(robot.pose[:2] - epoch.goal_seen)) <= goal_radius_m:
+        return True, f"reached the goal in {robot.steps} steps"
+    if max_steps is not None and robot.steps >= max_steps:
+        return False, f"step budget of {max_steps} steps ran out"
+    return False, ""
+
+
+class Learner(Protocol):
+    """What the episode adds to the loop: the step budget to the next retrain, the record of
+    each walk (sensing, path error) and the map after it."""
+
+    def budget(self) -> int | None:
+        """Steps the next epoch may walk before a retrain is due; None: unlimited."""
+        ...
+
+    def begin(self, epoch: int) -> dict[str, Any]:
+        """The epoch's record fields known before it plans (the map it plans on)."""
+        ...
+
+    def observe(self, epoch: EpochPlan, row: dict[str, Any]) -> None:
+        """Hear the epoch's walk (sense around it, score its footholds) and add to its record."""
+        ...
+
+    def finish(self, row: dict[str, Any], ending: bool) -> MapInForce | None:
+        """Close the epoch's record; a new map when a retrain is due and the run goes on."""
+        ...
+
+
+class NavigationResult(NamedTuple):
+    """The loop's outcome."""
+
+    robot: RobotState
+    epochs: list[EpochPlan]
+    reached_goal: bool
+    reason: str
+    world: MapInForce
+    """The map in force at the end."""
+
+
+def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, learner: Learner | None = None,
+             on_epoch: Callable[[EpochPlan, dict[str, Any]], None] | None = None) -> NavigationResult:
+    """Run epochs until `verdict` ends the run or `max_epochs` is spent (see the module docstring).
+
+    `on_epoch(epoch, row)` hears each epoch with its record (the learner's fields and the
+    loop's: statuses, timings, steps walked)."""
+    cfg = navigator.config
+    epochs: list[EpochPlan] = []
+    reached, reason = False, ""
+    for index in range(cfg.max_epochs):
+        row: dict[str, Any] = {"epoch": index, "steps": robot.steps}
+        if learner is not None:
+            row.update(learner.begin(index))
+        ep = navigator.epoch(index, robot, world, None if learner is None else learner.budget())
+        epochs.append(ep)
+        walk = ep.walk
+        if walk is not None:
+            robot = walk.robot if walk.robot is not None else dataclasses.replace(
+                robot, steps=robot.steps + walk.walked)
+        row.update(epoch_fields(ep))
+        if learner is not None:
+            learner.observe(ep, row)
+        reached, reason = verdict(ep, robot, cfg.goal_radius_m, navigator.max_steps)
+        if learner is not None:
+            replaced = learner.finish(row, bool(reason))
+            world = replaced if replaced is not None else world
+        if on_epoch is not None:
+            on_epoch(ep, row)
+        if reason:
+            break
+    else:
+        reason = f"epoch budget of {cfg.max_epochs} planning epochs ran out"
+    return NavigationResult(robot, epochs, reached, reason, world)
+
+
+def epoch_fields(ep: EpochPlan) -> dict[str, Any]:
+    """The loop's part of an epoch's record: timings, statuses, the barrier factor, the local
+    map and the steps walked."""
+    return {**ep.timings, "global_status": ep.global_plan.status.name, "global_cone_factor": ep.cone_factor,
+            "local_status": None if ep.local_plan is None else ep.local_plan.status.name,
+            "local_map": ep.local_map, "steps_walked": 0 if ep.walk is None else ep.walk.walked}

@@ -1,0 +1,139 @@
+"""What the navigation loop does when a plan cannot be made as asked: each recovery is one function.
+
+- `goal_with_foot_room`: a goal without room for the feet on the map in force is replaced by the
+  nearest point that has it (at most `target_shift_max_m` away);
+- `retry_with_bigger_budget`: LDA-G-RRT* that did not reach the goal (APPROXIMATE) or did not
+  leave the start (TIMEOUT) runs again with `GLOBAL_RETRY_FACTOR` times its iterations;
+- `widen_barriers`: LDA-G-RRT* whose tree cannot leave the start inside its safety barriers
+  (INFEASIBLE by stall: the robot faces ground the retrained map now marks untraversable) runs
+  again with the barriers' half-angle widened by each factor of `CONE_WIDENING` in turn;
+- `plan_on_centre_line`: LDA-L-RRT* whose start is invalid on the footprint map (ground above
+  z_safe within a foot's offset of where the robot stands) plans on the centre-line map;
+- `steps_to_leave`: a walk is cut at the last pose from which the next global plan can leave
+  (`can_leave`), so the robot never stops facing an obstacle nearer than d_step;
+- `at_local_target`: a robot already standing at its local target either stands at the goal's
+  own foot-room point (the run reached the goal) or has no waypoint ahead (a failure).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+
+from ..locomotion import SafetyLimits
+from ..planning import GlobalPlan, GlobalPlannerConfig, LocalPlan, PlannerStatus
+from .maps import FootprintMap, GridMap
+
+GLOBAL_RETRY_FACTOR = 4
+"""A global plan that did not reach the goal is made again with this many times the iterations."""
+
+CONE_WIDENING = (2.0, 4.0)
+"""Factors by which a stalled global plan widens its safety barriers, in turn."""
+
+MAX_CONE_RAD = 0.5
+"""The widest half-angle a widened barrier may reach."""
+
+LEAVE_RAYS = 5
+"""Headings tried by `can_leave` across the safety barriers' cone."""
+
+LEAVE_STEP_M = 0.05
+"""Sampling step along `can_leave`'s rays."""
+
+AT_GOAL = "at the goal"
+"""`at_local_target`'s answer when the robot already stands at the goal's foot-room point."""
+
+GlobalPlanner = Callable[[GlobalPlannerConfig, SafetyLimits], GlobalPlan]
+"""LDA-G-RRT* from the robot to the goal on the map in force, given a config and the limits."""
+
+
+def goal_with_foot_room(foot: FootprintMap, goal: np.ndarray, z_safe: float, max_shift_m: float) -> np.ndarray:
+    """The point nearest `goal` within `max_shift_m` whose footprint height is at most z_safe,
+    or the goal itself when there is none."""
+    seen = foot.nearest_clear(goal, z_safe, max_shift_m)
+    return goal if seen is None else seen
+
+
+def retry_with_bigger_budget(plan: GlobalPlanner, config: GlobalPlannerConfig, limits: SafetyLimits,
+                             first: GlobalPlan) -> GlobalPlan:
+    """`first` when it is EXACT or failed for another reason than its budget; else the plan made
+    again with `GLOBAL_RETRY_FACTOR` times the iterations."""
+    if first.status not in (PlannerStatus.APPROXIMATE, PlannerStatus.TIMEOUT):
+        return first
+    search = dataclasses.replace(config.search, iterations=config.search.iterations * GLOBAL_RETRY_FACTOR)
+    return plan(dataclasses.replace(config, search=search), limits)
+
+
+def stalled(gplan: GlobalPlan) -> bool:
+    """The tree stopped growing from the start: INFEASIBLE with `terminated_by == "stall"`."""
+    return gplan.status is PlannerStatus.INFEASIBLE and gplan.result.terminated_by == "stall"
+
+
+def widen_barriers(plan: GlobalPlanner, config: GlobalPlannerConfig, limits: SafetyLimits,
+                   first: GlobalPlan) -> tuple[GlobalPlan, float]:
+    """While the plan stalls, plan again with the barriers' half-angle
+    min(dtheta_safe * factor, MAX_CONE_RAD) for each factor of `CONE_WIDENING`. The local
+    planner still turns at most dtheta_safe a step, so a wider cone only lets the global path
+    bend sooner. Returns (plan, the factor used; 1 when none was needed)."""
+    gplan, factor = first, 1.0
+    for widen in CONE_WIDENING:
+        if not stalled(gplan):
+            break
+        factor = widen
+        wider = dataclasses.replace(limits, dtheta_safe=min(limits.dtheta_safe * widen, MAX_CONE_RAD))
+        gplan = plan(config, wider)
+    return gplan, factor
+
+
+def plan_global_with_recoveries(plan: GlobalPlanner, config: GlobalPlannerConfig,
+                                limits: SafetyLimits) -> tuple[GlobalPlan, float]:
+    """LDA-G-RRT* with its iteration budget, then `retry_with_bigger_budget`, then
+    `widen_barriers`. Returns (plan, barrier widening factor)."""
+    gplan = retry_with_bigger_budget(plan, config, limits, plan(config, limits))
+    return widen_barriers(plan, config, limits, gplan)
+
+
+def plan_on_centre_line(plan: Callable[[object], LocalPlan], foot: FootprintMap,
+                        grid: GridMap) -> tuple[LocalPlan, str]:
+    """LDA-L-RRT* on the footprint map; when that start is INVALID_START (the map in force puts
+    ground above z_safe within a foot's offset of where the robot stands, and it stands there
+    all the same), again on the centre-line map. `plan(height_map)` runs the planner. Returns
+    (plan, "footprint" or "centre line")."""
+    lplan = plan(foot)
+    if lplan.status is PlannerStatus.INVALID_START:
+        return plan(grid), "centre line"
+    return lplan, "footprint"
+
+
+def can_leave(grid: GridMap, pose: np.ndarray, d_step: float, limits: SafetyLimits, rays: int = LEAVE_RAYS) -> bool:
+    """Whether LDA-G-RRT* can place a first vertex from `pose` (x, y, theta): some ray of length
+    d_step at a heading within +-dtheta_safe of theta (`rays` of them, evenly spread) lies on the
+    map at or below z_safe all along (sampled every `LEAVE_STEP_M`)."""
+    angles = pose[2] + np.linspace(-limits.dtheta_safe, limits.dtheta_safe, rays)
+    r = np.arange(1, int(np.ceil(d_step / LEAVE_STEP_M)) + 1) * (d_step / np.ceil(d_step / LEAVE_STEP_M))
+    pts = pose[:2] + r[None, :, None] * np.stack([np.cos(angles), np.sin(angles)], axis=-1)[:, None, :]
+    inside = grid.contains(pts)
+    ok = inside & (grid.height(np.where(inside[..., None], pts, pose[:2])) <= limits.z_safe)
+    return bool(np.any(np.all(ok, axis=1)))
+
+
+def steps_to_leave(grid: GridMap, path: np.ndarray, n_walk: int, d_step: float, limits: SafetyLimits) -> int:
+    """The most steps, at most n_walk, after which the robot can still leave its pose
+    (`can_leave`); n_walk when no pose qualifies."""
+    for k in range(n_walk, 0, -1):
+        if can_leave(grid, path[k], d_step, limits):
+            return k
+    return n_walk
+
+
+def at_local_target(pose: np.ndarray, waypoint: np.ndarray, target: np.ndarray, goal: np.ndarray,
+                    target_radius_m: float, goal_radius_m: float) -> str | None:
+    """None while the robot is farther than `target_radius_m` from its local target. Once there,
+    only the goal's own foot-room point can be left (every other local waypoint lies beyond the
+    robot): `AT_GOAL` when the waypoint is the goal (within `goal_radius_m`), else a failure."""
+    if np.hypot(*(target - pose[:2])) > target_radius_m:
+        return None
+    if np.hypot(*(waypoint - goal)) <= goal_radius_m:
+        return AT_GOAL
+    return f"the robot stands at local target ({target[0]:.2f}, {target[1]:.2f}) with no other waypoint ahead"

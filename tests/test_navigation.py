@@ -1,0 +1,208 @@
+"""The navigation core shared by `plan --all` and `simulate`: each recovery on its own, the
+verdict, the loop with the plan as its walker, and the limits the planners receive."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from bipednav_cli.config import merge
+from bipednav_cli.experiment import navigation, recoveries
+from bipednav_cli.experiment.maps import FootprintMap, GridMap
+from bipednav_cli.experiment.navigation import MapInForce, NavigationConfig, Navigator, RobotState, navigate
+from bipednav_cli.experiment.plan_job import run_plan
+from bipednav_cli.experiment.walkers import PlanWalker
+from bipednav_cli.locomotion import LocomotionConfig, derive_limits, default_limits
+from bipednav_cli.locomotion.features import ZeroModelError
+from bipednav_cli.planning import GlobalPlannerConfig, PlannerStatus
+from bipednav_cli.seeding import rng
+from bipednav_cli.terrain import Terrain
+
+LIMITS = default_limits()
+X = np.linspace(-10, 10, 50)
+
+
+def _terrain(z: np.ndarray, start=(-3.0, 0.0, 0.0), goal=(3.0, 0.0)) -> Terrain:
+    return Terrain("test", z, default_start=start, default_goal=goal)
+
+
+def _flat() -> Terrain:
+    return _terrain(np.zeros((50, 50)))
+
+
+class _Plan:
+    """A stand-in global plan with a status and a stall flag."""
+
+    def __init__(self, status: PlannerStatus, terminated_by: str = "") -> None:
+        self.status = status
+        self.result = type("R", (), {"terminated_by": terminated_by, "status": status})()
+
+
+def test_goal_with_foot_room_moves_a_goal_off_a_bump_and_keeps_a_clear_one():
+    z = np.zeros((50, 50))
+    iy, ix = np.argmin(np.abs(X - 3.0)), np.argmin(np.abs(X - 0.0))
+    z[iy, ix] = 0.3
+    foot = FootprintMap(GridMap.true_map(_terrain(z), 0.015), 0.135)
+    goal = np.array([X[ix], X[iy]])
+    moved = recoveries.goal_with_foot_room(foot, goal, 0.15, 0.8)
+    assert not np.allclose(moved, goal) and float(foot.height(moved)) <= 0.15
+    assert np.linalg.norm(moved - goal) <= 0.8 + 1e-9
+    clear = np.array([-5.0, -5.0])
+    assert np.array_equal(recoveries.goal_with_foot_room(foot, clear, 0.15, 0.8), clear)
+    # nowhere with room within the shift: the goal itself
+    assert np.array_equal(recoveries.goal_with_foot_room(foot, goal, 0.15, 0.0), goal)
+
+
+def test_retry_with_bigger_budget_only_after_a_budget_failure():
+    calls = []
+
+    def planner(cfg, limits):
+        calls.append(cfg.search.iterations)
+        return _Plan(PlannerStatus.EXACT)
+
+    cfg = GlobalPlannerConfig()
+    out = recoveries.retry_with_bigger_budget(planner, cfg, LIMITS, _Plan(PlannerStatus.APPROXIMATE))
+    assert out.status is PlannerStatus.EXACT
+    assert calls == [cfg.search.iterations * recoveries.GLOBAL_RETRY_FACTOR]
+    first = _Plan(PlannerStatus.INVALID_START)
+    assert recoveries.retry_with_bigger_budget(planner, cfg, LIMITS, first) is first and len(calls) == 1
+
+
+def test_widen_barriers_widens_until_the_tree_leaves():
+    seen = []
+
+    def planner(cfg, limits):
+        seen.append(limits.dtheta_safe)
+        ok = limits.dtheta_safe >= 3 * LIMITS.dtheta_safe
+        return _Plan(PlannerStatus.EXACT) if ok else _Plan(PlannerStatus.INFEASIBLE, "stall")
+
+    plan, factor = recoveries.widen_barriers(planner, GlobalPlannerConfig(), LIMITS,
+                                            _Plan(PlannerStatus.INFEASIBLE, "stall"))
+    assert plan.status is PlannerStatus.EXACT and factor == 4.0
+    assert seen == pytest.approx([2 * LIMITS.dtheta_safe, min(4 * LIMITS.dtheta_safe, recoveries.MAX_CONE_RAD)])
+    # a plan that did not stall is left alone
+    plain = _Plan(PlannerStatus.INFEASIBLE, "budget")
+    assert recoveries.widen_barriers(planner, GlobalPlannerConfig(), LIMITS, plain) == (plain, 1.0)
+
+
+def test_plan_on_centre_line_when_the_footprint_start_is_invalid():
+    maps = []
+
+    def planner(height_map):
+        maps.append(height_map)
+        return _Plan(PlannerStatus.INVALID_START if len(maps) == 1 else PlannerStatus.EXACT)
+
+    grid = GridMap.true_map(_flat(), 0.015)
+    foot = FootprintMap(grid, 0.135)
+    plan, which = recoveries.plan_on_centre_line(planner, foot, grid)
+    assert which == "centre line" and maps == [foot, grid] and plan.status is PlannerStatus.EXACT
+    maps.clear()
+    maps.append(None)  # the next call answers EXACT at once
+    plan, which = recoveries.plan_on_centre_line(planner, foot, grid)
+    assert which == "footprint" and maps[1] is foot
+
+
+def test_steps_to_leave_stops_before_a_wall_too_near_to_turn_from():
+    z = np.zeros((50, 50))
+    z[:, X > 1.0] = 0.4  # a wall across the way from x = 1 m on
+    grid = GridMap.true_map(_terrain(z), 0.015)
+    path = np.column_stack([np.arange(0.0, 1.0, 0.15), np.zeros(7), np.zeros(7)])
+    assert not recoveries.can_leave(grid, path[-1], 0.3, LIMITS)
+    assert recoveries.can_leave(grid, path[0], 0.3, LIMITS)
+    k = recoveries.steps_to_leave(grid, path, len(path) - 1, 0.3, LIMITS)
+    assert 0 < k < len(path) - 1
+    assert recoveries.can_leave(grid, path[k], 0.3, LIMITS) and not recoveries.can_leave(grid, path[k + 1], 0.3, LIMITS)
+    open_grid = GridMap.true_map(_flat(), 0.015)
+    assert recoveries.steps_to_leave(open_grid, path, len(path) - 1, 0.3, LIMITS) == len(path) - 1
+
+
+def test_at_local_target_tells_the_goal_from_a_dead_end():
+    pose = np.array([1.0, 1.0, 0.0])
+    goal = np.array([1.05, 1.0])
+    assert recoveries.at_local_target(pose, goal, goal, goal, 0.2, 0.3) == recoveries.AT_GOAL
+    elsewhere = np.array([5.0, 5.0])
+    text = recoveries.at_local_target(pose, goal, goal, elsewhere, 0.2, 0.3)
+    assert text is not None and text != recoveries.AT_GOAL and "no other waypoint" in text
+    assert recoveries.at_local_target(pose, elsewhere, elsewhere, elsewhere, 0.2, 0.3) is None
+
+
+def test_verdict_order():
+    robot = RobotState(np.array([2.9, 0.0, 0.0]), 0.4, "left", 30)
+    ep = navigation.EpochPlan(0, np.array([3.0, 0.0]), None, 1.0, None, None, None, None, None, None, None, {})
+    assert navigation.verdict(ep, robot, 0.3) == (True, "reached the goal in 30 steps")
+    far = dataclasses.replace(robot, pose=np.array([0.0, 0.0, 0.0]))
+    assert navigation.verdict(ep, far, 0.3) == (False, "")
+    assert navigation.verdict(ep, far, 0.3, max_steps=30)[1] == "step budget of 30 steps ran out"
+    at_goal = ep._replace(failure=recoveries.AT_GOAL)
+    assert navigation.verdict(at_goal, far, 0.3)[0] is True
+    failed = ep._replace(failure="fell: no foot switch")
+    assert navigation.verdict(failed, robot, 0.3) == (False, "fell: no foot switch")
+
+
+def _navigator(config: NavigationConfig, goal, seed: int = 0) -> Navigator:
+    return Navigator(config, np.asarray(goal, float), PlanWalker(), global_rng=rng(seed, "global_rrt"),
+                     local_rng=rng(seed, "local_rrt"), model_error=ZeroModelError())
+
+
+def test_the_loop_reaches_the_goal_on_flat_ground_with_the_plan_as_walker():
+    terrain = _flat()
+    cfg = NavigationConfig()
+    world = MapInForce.true_map(terrain, 0.015, cfg.locomotion.lateral_foot_offset_m)
+    nav = navigate(_navigator(cfg, (3.0, 0.0)), RobotState.at_start(np.array([-3.0, 0.0, 0.0]), cfg.locomotion), world)
+    assert nav.reached_goal, nav.reason
+    assert np.hypot(*(nav.robot.pose[:2] - np.array([3.0, 0.0]))) <= cfg.goal_radius_m
+    assert nav.robot.steps == sum(ep.walk.walked for ep in nav.epochs if ep.walk is not None) > 10
+    # each epoch starts where the last one's walk ended
+    for before, after in zip(nav.epochs, nav.epochs[1:]):
+        np.testing.assert_allclose(after.local_plan.path[0], before.local_plan.path[before.walk.walked])
+
+
+def test_the_planners_receive_the_limits_the_record_shows(monkeypatch):
+    received = []
+    real_global, real_local = navigation.plan_global, navigation.plan_local
+
+    def spy_global(m, s, g, cfg, limits, **kw):
+        received.append(("global", limits))
+        return real_global(m, s, g, cfg, limits, **kw)
+
+    def spy_local(m, s, g, cfg, limits, **kw):
+        received.append(("local", limits))
+        return real_local(m, s, g, cfg, limits, **kw)
+
+    monkeypatch.setattr(navigation, "plan_global", spy_global)
+    monkeypatch.setattr(navigation, "plan_local", spy_local)
+    cfg = merge(NavigationConfig(), None, ["limits.z_safe=0.12", "locomotion.max_apex_velocity_change_m_s=0.05"])
+    res = run_plan(_flat(), cfg, 0)
+    recorded = res.config.resolved().limits
+    expected = derive_limits(dataclasses.replace(LocomotionConfig(), max_apex_velocity_change_m_s=0.05), 0.12)
+    assert (recorded.d_safe, recorded.dtheta_safe, recorded.z_safe) == (expected.d_safe, expected.dtheta_safe, 0.12)
+    assert expected.d_safe != LIMITS.d_safe
+    assert {kind for kind, _ in received} == {"global", "local"}
+    assert all(lim == expected for _, lim in received)
+
+
+def test_limits_set_outright_win_over_the_derived_ones():
+    cfg = merge(NavigationConfig(), None, ["limits.d_safe=0.2", "limits.dtheta_safe=0.05"])
+    lim = cfg.safety_limits()
+    assert (lim.d_safe, lim.dtheta_safe, lim.z_safe) == (0.2, 0.05, 0.15)
+    res = run_plan(_flat(), cfg, 0)
+    assert res.ok, res.message
+    assert np.allclose(res.step_plan.step_length_m[1:-1], 0.2, atol=0.02)
+
+
+def test_a_goal_already_reached_needs_no_walk():
+    cfg = NavigationConfig()
+    res = run_plan(_flat(), cfg, 0, start=(3.0, 0.0, 0.0), goal=(3.05, 0.0), all_targets=True)
+    assert res.ok, res.message
+
+
+@pytest.mark.parametrize("start", [(math.nan, 0.0, 0.0), (0.0, math.inf, 0.0)])
+def test_non_finite_start_is_a_usage_error(start, tmp_path, capsys):
+    from cli_helpers import run_cli
+
+    code, _, stderr = run_cli(["plan", "--terrain", "ridge", "--start", *map(str, start), "--out", str(tmp_path / "p")],
+                              capsys)
+    assert code == 2 and "finite" in stderr and not (tmp_path / "p").exists()
