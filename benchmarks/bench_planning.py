@@ -63,18 +63,16 @@ import numpy as np  # noqa: E402
 
 from bipednav_cli import seeding  # noqa: E402
 from bipednav_cli.locomotion.safety import default_limits  # noqa: E402
-from bipednav_cli.planning.core import (  # noqa: E402
+from bipednav_cli.planning.search import (  # noqa: E402
     Extension,
-    HeightLimit,
     PlannerResult,
     PlannerStatus,
     Problem,
     SearchConfig,
     SearchContext,
-    grid_reachability,
-    point_traversable,
     solve,
 )
+from bipednav_cli.planning.validity import HeightLimit, grid_reachability, point_traversable  # noqa: E402
 from bipednav_cli.planning.geometry import (  # noqa: E402
     grid_nodes,
     segment_resolution_m,
@@ -308,18 +306,19 @@ def run_ours(planner: str, terrain, q: Query, limits, seed: int, *, iterations: 
     """One run of "lda" (LDA-G for global queries, LDA-L for local ones) or "plain"."""
     stream = "global_rrt" if q.kind == "global" else "local_rrt"
     rng = seeding.rng(seed, stream)
-    budget = dict(iterations=iterations, time_budget_s=time_s, goal_radius_m=q.goal_radius_m,
-                  goal_bias=q.goal_bias, stop_on_goal=stop_on_goal, stall_iterations=stall)
+    search = SearchConfig(iterations=iterations, time_budget_s=time_s, goal_radius_m=q.goal_radius_m,
+                          goal_bias=q.goal_bias, stop_on_goal=stop_on_goal, rewire=True,
+                          stall_iterations=stall)
     if planner == "plain":
-        res = plan_plain(terrain, q, SearchConfig(rewire=True, **budget), rng)
+        res = plan_plain(terrain, q, search, rng)
     elif q.kind == "global":
-        cfg = GlobalPlannerConfig(d_step=q.step_m, dtheta_safe=limits.dtheta_safe, z_safe=q.z_safe,
-                                  append_goal=False, segment_resolution_m=q.resolution_m, **budget)
-        res = plan_global(terrain, q.start, q.goal, cfg, rng=rng).result
+        cfg = GlobalPlannerConfig(search=search, d_step=q.step_m, append_goal=False,
+                                  segment_resolution_m=q.resolution_m)
+        res = plan_global(terrain, q.start, q.goal, cfg, limits, rng=rng).result
     else:
-        cfg = LocalPlannerConfig(d_safe=q.step_m, dtheta_safe=limits.dtheta_safe, z_safe=q.z_safe,
-                                 check_edges=True, segment_resolution_m=q.resolution_m, **budget)
-        res = plan_lda_l_rrt(terrain, q.start, q.goal, cfg, rng=rng)
+        # the local query's step is limits.d_safe itself (`make_queries`)
+        cfg = LocalPlannerConfig(search=search, check_edges=True, segment_resolution_m=q.resolution_m)
+        res = plan_lda_l_rrt(terrain, q.start, q.goal, cfg, limits, rng=rng)
     return {
         "status": res.status.name,
         "solved": res.status is PlannerStatus.EXACT,

@@ -1,30 +1,18 @@
 """Locomotion-aware planners: LDA-G-RRT* (global) and LDA-L-RRT* (local) on one NumPy RRT* core.
 
-`PLANNERS` maps a planner's name to a `PlannerSpec`; the CLI takes its choices from
-`PLANNERS.names()`. Planners return values (`GlobalPlan`, `LocalPlan`, `PlannerResult`) carrying
-a `PlannerStatus`, and never print.
+Modules: `search` (the RRT* search, its statuses, results, budgets and the steering protocol),
+`tree` (the search tree and its nearest-neighbour index), `validity` (vertex heights against
+z_safe), `geometry`, `protocols` (what the planners receive), `global_rrt` (LDA-G-RRT*),
+`local_steering`, `smoothing`, `selection` and `local_rrt` (LDA-L-RRT*).
+
+Both planners take their budgets from the config's nested `search: SearchConfig` and the
+step-safety limits (d_safe, dtheta_safe, z_safe) as an argument `SafetyLimits`. They return
+values (`GlobalPlan`, `LocalPlan`, `PlannerResult`) carrying a `PlannerStatus`, and never print.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from typing import Any, Callable
-
-from ..registry import Registry
-from .core import (
-    Extension,
-    HeightLimit,
-    NearestNeighbors,
-    PlannerResult,
-    PlannerStatus,
-    Problem,
-    SearchConfig,
-    SearchContext,
-    SteeringRule,
-    Tree,
-    TreeStore,
-    solve,
-)
+from ..locomotion.features import step_features
 from .geometry import connected_on_grid, heading_changes, segments_cross, step_lengths, wrap_angle
 from .global_rrt import (
     GlobalPlan,
@@ -38,21 +26,13 @@ from .global_rrt import (
     safety_barriers,
 )
 from .local_rrt import (
-    ERROR_MEASURES,
     LocalCandidate,
     LocalPlan,
     LocalPlannerConfig,
-    LocalSteering,
-    SmoothedPath,
-    lateral_offsets,
     plan_lda_l_rrt,
     plan_local,
-    select_candidate,
-    smooth_path,
-    step_features,
-    trajectory_error,
-    trajectory_info,
 )
+from .local_steering import LocalSteering
 from .protocols import (
     BoundedMap,
     ConstantUncertainty,
@@ -65,32 +45,26 @@ from .protocols import (
     ValidityChecker,
     ZeroModelError,
 )
-
-
-@dataclasses.dataclass(frozen=True)
-class PlannerSpec:
-    """A registered planner: `plan(height_map, start, goal, config, *, rng, **maps)`."""
-
-    name: str
-    level: str
-    """"global" (coarse vertices to local waypoints) or "local" (apex waypoints)."""
-    config_type: type
-    plan: Callable[..., Any]
-    description: str
-
-
-PLANNERS: Registry[PlannerSpec] = Registry("planner")
-PLANNERS.register(
-    "lda-g-rrt*",
-    PlannerSpec("lda-g-rrt*", "global", GlobalPlannerConfig, plan_global,
-                "locomotion-aware global RRT* with safety barriers; returns a GlobalPlan"),
+from .search import (
+    Extension,
+    PlannerResult,
+    PlannerStatus,
+    Problem,
+    SearchConfig,
+    SearchContext,
+    SteeringRule,
+    solve,
 )
-PLANNERS.register(
-    "lda-l-rrt*",
-    PlannerSpec("lda-l-rrt*", "local", LocalPlannerConfig, plan_local,
-                "locomotion-aware local RRT*, smoothed, best of m by -alpha error + beta info; "
-                "returns a LocalPlan (keywords uncertainty=, model_error=)"),
+from .selection import (
+    ERROR_MEASURES,
+    lateral_offsets,
+    select_candidate,
+    trajectory_error,
+    trajectory_info,
 )
+from .smoothing import SmoothedPath, smooth_path
+from .tree import NearestNeighbors, Tree, TreeStore
+from .validity import HeightLimit
 
 __all__ = [
     "BoundedMap",
@@ -110,10 +84,8 @@ __all__ = [
     "LocalSteering",
     "ModelErrorPredictor",
     "NearestNeighbors",
-    "PLANNERS",
     "PathLength",
     "PlannerResult",
-    "PlannerSpec",
     "PlannerStatus",
     "Problem",
     "RegionGrid",

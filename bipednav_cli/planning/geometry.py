@@ -12,6 +12,10 @@ from .protocols import GriddedHeightMap, HeightMap, PointHeightMap
 
 DEFAULT_SEGMENT_RESOLUTION_M = 0.05
 
+HEADING_TOL_RAD = 1e-9
+"""Slack on |wrap(dtheta)| <= dtheta_safe, so a heading change of exactly dtheta_safe (the
+LDA-L fallback's turn, a smoothed segment's) passes despite the rounding of wrap_angle."""
+
 
 def heading_changes(path: np.ndarray) -> np.ndarray:
     """|wrap(theta_{i+1} - theta_i)| for a path of (x, y, theta) rows; shape (n - 1,)."""

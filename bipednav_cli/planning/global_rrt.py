@@ -17,7 +17,8 @@ v' = v + d_step (p_rand - v) / ||p_rand - v||_2 (the paper's formula omits the "
      `segment_resolution_m`; the paper tests the vertex only.
 The candidate's parent is RRT*'s choose-parent among the vertices within `rewire_radius_m` and v
 itself, under rules 1, 2 and 4; rewiring re-parents near vertices through v' under the same rules;
-the cost is path length.
+the cost is path length. dtheta_safe and z_safe are those of the `SafetyLimits` the planner is
+given (callers widen the barriers with `dataclasses.replace(limits, dtheta_safe=...)`).
 
 Local waypoints. The plane is partitioned into the squares W_q of a regular grid of side
 `region_size_m` (`RegionGrid`); from v_0, the largest i with v_0, ..., v_i all in v_0's square
@@ -32,46 +33,37 @@ import math
 
 import numpy as np
 
-from .core import (
+from ..locomotion.safety import SafetyLimits
+from .geometry import in_triangle, segment_resolution_m, segments_cross, segments_traversable, wrap_angle
+from .protocols import BoundedMap, HeightMap, PathLength
+from .search import (
     Extension,
-    as_generator,
-    grid_reachability,
-    point_traversable,
-    sampling_bounds,
-    HeightLimit,
     PlannerResult,
     PlannerStatus,
     Problem,
     SearchConfig,
     SearchContext,
+    as_generator,
+    sampling_bounds,
     solve,
 )
-from .geometry import in_triangle, segment_resolution_m, segments_cross, segments_traversable, wrap_angle
-from .protocols import BoundedMap, HeightMap, PathLength
+from .validity import HeightLimit, grid_reachability, point_traversable
+
+
+def _default_search() -> SearchConfig:
+    return SearchConfig(iterations=4000, time_budget_s=5.0, goal_radius_m=0.3, goal_bias=0.05,
+                        stop_on_goal=False, rewire=True, stall_iterations=1000)
 
 
 @dataclasses.dataclass(frozen=True)
 class GlobalPlannerConfig:
     """LDA-G-RRT* and the partition that turns its path into local waypoints."""
 
+    search: SearchConfig = dataclasses.field(default_factory=_default_search)
+    """Budgets and sampling of the RRT* run (stop_on_goal False: spend the budget shortening the
+    path after the first vertex near the goal)."""
     d_step: float = 0.3
     """Distance d_step (m) between a new vertex and the vertex it grows from."""
-    dtheta_safe: float = math.radians(8.0)
-    """Half-angle dtheta_safe (rad) between the two safety barriers."""
-    z_safe: float = 0.15
-    """Highest traversable terrain, z_safe (m)."""
-    iterations: int = 4000
-    """Iteration budget."""
-    time_budget_s: float = 5.0
-    """Seconds budget."""
-    goal_radius_m: float = 0.3
-    """A vertex this near the goal reaches it."""
-    goal_bias: float = 0.05
-    """Probability of drawing the goal as the random point."""
-    stop_on_goal: bool = False
-    """Stop at the first vertex near the goal (True), or spend the budget shortening the path."""
-    rewire: bool = True
-    """RRT* choose-parent and rewiring (False: plain RRT)."""
     rewire_radius_m: float = 0.75
     """Radius of RRT*'s near set (m)."""
     check_edges: bool = True
@@ -80,8 +72,6 @@ class GlobalPlannerConfig:
     """Sampling step along edges; None: a quarter of the map's grid cell, else 0.05 m."""
     append_goal: bool = True
     """When a vertex reaches the goal, end the path at the goal itself if that edge passes 1, 2, 4."""
-    stall_iterations: int | None = 1000
-    """INFEASIBLE after this many consecutive iterations add nothing; None: never."""
     sampling_bounds_m: tuple[float, float, float, float] | None = None
     """(x_min, x_max, y_min, y_max) of the random points; None: the map's extent_m."""
     region_size_m: float = 2.5
@@ -90,13 +80,11 @@ class GlobalPlannerConfig:
     """A corner of the partition's grid; None: the map's (x_min, y_min), else (0, 0)."""
 
     def __post_init__(self) -> None:
-        for name in ("d_step", "dtheta_safe", "time_budget_s", "goal_radius_m", "rewire_radius_m",
-                     "region_size_m"):
+        if not isinstance(self.search, SearchConfig):
+            raise TypeError("search must be a SearchConfig")
+        for name in ("d_step", "rewire_radius_m", "region_size_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive")
-        if self.dtheta_safe >= math.pi / 2:
-            raise ValueError("dtheta_safe must be below pi / 2")
-
 
 
 def safety_barriers(start: np.ndarray, d_step: float, dtheta_safe: float) -> np.ndarray:
@@ -123,11 +111,17 @@ def crosses_barriers(a: np.ndarray, b: np.ndarray, barriers: np.ndarray) -> np.n
 class GlobalSteering:
     """The LDA-G-RRT* steering rule for the RRT* core (see the module docstring)."""
 
-    def __init__(self, height_map: HeightMap, start: np.ndarray, config: GlobalPlannerConfig) -> None:
+    def __init__(self, height_map: HeightMap, start: np.ndarray, config: GlobalPlannerConfig,
+                 limits: SafetyLimits) -> None:
+        """The rule from start (x_0, y_0, theta_0) under `config`, barrier half-angle
+        `limits.dtheta_safe` (below pi / 2) and height limit `limits.z_safe`."""
+        if not limits.dtheta_safe < math.pi / 2:
+            raise ValueError("dtheta_safe must be below pi / 2")
         self.height_map = height_map
         self.config = config
+        self.limits = limits
         self.near_radius_m = config.rewire_radius_m
-        self.barriers = safety_barriers(start, config.d_step, config.dtheta_safe)
+        self.barriers = safety_barriers(start, config.d_step, limits.dtheta_safe)
         self.hull = barrier_hull(self.barriers)
         self._resolution = segment_resolution_m(height_map, config.segment_resolution_m)
 
@@ -148,7 +142,7 @@ class GlobalSteering:
         """Rule 4 (when `check_edges`): mu_z <= z_safe at every sample of a[i] -> b[i]."""
         if not self.config.check_edges:
             return np.ones(np.atleast_2d(a).shape[0], dtype=bool)
-        return segments_traversable(self.height_map, a, b, self.config.z_safe, self._resolution)
+        return segments_traversable(self.height_map, a, b, self.limits.z_safe, self._resolution)
 
     def extend(self, ctx: SearchContext, target_xy: np.ndarray) -> Extension | None:
         """v' = v + d_step (p_rand - v) / ||p_rand - v||, kept if on the map and mu_z(v') <= z_safe."""
@@ -239,6 +233,10 @@ class GlobalPlan:
     """The partition used for the local waypoints."""
     local_waypoint_indices: np.ndarray
     """Indices into `path` of the local waypoints (empty when there is no path)."""
+    start: np.ndarray
+    """(3,) the query's start (x_0, y_0, theta_0), theta_0 wrapped to [-pi, pi)."""
+    goal: np.ndarray
+    """(2,) the query's goal (x, y)."""
 
     @property
     def status(self) -> PlannerStatus:
@@ -254,6 +252,28 @@ class GlobalPlan:
     def local_waypoints(self) -> np.ndarray:
         """(q, 2) the local waypoints, in order; the last is the path's end."""
         return self.result.path[self.local_waypoint_indices]
+
+    def failure_message(self) -> str:
+        """A one-line reason for a plan that is not EXACT, naming the start or goal at fault.
+
+        "global plan <STATUS>: <reason>"; a tree that stopped growing (INFEASIBLE by stall) is
+        blamed on the safety barriers' heading cone at the start.
+        """
+        status, start, goal = self.result.status, self.start, self.goal
+        at_start = f"({start[0]:.2f}, {start[1]:.2f})"
+        if status is PlannerStatus.INFEASIBLE and self.result.terminated_by == "stall":
+            return (f"global plan INFEASIBLE: the tree stopped growing from {at_start}; "
+                    "no traversable first step lies inside the safety barriers' heading cone")
+        where = {
+            PlannerStatus.INVALID_START:
+                f"the start {at_start} is off the map or on untraversable ground",
+            PlannerStatus.INVALID_GOAL:
+                f"the goal ({goal[0]:.2f}, {goal[1]:.2f}) is off the map or on untraversable ground",
+            PlannerStatus.INFEASIBLE: "the goal cannot be reached from the start over traversable ground",
+            PlannerStatus.TIMEOUT: "the global planner ran out of budget before it left the start",
+            PlannerStatus.APPROXIMATE: "the global planner ran out of budget before it reached the goal",
+        }
+        return f"global plan {status.name}: {where.get(status, status.name)}"
 
     def reachable_local_waypoint(self, pose: np.ndarray, d_safe: float, dtheta_safe: float,
                                  margin: float = TURN_MARGIN) -> np.ndarray | None:
@@ -282,33 +302,35 @@ def plan_global(
     height_map: HeightMap,
     start: tuple[float, float, float] | np.ndarray,
     goal: tuple[float, float] | np.ndarray,
-    config: GlobalPlannerConfig | None = None,
+    config: GlobalPlannerConfig,
+    limits: SafetyLimits,
     *,
     rng: int | np.random.Generator,
 ) -> GlobalPlan:
     """LDA-G-RRT* from start (x_0, y_0, theta_0) to the goal (x, y), then the local waypoints.
 
+    Vertices v' = v + d_step (p_rand - v) / ||p_rand - v||_2 with mu_z(v') <= limits.z_safe,
+    inside the safety barriers at theta_0 +- limits.dtheta_safe (see the module docstring).
     `rng` is a Generator, or a run seed for the stream `seeding.rng(seed, "global_rrt")`. The tree's
     vertices are (x, y); theta_0 only places the safety barriers.
     """
-    config = config or GlobalPlannerConfig()
     start = np.asarray(start, dtype=np.float64).copy()
     if start.shape != (3,):
         raise ValueError("start must be (x, y, theta)")
     start[2] = wrap_angle(start[2])
     goal = np.asarray(goal, dtype=np.float64)[:2]
-    rule = GlobalSteering(height_map, start, config)
+    rule = GlobalSteering(height_map, start, config, limits)
     problem = Problem(
         start=start[:2].copy(),
         goal_xy=goal,
         bounds_m=sampling_bounds(height_map, config.sampling_bounds_m),
         rule=rule,
-        checker=HeightLimit(height_map, config.z_safe),
+        checker=HeightLimit(height_map, limits.z_safe),
         cost=PathLength(),
-        goal_valid=point_traversable(height_map, config.z_safe),
-        reachable=grid_reachability(height_map, config.z_safe),
+        goal_valid=point_traversable(height_map, limits.z_safe),
+        reachable=grid_reachability(height_map, limits.z_safe),
     )
-    result = solve(problem, SearchConfig.of(config), as_generator(rng, "global_rrt"))
+    result = solve(problem, config.search, as_generator(rng, "global_rrt"))
     if config.append_goal and result.status is PlannerStatus.EXACT:
         end = result.path[-1]
         if float(np.hypot(*(goal - end))) > 0.0:
@@ -337,4 +359,6 @@ def plan_global(
         hull=rule.hull,
         regions=regions,
         local_waypoint_indices=extract_local_waypoints(result.path, regions),
+        start=start,
+        goal=goal.copy(),
     )

@@ -106,7 +106,7 @@ class PointValidityChecker(ValidityChecker, Protocol):
     """A validity checker that depends on the planar position only and answers for one point.
 
     `valid_xy(x, y)` must equal `valid(state[None])[0]` for every state whose first two columns
-    are (x, y) (an optional fast path of the RRT* core, e.g. `core.HeightLimit`).
+    are (x, y) (an optional fast path of the RRT* search, e.g. `validity.HeightLimit`).
     """
 
     def valid_xy(self, x: float, y: float) -> bool:
