@@ -13,6 +13,7 @@ import pytest
 from cli_helpers import run_cli
 
 from bipednav_cli.config import merge
+from bipednav_cli.experiment.mapping import prior_samples
 from bipednav_cli.experiment.episode import (
     EPOCH_COLUMNS,
     SUMMARY_COLUMNS,
@@ -77,8 +78,22 @@ def test_path_error_is_measured_before_the_step_is_observed(rbf_run, rolling):
     mu = np.array([s["predicted_height_m"] for s in ex])
     np.testing.assert_allclose(rbf_run.metrics["path_error_m2"], np.mean((mu - z) ** 2))
     np.testing.assert_allclose(z, rolling.height(np.array([s["foothold_m"][:2] for s in ex])))
-    # Each epoch's env error is that epoch's map scored on the true grid, never overwritten by samples.
     assert all(e["env_error_sum_m"] > 0 for e in rbf_run.epochs)
+
+
+def test_observed_cells_are_scored_as_predicted_never_as_observed(rbf_run, rolling):
+    """The env error scores the GP's prediction at every grid cell, the observed ones included:
+    a map whose sampled cells were overwritten by their noisy samples would equal them there."""
+    cfg = rbf_run.config
+    X0, y0 = prior_samples(rolling, cfg.sampling.samples, cfg.sampling.noise_std_m, rbf_run.seed)
+    nodes = rolling.grid_points()
+    index = [int(np.argmin(np.hypot(*(nodes - x).T))) for x in X0]
+    np.testing.assert_allclose(nodes[index], X0)
+    mean = rbf_run.final_mean
+    assert not np.any(mean[index] == y0)
+    assert np.mean(np.abs(mean[index] - y0)) > 1e-3  # the noise (std 0.015 m) is not copied in
+    z = rolling.grid_heights()
+    assert rbf_run.metrics["env_error_sum_m"] == pytest.approx(np.abs(mean - z).sum(), rel=1e-12)
 
 
 def test_same_seed_same_run(rbf_run, rolling):
@@ -126,7 +141,7 @@ def test_simulate_cli_writes_the_records(tmp_path, capsys):
     (["--terrain", "atlantis"], "atlantis"),
     (["--kernel", "matern"], "matern"),
     (["--backend", "bullet"], "bullet"),
-    (["--video", "walk.gif"], "--video needs --backend mujoco"),
+    (["--video", "walk.gif"], "only the mujoco backend records a video"),
     (["--retrain-every", "-1"], "retrain_every"),
 ])
 def test_simulate_bad_input_is_one_line(argv, message, tmp_path, capsys):

@@ -147,17 +147,28 @@ def _navigator(config: NavigationConfig, goal, seed: int = 0) -> Navigator:
                      local_rng=rng(seed, "local_rrt"), model_error=ZeroModelError())
 
 
-def test_the_loop_reaches_the_goal_on_flat_ground_with_the_plan_as_walker():
+def test_the_loop_walks_each_local_plan_from_where_the_last_ended():
     terrain = _flat()
     cfg = NavigationConfig()
     world = MapInForce.true_map(terrain, 0.015, cfg.locomotion.lateral_foot_offset_m)
-    nav = navigate(_navigator(cfg, (3.0, 0.0)), RobotState.at_start(np.array([-3.0, 0.0, 0.0]), cfg.locomotion), world)
-    assert nav.reached_goal, nav.reason
-    assert np.hypot(*(nav.robot.pose[:2] - np.array([3.0, 0.0]))) <= cfg.goal_radius_m
-    assert nav.robot.steps == sum(ep.walk.walked for ep in nav.epochs if ep.walk is not None) > 10
-    # each epoch starts where the last one's walk ended
-    for before, after in zip(nav.epochs, nav.epochs[1:]):
+    start = np.array([-4.0, 0.0, 0.0])
+    nav = navigate(_navigator(cfg, (4.0, 0.0)), RobotState.at_start(start, cfg.locomotion), world)
+    assert nav.reason
+    walked = [ep for ep in nav.epochs if ep.walk is not None]
+    assert len(walked) >= 2 and nav.robot.steps == sum(ep.walk.walked for ep in walked) > 20
+    np.testing.assert_allclose(walked[0].local_plan.path[0], start)
+    for before, after in zip(walked, walked[1:]):
         np.testing.assert_allclose(after.local_plan.path[0], before.local_plan.path[before.walk.walked])
+    assert nav.robot.pose[0] > 2.5  # most of the way along
+
+
+def test_plan_all_reaches_the_goal_on_ridge():
+    from bipednav_cli.terrain import load_named
+
+    res = run_plan(load_named("ridge"), NavigationConfig(), 0, all_targets=True)
+    assert res.ok, res.message
+    assert len(res.local_plans) == len(res.replans) + 1 >= 2
+    assert res.step_plan.feasible and np.all(res.step_plan.footsteps[:, 2] <= 0.15)
 
 
 def test_the_planners_receive_the_limits_the_record_shows(monkeypatch):

@@ -156,10 +156,10 @@ def test_mujoco_video_gif(tmp_path, capsys):
 
 @pytest.mark.parametrize("args, message", [
     (["--execute", "segway"], "unknown simulator backend 'segway'; valid: pipm, mujoco"),
-    (["--execute", "pipm", "--video", "V.gif"], "--video needs --execute mujoco"),
+    (["--execute", "pipm", "--video", "V.gif"], "only the mujoco backend records a video, not pipm"),
     (["--video", "V.gif"], "--video needs --execute mujoco"),
     (["--execute", "mujoco", "--video", "V.avi"], "unsupported video format '.avi'"),
-    (["--execute", "mujoco", "--model-error", "zero"], "--model-error needs --execute pipm"),
+    (["--execute", "mujoco", "--model-error", "zero"], "the mujoco backend uses no model-error GP (only pipm)"),
     (["--execute", "pipm", "--model-error", "NOPE"], "cannot load a model-error GP"),
 ])
 def test_bad_arguments_fail_before_any_work(tmp_path, capsys, args, message):
