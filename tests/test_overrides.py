@@ -1,0 +1,84 @@
+"""Every config override changes the plan or is refused with a one-line error naming the key, and
+the record shows the limits the planners used, once."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from cli_helpers import run_cli
+
+from bipednav_cli.locomotion import LocomotionConfig, derive_limits
+
+
+def _plan(tmp_path, capsys, name: str, *args: str) -> tuple[int, str, dict | None]:
+    out = tmp_path / name
+    code, _, err = run_cli(["plan", "--terrain", "ridge", "--map", "true", "--out", str(out), *args], capsys)
+    record = json.loads((out / "plan.json").read_text()) if (out / "plan.json").exists() else None
+    return code, err, record
+
+
+@pytest.fixture(scope="module")
+def default_plan():
+    from bipednav_cli.experiment.plan_job import PlanConfig, plan_record, run_plan
+    from bipednav_cli.terrain import load_named
+
+    return plan_record(run_plan(load_named("ridge"), PlanConfig(), 0))
+
+
+def _footsteps(record: dict) -> list:
+    return [(f["x"], f["y"]) for f in record["footsteps"]]
+
+
+@pytest.mark.parametrize("override, key", [
+    ("locomotion.z_safe_m=0.10", "locomotion.z_safe_m"),
+    ("global_planner.z_safe=0.05", "global_planner.z_safe"),
+    ("local_planner.d_safe=0.3", "local_planner.d_safe"),
+    ("global_planner.iterations=10", "global_planner.iterations"),
+    ("local_planner.first_foot=right", "local_planner.first_foot"),
+    ("gp.iterations_initial=5", "gp.iterations_initial"),
+    ("sampling.samples=100", "sampling.samples"),
+    ("max_epochs=3", "max_epochs"),
+])
+def test_a_key_without_effect_is_refused(override, key, tmp_path, capsys):
+    code, err, record = _plan(tmp_path, capsys, "p", "--set", override)
+    assert code == 1 and record is None
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and repr(key) in lines[0]
+
+
+def test_a_margin_that_derives_nothing_is_refused(tmp_path, capsys):
+    code, err, _ = _plan(tmp_path, capsys, "p", "--set", "limits.d_safe=0.2",
+                         "--set", "locomotion.d_safe_margin_fraction=0.3")
+    assert code == 1 and "'locomotion.d_safe_margin_fraction' has no effect when limits.d_safe is set" in err
+
+
+@pytest.mark.parametrize("override, field, value", [
+    ("limits.z_safe=0.12", "z_safe", 0.12),
+    ("limits.d_safe=0.2", "d_safe", 0.2),
+    ("limits.dtheta_safe=0.06", "dtheta_safe", 0.06),
+])
+def test_a_limit_set_outright_changes_the_plan(override, field, value, default_plan, tmp_path, capsys):
+    code, err, record = _plan(tmp_path, capsys, "p", "--set", override)
+    assert record is not None, err
+    assert record["config"]["limits"][field] == value
+    assert _footsteps(record) != _footsteps(default_plan)
+
+
+def test_a_locomotion_setting_changes_the_derived_limits_and_the_plan(default_plan, tmp_path, capsys):
+    code, err, record = _plan(tmp_path, capsys, "p", "--set", "locomotion.max_apex_velocity_change_m_s=0.05")
+    assert record is not None, err
+    expected = derive_limits(LocomotionConfig(max_apex_velocity_change_m_s=0.05))
+    assert record["config"]["limits"] == {"z_safe": expected.z_safe, "d_safe": expected.d_safe,
+                                          "dtheta_safe": expected.dtheta_safe}
+    assert record["config"]["limits"]["d_safe"] < default_plan["config"]["limits"]["d_safe"]
+    assert _footsteps(record) != _footsteps(default_plan)
+
+
+def test_the_record_shows_the_limits_once_and_resolved(default_plan):
+    limits = default_plan["config"]["limits"]
+    derived = derive_limits(LocomotionConfig())
+    assert limits == {"z_safe": 0.15, "d_safe": derived.d_safe, "dtheta_safe": derived.dtheta_safe}
+    text = json.dumps(default_plan["config"])
+    assert text.count('"z_safe"') == 1 and text.count('"d_safe"') == 1 and text.count('"dtheta_safe"') == 1
