@@ -1,4 +1,4 @@
-"""`bipednav benchmark`: records, resume, failed runs, executors and CLI errors.
+"""`bipednav benchmark`: records, resume, failed runs, executors, killed sweeps and CLI errors.
 
 The real episodes run with a tiny config (few GP iterations, a 20-step budget, planners bound
 by iterations, not wall time, so that the records do not depend on machine load)."""
@@ -8,6 +8,11 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -15,14 +20,19 @@ import pytest
 
 from cli_helpers import run_cli
 
+from bipednav_cli import records
 from bipednav_cli.commands.app import main
-from bipednav_cli.experiment import episode, sweep
+from bipednav_cli.experiment import episode, sweep_worker
 from bipednav_cli.experiment.executors import InProcessExecutor
-from bipednav_cli.experiment.sweep import RunFinished, RunOutput, Sweep, SweepSpec, open_sweep, run_sweep
+from bipednav_cli.experiment.sweep import Sweep, SweepSpec
+from bipednav_cli.experiment.sweep_scheduler import RunFinished, run_sweep
+from bipednav_cli.experiment.sweep_store import open_sweep
+from bipednav_cli.experiment.sweep_worker import RunOutput
 
 TINY = ("gp.iterations_initial=30", "gp.iterations_retrain=5", "max_steps=20", "retrain_every=10",
-        "sampling.samples=200", "model_error=zero", "global_planner.iterations=600",
-        "global_planner.time_budget_s=1000", "local_planner.iterations=600", "local_planner.time_budget_s=1000")
+        "sampling.samples=200", "model_error=zero", "global_planner.search.iterations=600",
+        "global_planner.search.time_budget_s=1000", "local_planner.search.iterations=600",
+        "local_planner.search.time_budget_s=1000")
 SETS = [arg for pair in TINY for arg in ("--set", pair)]
 BASE = ["benchmark", "--kernel", "rbf", "--terrain", "hills", "--seeds", "2"]
 TIMING_COLUMNS = ["total_time_s", "fit_time_s", "predict_time_s"]
@@ -65,7 +75,7 @@ def _records(folder: Path) -> dict[str, dict]:
 def test_tiny_sweep_writes_one_row_and_one_record_per_run(baseline):
     rows = pd.read_csv(baseline / "runs.csv")
     assert list(rows["run_id"]) == ["rbf__hills__seed0", "rbf__hills__seed1"]
-    assert list(rows.columns) == ["run_id", "protocol", *episode.SUMMARY_COLUMNS]
+    assert list(rows.columns) == list(records.RUN_COLUMNS) == ["run_id", "protocol", *records.SUMMARY_COLUMNS]
     assert set(rows["kernel"]) == {"rbf"} and set(rows["terrain"]) == {"hills"} and list(rows["seed"]) == [0, 1]
     assert set(rows["retrain_every_steps"]) == {10} and (rows["steps"] <= 20).all()
     for run_id in rows["run_id"]:
@@ -73,7 +83,7 @@ def test_tiny_sweep_writes_one_row_and_one_record_per_run(baseline):
         assert sorted(p.name for p in folder.iterdir()) == ["epochs.csv", "row.json", "run.json", "run.png"]
         record = json.loads((folder / "run.json").read_text())
         assert record["kernel"] == "rbf" and record["config"]["retrain_every"] == 10
-        assert episode.summary_row(record)["reason"] == rows.set_index("run_id").loc[run_id, "reason"]
+        assert records.summary_row(record)["reason"] == rows.set_index("run_id").loc[run_id, "reason"]
     manifest = json.loads((baseline / "sweep.json").read_text())
     assert manifest["arguments"]["kernels"] == ["rbf"] and manifest["arguments"]["seeds"] == 2
     assert [j["run_id"] for j in manifest["jobs"]] == list(rows["run_id"])
@@ -148,11 +158,11 @@ def test_a_run_that_raises_is_recorded_and_the_sweep_goes_on(monkeypatch, tmp_pa
     assert code == 0 and "0/2 (0 %, 2 raised)" in report
 
 
-def _fake_job(job: sweep.RunJob) -> RunOutput:
+def _fake_job(job: sweep_worker.RunJob) -> RunOutput:
     """Reaches the goal when retraining at least every 20 steps (ak) or 10 (rbf), seed 2 never."""
     limit = {"ak": 20, "rbf": 10}[job.kernel]
     ok = job.retrain_every <= limit and job.seed != 2
-    row = {c: None for c in episode.SUMMARY_COLUMNS}
+    row = {c: None for c in records.SUMMARY_COLUMNS}
     row.update(kernel=job.kernel, terrain=job.terrain_name, seed=job.seed, backend="pipm", reached_goal=ok,
                reason="reached" if ok else "fell", steps=100 + job.seed, retrain_every_steps=job.retrain_every,
                env_error_sum_m=50.0 + job.seed)
@@ -213,6 +223,168 @@ def test_ray_executor_gives_the_records_of_the_local_one(baseline, tmp_path, cap
     assert "2 runs (2 run now, 0 resumed)" in stdout
     pd.testing.assert_frame_equal(_rows(out), _rows(baseline))
     assert _records(out) == _records(baseline)
+
+
+# ---------------------------------------------------------------------------------------------
+# A sweep killed outright (SIGKILL) must leave no worker computing.
+
+_MAIN = "import sys; from bipednav_cli.commands.app import main; sys.exit(main(sys.argv[1:]))"
+_LINUX_PROC = pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads the process table in /proc")
+
+
+def _proc_stat(pid: int) -> list[str] | None:
+    """Fields 3 onwards of /proc/<pid>/stat (state, ppid, ...), None for a process that is gone."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return text[text.rindex(")") + 2:].split()
+
+
+def _descendants(pid: int) -> dict[int, str]:
+    """Every process below `pid`, as {pid: start time}."""
+    parents: dict[int, list[int]] = {}
+    births: dict[int, str] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and (stat := _proc_stat(int(entry.name))):
+            parents.setdefault(int(stat[1]), []).append(int(entry.name))
+            births[int(entry.name)] = stat[19]
+    found, todo = {}, [pid]
+    while todo:
+        for child in parents.get(todo.pop(), []):
+            found[child] = births[child]
+            todo.append(child)
+    return found
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+def _running(pid: int, birth: str) -> bool:
+    """True while the process `pid` that started at `birth` exists and is not a zombie."""
+    stat = _proc_stat(pid)
+    return stat is not None and stat[0] not in ("Z", "X") and stat[19] == birth
+
+
+def _start_and_wait(argv: list[str], log: Path, ready, timeout_s: float = 180.0) -> subprocess.Popen:
+    """Start `argv`; return once `ready(descendant pids)` holds (the process still running)."""
+    with open(log, "w") as err:
+        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+    deadline = time.monotonic() + timeout_s
+    while not ready(_descendants(proc.pid)):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            proc.wait()
+            pytest.fail(f"the workers never showed (exit {proc.returncode}): {log.read_text()[-2000:]}")
+        time.sleep(0.1)
+    return proc
+
+
+def _kill_and_wait(proc: subprocess.Popen, keep=lambda pid: True, within_s: float = 5.0) -> dict[int, str]:
+    """SIGKILL `proc` alone; return those of its descendants that `keep` selects and that still
+    run `within_s` later. Every descendant left is then killed, not to burden the next test."""
+    below = _descendants(proc.pid)
+    workers = {pid: birth for pid, birth in below.items() if keep(pid)}
+    assert workers
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline and any(_running(p, b) for p, b in workers.items()):
+        time.sleep(0.05)
+    left = {p: b for p, b in workers.items() if _running(p, b)}
+    for pid, birth in below.items():
+        if _running(pid, birth):
+            os.kill(pid, signal.SIGKILL)
+    return left
+
+
+def _spawn_workers(pids) -> list[int]:
+    return [p for p in pids if "spawn_main" in _cmdline(p)]
+
+
+@_LINUX_PROC
+def test_a_killed_sweep_leaves_no_worker_and_resumes(baseline, tmp_path, capsys):
+    out = tmp_path / "killed"
+    argv = [sys.executable, "-c", _MAIN] + BASE + ["--jobs", "2", "--out", str(out)] + SETS
+    proc = _start_and_wait(argv, tmp_path / "stderr.txt", lambda pids: len(_spawn_workers(pids)) == 2)
+    time.sleep(1.0)  # into the runs: past the workers' start-up
+    left = _kill_and_wait(proc)
+    assert not left, f"still running after the sweep was killed: {[_cmdline(p) for p in left]}"
+    assert (out / records.MANIFEST).is_file()
+
+    code, stdout, err = run_cli(BASE + ["--jobs", "2", "--resume", "--out", str(out)] + SETS, capsys)
+    assert code == 0, err
+    assert "2 runs (" in stdout
+    pd.testing.assert_frame_equal(_rows(out), _rows(baseline))
+    assert _records(out) == _records(baseline)
+    assert not [p for p in out.rglob(".*")], "no half-written file is left"
+
+
+_THREAD_POOL = """
+import sys, threading, time
+from bipednav_cli.experiment.executors import ProcessPoolExecutor
+
+def work():
+    # A pool made off the main thread gets no parent-death signal: only the watchdog ends it.
+    pool = ProcessPoolExecutor(2)
+    for _ in range(2):
+        pool.submit(time.sleep, 600)
+    time.sleep(600)
+
+thread = threading.Thread(target=work)
+thread.start()
+thread.join()
+"""
+
+
+@_LINUX_PROC
+def test_pool_workers_without_the_death_signal_end_by_their_watchdog(tmp_path):
+    proc = _start_and_wait([sys.executable, "-c", _THREAD_POOL], tmp_path / "stderr.txt",
+                           lambda pids: len(_spawn_workers(pids)) == 2, timeout_s=60)
+    time.sleep(1.0)
+    left = _kill_and_wait(proc, within_s=3.0)
+    assert not left, f"still running after their parent was killed: {[_cmdline(p) for p in left]}"
+
+
+def test_a_pool_with_the_death_signal_refuses_submits_from_other_threads():
+    import threading
+
+    from bipednav_cli.experiment.executors import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(1)
+    errors = []
+
+    def submit():
+        try:
+            pool.submit(abs, -1)
+        except RuntimeError as exc:
+            errors.append(str(exc))
+
+    thread = threading.Thread(target=submit)
+    thread.start()
+    thread.join()
+    pool.close()
+    assert errors and "thread that created it" in errors[0] and pool.pending() == 0
+
+
+_RAY_AGENTS = ("ray::DashboardAgent", "ray::RuntimeEnvAgent")
+"""Ray's idle per-node agents: they outlive a killed driver by about a minute (see executors)."""
+
+
+@_LINUX_PROC
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed")
+def test_a_killed_ray_sweep_leaves_no_task_computing(tmp_path):
+    out = tmp_path / "killed_ray"
+    argv = [sys.executable, "-c", _MAIN] + BASE + ["--executor", "ray", "--jobs", "2", "--out", str(out)] + SETS
+    tasks = lambda pids: [p for p in pids if _cmdline(p).startswith("ray::_ray_call")]
+    proc = _start_and_wait(argv, tmp_path / "stderr.txt", lambda pids: len(tasks(pids)) == 2)
+    time.sleep(1.0)
+    left = _kill_and_wait(proc, keep=lambda pid: not _cmdline(pid).startswith(_RAY_AGENTS), within_s=8.0)
+    assert not left, f"still running after the sweep was killed: {[_cmdline(p) for p in left]}"
 
 
 def test_ray_missing_is_a_one_line_error(monkeypatch, tmp_path, capsys):

@@ -121,3 +121,30 @@ def test_rows_come_from_the_run_folders_when_runs_csv_is_missing(tmp_path):
     (d / "row.json").write_text(json.dumps(_row("ak__a__seed0", "ak", "a", 0, True, 42.0)))
     records = load_sweep(tmp_path)
     assert len(records.runs) == 1 and bool(records.runs["reached_goal"].iloc[0])
+
+
+def test_kernels_are_named_by_the_registry_in_the_paper_order(tmp_path):
+    from bipednav_cli.gp.kernels import KERNELS
+    from bipednav_cli.report.table import kernel_label
+
+    rows = [_row(f"{k}__a__seed0", k, "a", 0, True, 40.0) for k in ("zeta", "nn", "rbf", "ak")]
+    pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
+    md = render(load_sweep(tmp_path), "md")
+    labels = [KERNELS.get(k).label for k in ("ak", "rbf", "nn")]
+    header = "| metric | " + " | ".join(f"{n} (ours) | {n} (paper)" for n in [*labels, "zeta"]) + " |"
+    assert header in md
+    assert [kernel_label(k) for k in KERNELS.names()] == [KERNELS.get(k).label for k in KERNELS.names()]
+    assert kernel_label("zeta") == "zeta"
+
+
+def test_a_malformed_runs_csv_is_a_one_line_error(fixed_sweep):
+    from bipednav_cli.report.table import ReportError
+
+    text = (fixed_sweep / "runs.csv").read_text().splitlines()
+    text[1] = text[1].replace(",100,", ",a hundred,", 1)
+    (fixed_sweep / "runs.csv").write_text("\n".join(text) + "\n")
+    with pytest.raises(ReportError) as exc:
+        load_sweep(fixed_sweep)
+    message = str(exc.value)
+    assert "runs.csv, line 2: column steps: 'a hundred' is not an integer" in message
+    assert len(message.splitlines()) == 1

@@ -30,17 +30,10 @@ def benchmark_command(
 
     from ..errors import ConfigError
     from ..experiment.executors import check_executor, make_executor
-    from ..experiment.sweep import (
-        PROTOCOLS,
-        RunFinished,
-        Scheduled,
-        Sweep,
-        SweepSpec,
-        open_sweep,
-        run_sweep,
-        sweep_kernels,
-        sweep_terrains,
-    )
+    from ..experiment.sweep import Sweep, SweepSpec, sweep_kernels, sweep_terrains
+    from ..experiment.sweep_scheduler import PROTOCOLS, RunFinished, Scheduled, run_sweep
+    from ..experiment.sweep_store import open_sweep
+    from ..records import RUNS_CSV, RunRow
 
     if seeds < 1:
         raise ConfigError("--seeds must be at least 1")
@@ -61,8 +54,8 @@ def benchmark_command(
                 if isinstance(event, Scheduled):
                     progress.update(task, total=event.total, completed=event.done)
                 elif isinstance(event, RunFinished):
-                    row = event.row
-                    verdict = "goal" if str(row.get("reached_goal")) == "True" else (row.get("reason") or "")
+                    run = RunRow.from_csv(event.row)
+                    verdict = "goal" if run.reached_goal else (run.reason or "")
                     tag = "resumed " if event.resumed else ""
                     progress.update(task, completed=event.done, last=f"{tag}{event.run_id}: {verdict}"[:90])
 
@@ -75,4 +68,4 @@ def benchmark_command(
         typer.echo(f"{o.kernel} on {o.terrain}: {o.successes}/{o.runs_at_cadence} reached the goal; {what}")
     typer.echo(f"{summary.total} runs ({summary.ran} run now, {summary.resumed} resumed): "
                f"{summary.reached_goal} reached the goal, {summary.errors} raised")
-    typer.echo(f"wrote {Path(out) / 'runs.csv'}")
+    typer.echo(f"wrote {Path(out) / RUNS_CSV}")

@@ -16,6 +16,7 @@ def report_command(
 ) -> None:
     """Aggregate a sweep's run records into Table I (ours beside the paper's) and Fig. 9."""
     from ..outputs import atomic_file, check_writable
+    from ..records import FIG9_PNG
     from ..report.epoch_figure import epoch_figure, fig9_data
     from ..report.table import FORMATS, load_sweep, render
 
@@ -24,7 +25,7 @@ def report_command(
     if out is not None:
         check_writable(out.parent)
     text = render(records, fmt)
-    fig_path = folder / "fig9.png" if out is None else out.with_name(f"{out.stem}_fig9.png")
+    fig_path = folder / FIG9_PNG if out is None else out.with_name(f"{out.stem}_{FIG9_PNG}")
     fig = fig9_data(records)
     if fig is not None:
         with atomic_file(fig_path) as tmp:

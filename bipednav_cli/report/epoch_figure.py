@@ -16,9 +16,9 @@ from typing import NamedTuple
 
 import pandas as pd
 
-from .table import KERNEL_LABELS, RUNS_DIR, SweepRecords, kernels_of, table_runs
+from ..records import EPOCHS_CSV, RUNS_DIR
+from .table import SweepRecords, kernel_label, kernels_of, table_runs
 
-EPOCH_FILE = "epochs.csv"
 PANELS = (
     ("env_error_mean_m", "(a) env error, mean |mu - z| per cell [m]"),
     ("env_std_m", "(b) env std, mean sigma [m]"),
@@ -32,7 +32,9 @@ def epoch_frame(records: SweepRecords, runs: pd.DataFrame) -> pd.DataFrame:
     """Every epoch row of `runs` (their runs/<run_id>/epochs.csv), with `run_id` and `kernel`."""
     frames = []
     for run in runs.itertuples():
-        path = records.folder / RUNS_DIR / str(run.run_id) / EPOCH_FILE
+        if pd.isna(run.run_id):
+            continue
+        path = records.folder / RUNS_DIR / str(run.run_id) / EPOCHS_CSV
         if not path.is_file():
             continue
         try:
@@ -67,8 +69,6 @@ def fig9_data(records: SweepRecords) -> Fig9Data | None:
     which = "runs that reached the goal"
     if runs.empty:
         runs, which = records.runs, "all runs (none reached the goal)"
-    if "run_id" not in runs:
-        return None
     epochs = epoch_frame(records, runs)
     if epochs.empty:
         return None
@@ -90,7 +90,7 @@ def epoch_figure(data: Fig9Data, out_path: Path) -> Path:
         for kernel in kernels_of(means):
             part = means[means["kernel"] == kernel]
             if column in part:
-                ax.plot(part["epoch"], part[column], marker="o", ms=3, lw=1.4, label=KERNEL_LABELS.get(kernel, kernel))
+                ax.plot(part["epoch"], part[column], marker="o", ms=3, lw=1.4, label=kernel_label(kernel))
         ax.set_title(label, fontsize=10)
         ax.set_xlabel("planning epoch")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))

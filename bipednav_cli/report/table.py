@@ -1,8 +1,10 @@
 """The paper's Table I from a sweep's run records, with the paper's own numbers beside ours.
 
-Input: a sweep folder (`bipednav benchmark --out DIR`): `runs.csv` (one row per run; if it is
-missing, the `runs/<run>/row.json` files it is made of), `cadences.csv` and `sweep.json`. No
-metric is computed here: every number is a column of the records, aggregated.
+Input: a sweep folder (`bipednav benchmark --out DIR`, file names in `bipednav_cli.records`):
+`runs.csv` (one row per run, read through `records.RunRow`; if it is missing, the
+`runs/<run>/row.json` files it is made of) and `cadences.csv`. No metric is computed here: every
+number is a column of the records, aggregated. Kernels are named by their registry label
+(`gp.kernels.KERNELS`), in the paper's column order AK, RBF, NN, then any other kernel.
 
 Which runs a table row averages: the runs that reached the goal; under the paper protocol, only
 those at the cadence their (kernel, terrain) reached (the paper's "three successful runs" per
@@ -16,6 +18,7 @@ paper's table pools its three terrains).
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -26,15 +29,8 @@ import numpy as np
 import pandas as pd
 
 from ..errors import BipednavError
+from ..records import CADENCES_CSV, ROW_JSON, RUN_COLUMNS, RUNS_CSV, RUNS_DIR, RecordError, RunRow, parse_bool
 from ..registry import Registry
-
-# File names of a sweep folder, as bipednav_cli.experiment.sweep writes them (report sits below
-# experiment in the import order, so it names them itself).
-RUNS_CSV = "runs.csv"
-CADENCES_CSV = "cadences.csv"
-MANIFEST = "sweep.json"
-RUNS_DIR = "runs"
-ROW_FILE = "row.json"
 
 PAPER_GRID_CELLS = 2500
 """The paper's 50 x 50 grid: its sum-form env error divided by this is its per-cell mean."""
@@ -52,9 +48,18 @@ PAPER_TABLE_I: dict[str, dict[str, float]] = {
            "total_time_s": 352.42, "steps": 667.0, "retrain_every_steps": 19.33},
 }
 
-KERNEL_LABELS = {"ak": "AK", "rbf": "RBF", "nn": "NN"}
 KERNEL_ORDER = ("ak", "rbf", "nn")
 """The paper's column order."""
+
+
+@functools.cache
+def kernel_label(name: str) -> str:
+    """How tables and figures name kernel `name`: its registry label (`KernelSpec.label`), or the
+    name itself for a kernel the registry does not know (records of another version)."""
+    # Imported here: the kernel registry brings JAX, which only the labels need.
+    from ..gp.kernels import KERNELS
+
+    return KERNELS.get(name).label if name in KERNELS else name
 
 
 class TableRow(NamedTuple):
@@ -123,10 +128,6 @@ def t_interval(values: Any, confidence: float = CONFIDENCE) -> Stat:
     return Stat(n, mean, mean - half, mean + half)
 
 
-def _bool_column(series: pd.Series) -> pd.Series:
-    return series.map(lambda v: str(v).strip().lower() == "true").astype(bool)
-
-
 def load_sweep(folder: Path) -> SweepRecords:
     """Read a sweep folder's run records; a missing folder or one without records raises ReportError."""
     folder = Path(folder)
@@ -134,37 +135,53 @@ def load_sweep(folder: Path) -> SweepRecords:
         raise ReportError(f"no such folder: {folder}")
     if not folder.is_dir():
         raise ReportError(f"{folder} is not a folder")
-    runs_csv = folder / RUNS_CSV
-    if runs_csv.is_file():
-        try:
-            runs = pd.read_csv(runs_csv, keep_default_na=True)
-        except (pd.errors.EmptyDataError, pd.errors.ParserError, OSError) as exc:
-            raise ReportError(f"cannot read {runs_csv}: {str(exc).splitlines()[0]}") from None
-    else:
-        rows = []
-        for row_file in sorted((folder / RUNS_DIR).glob(f"*/{ROW_FILE}")):
-            try:
-                rows.append(json.loads(row_file.read_text()))
-            except (OSError, json.JSONDecodeError):
-                continue
-        runs = pd.DataFrame(rows)
-    if runs.empty or not {"kernel", "terrain", "reached_goal"} <= set(runs.columns):
-        raise ReportError(f"{folder} holds no run records (no {RUNS_CSV} and no {RUNS_DIR}/*/{ROW_FILE}); "
-                          "is it a `bipednav benchmark --out` folder?")
-    runs["reached_goal"] = _bool_column(runs["reached_goal"])
-    runs["kernel"] = runs["kernel"].astype(str)
-    runs["terrain"] = runs["terrain"].astype(str)
+    runs = pd.DataFrame([r.as_dict() for r in _run_rows(folder)], columns=list(RUN_COLUMNS))
     cadences = None
     if (folder / CADENCES_CSV).is_file():
         try:
             cadences = pd.read_csv(folder / CADENCES_CSV)
-            cadences["reached"] = _bool_column(cadences["reached"])
+            cadences["reached"] = cadences["reached"].map(parse_bool).astype(bool)
             cadences["kernel"] = cadences["kernel"].astype(str)
             cadences["terrain"] = cadences["terrain"].astype(str)
         except (pd.errors.EmptyDataError, KeyError):
             cadences = None
-    protocol = str(runs["protocol"].dropna().iloc[0]) if "protocol" in runs and runs["protocol"].notna().any() else "fixed"
+    protocol = str(runs["protocol"].dropna().iloc[0]) if runs["protocol"].notna().any() else "fixed"
     return SweepRecords(folder, runs, cadences, protocol)
+
+
+def _run_rows(folder: Path) -> list[RunRow]:
+    """The typed rows of runs.csv, or of the run folders' row.json files without one."""
+    runs_csv = folder / RUNS_CSV
+    no_records = ReportError(f"{folder} holds no run records (no {RUNS_CSV} and no {RUNS_DIR}/*/{ROW_JSON}); "
+                             "is it a `bipednav benchmark --out` folder?")
+    if runs_csv.is_file():
+        try:
+            with open(runs_csv, newline="") as fh:
+                reader = csv.DictReader(fh)
+                if not {"kernel", "terrain", "reached_goal"} <= set(reader.fieldnames or ()):
+                    raise no_records
+                sources = [(f"{runs_csv}, line {reader.line_num}", text) for text in reader]
+        except (OSError, UnicodeDecodeError, csv.Error) as exc:
+            raise ReportError(f"cannot read {runs_csv}: {str(exc).splitlines()[0]}") from None
+    else:
+        sources = []
+        for row_file in sorted((folder / RUNS_DIR).glob(f"*/{ROW_JSON}")):
+            try:
+                sources.append((str(row_file), json.loads(row_file.read_text())))
+            except (OSError, json.JSONDecodeError):
+                continue
+        # A half-written or foreign row.json is skipped, as a run without records.
+        sources = [(where, row) for where, row in sources
+                   if isinstance(row, dict) and {"kernel", "terrain", "reached_goal"} <= set(row)]
+    rows = []
+    for where, row in sources:
+        try:
+            rows.append(RunRow.from_csv(row))
+        except RecordError as exc:
+            raise ReportError(f"{where}: {exc}") from None
+    if not rows:
+        raise no_records
+    return rows
 
 
 def table_runs(records: SweepRecords) -> pd.DataFrame:
@@ -258,7 +275,7 @@ def _scope_grid(table: pd.DataFrame, scope: str, with_paper: bool) -> tuple[list
     kernels = list(dict.fromkeys(part["kernel"]))
     header = ["metric"]
     for k in kernels:
-        name = KERNEL_LABELS.get(k, k)
+        name = kernel_label(k)
         header += [f"{name} (ours)"] + ([f"{name} (paper)"] if with_paper else [])
     body = []
     counts = ["successful runs (n)"]
@@ -282,7 +299,7 @@ def _success_grid(success: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     header = ["kernel"] + terrains
     body = []
     for k in dict.fromkeys(success["kernel"]):
-        line = [KERNEL_LABELS.get(k, k)]
+        line = [kernel_label(k)]
         for t in terrains:
             r = success[(success["kernel"] == k) & (success["terrain"] == t)].iloc[0]
             rate = "-" if not r["runs"] else f"{100 * r['success_rate']:.0f} %"
@@ -294,7 +311,7 @@ def _success_grid(success: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
 
 def _cadence_grid(cadences: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     header = ["kernel", "terrain", "reached", "retrain every # steps", "successes", "levels tried", "attempts"]
-    body = [[KERNEL_LABELS.get(r.kernel, r.kernel), r.terrain, "yes" if r.reached else "no",
+    body = [[kernel_label(r.kernel), r.terrain, "yes" if r.reached else "no",
              str(r.retrain_every_steps), f"{r.successes}/{r.runs_at_cadence}", str(r.levels_tried), str(r.attempts)]
             for r in cadences.itertuples()]
     return header, body
