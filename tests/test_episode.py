@@ -14,13 +14,12 @@ from cli_helpers import run_cli
 
 from bipednav_cli.config import merge
 from bipednav_cli.experiment.mapping import prior_samples
+from bipednav_cli.records import SUMMARY_COLUMNS, summary_row
 from bipednav_cli.experiment.episode import (
     EPOCH_COLUMNS,
-    SUMMARY_COLUMNS,
     EpisodeConfig,
     episode_record,
     run_episode,
-    summary_row,
 )
 from bipednav_cli.terrain import Terrain, load_named
 

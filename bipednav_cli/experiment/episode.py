@@ -46,6 +46,7 @@ from ..errors import ConfigError
 from ..gp.regressor import TerrainGP
 from ..outputs import atomic_file, staged_dir, write_json_atomic
 from ..provenance import provenance
+from ..records import EPOCHS_CSV, RUN_JSON, RUN_PNG
 from ..seeding import rng
 from ..sensing import RangeSensor, SensorConfig
 from ..sim import check_backend_options, make_simulator
@@ -302,29 +303,6 @@ def episode_record(result: EpisodeResult) -> dict[str, Any]:
     }
 
 
-SUMMARY_COLUMNS = (
-    "kernel", "terrain", "seed", "backend", "reached_goal", "reason", "steps", "total_time_s",
-    "retrain_every_steps", "path_error_m2", "path_error_mean_abs_m", "path_std_m", "env_error_sum_m",
-    "env_error_mean_m", "env_std_m", "fit_time_s", "predict_time_s", "epochs", "mean_abs_deviation_m",
-)
-"""Columns of one run's CSV row, units in the names."""
-
-
-def summary_row(record: dict[str, Any]) -> dict[str, Any]:
-    """One flat row (`SUMMARY_COLUMNS`) of a run record (`episode_record`)."""
-    m, t = record["metrics"], record["timings"]
-    return {
-        "kernel": record["kernel"], "terrain": record["terrain"]["name"], "seed": record["seed"],
-        "backend": record["backend"], "reached_goal": record["outcome"]["reached_goal"],
-        "reason": record["outcome"]["reason"], "steps": record["steps"], "total_time_s": record["total_time_s"],
-        "retrain_every_steps": m["retrain_every_steps"], "path_error_m2": m["path_error_m2"],
-        "path_error_mean_abs_m": m["path_error_mean_abs_m"], "path_std_m": m["path_std_m"],
-        "env_error_sum_m": m["env_error_sum_m"], "env_error_mean_m": m["env_error_mean_m"],
-        "env_std_m": m["env_std_m"], "fit_time_s": t["fit_s"], "predict_time_s": t["predict_s"],
-        "epochs": m["epochs"], "mean_abs_deviation_m": m["mean_abs_deviation_m"],
-    }
-
-
 def _csv_text(rows: list[dict[str, Any]], columns: tuple[str, ...]) -> str:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
@@ -338,8 +316,8 @@ def write_episode(result: EpisodeResult, out_dir: Path) -> list[Path]:
     from ..report.run_figure import run_figure
 
     with staged_dir(out_dir) as stage:
-        write_json_atomic(stage / "run.json", episode_record(result))
-        with atomic_file(stage / "epochs.csv") as tmp:
+        write_json_atomic(stage / RUN_JSON, episode_record(result))
+        with atomic_file(stage / EPOCHS_CSV) as tmp:
             tmp.write_text(_csv_text(result.epochs, EPOCH_COLUMNS))
-        run_figure(result, stage / "run.png")
-    return [Path(out_dir) / name for name in ("run.json", "epochs.csv", "run.png")]
+        run_figure(result, stage / RUN_PNG)
+    return [Path(out_dir) / name for name in (RUN_JSON, EPOCHS_CSV, RUN_PNG)]
