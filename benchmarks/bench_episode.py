@@ -100,6 +100,9 @@ def run_study(names: tuple[str, ...], seeds: int, out: Path, jobs: int | None) -
 
 
 def main() -> None:
+    from bipednav_cli.runtime import enable_float64
+
+    enable_float64()  # as the `bipednav` entry point does: the terrain and model-error GPs are float64
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--kernel", default="ak")
     parser.add_argument("--seed", type=int, default=0)

@@ -52,14 +52,12 @@ import scipy  # noqa: E402
 import scipy.linalg  # noqa: E402
 from scipy.linalg import lapack  # noqa: E402
 
-from bipednav_cli.gp.config import GPConfig  # noqa: E402  (also enables float64 in JAX)
+from bipednav_cli.gp.config import GPConfig  # noqa: E402
 from bipednav_cli.gp.exact import condition, predict  # noqa: E402
 from bipednav_cli.gp.fit import fit  # noqa: E402
 from bipednav_cli.gp.kernels import make_kernel  # noqa: E402
 from bipednav_cli.gp.local import cluster_queries, predict_local  # noqa: E402
 from bipednav_cli.gp.model import GPModel, pad_data  # noqa: E402
-
-jax.config.update("jax_enable_x64", True)
 
 KERNELS = ("rbf", "nn", "ak")
 HALF_SPAN_M = 10.0  # the 20 m x 20 m square, scaled to [-1, 1] as the project does
@@ -707,8 +705,9 @@ def main(argv=None) -> int:
     p.add_argument("--breakdown", action="store_true",
                    help="instead: time the pieces of our iteration (gram, VJP, LAPACK callback)")
     args = p.parse_args(argv)
-    from bipednav_cli.runtime import keep_freed_memory
+    from bipednav_cli.runtime import enable_float64, keep_freed_memory
 
+    enable_float64()  # as the `bipednav` entry point does, before any array is made
     keep_freed_memory()  # as the `bipednav` entry point does; it speeds every peer alike
     if args.quick:
         args.sizes, args.repeats = [150, 300], args.repeats or 2

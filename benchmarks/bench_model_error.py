@@ -49,7 +49,9 @@ def _sklearn_fit(X_train, t_train, X_held, seed):
 def main(argv: list[str] | None = None) -> None:
     from bipednav_cli.model_error.dataset import DatasetConfig, generate_dataset
     from bipednav_cli.model_error.fit import FitConfig, fit_model_error, target_values
+    from bipednav_cli.runtime import enable_float64
 
+    enable_float64()  # as the `bipednav` entry point does: the model-error GP is float64
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--backend", default="pipm", choices=["pipm", "mujoco"])
     parser.add_argument("--samples", type=int, default=2000)

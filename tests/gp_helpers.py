@@ -13,7 +13,6 @@ import scipy.linalg  # noqa: F401  (load SciPy's OpenBLAS before limiting its th
 import threadpoolctl
 from hypothesis import HealthCheck, settings
 
-import bipednav_cli.gp  # noqa: F401  (enables float64)
 from bipednav_cli.gp.kernels import KERNELS, make_kernel
 from bipednav_cli.gp.transforms import constrain, unconstrain
 

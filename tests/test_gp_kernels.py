@@ -4,6 +4,7 @@ transcription written here from its definition."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import jax
@@ -387,6 +388,50 @@ def test_sum_and_product_compose_pointwise():
     raw = unconstrain(k1 * k2)
     assert_allclose(raw.k1.lengthscale, softplus_inverse(k1.lengthscale))
     assert_trees_allclose(constrain(raw), k1 * k2, factor=100)
+
+
+
+def test_kernels_of_different_types_never_share_a_structure():
+    """Regression: registered with `register_dataclass`, Sum(a, b) and Product(a, b) had
+    structures that compared equal (JAX 0.10 compares such nodes without their type), and a
+    jitted gram hit the other expression's cache entry whenever their hashes met in one probe
+    group: `test_sum_and_product_compose_pointwise` then got Sum's values for the Product."""
+    from bipednav_cli.gp.pytree import pytree_dataclass
+
+    k1, k2 = perturbed_kernel("rbf", 1), perturbed_kernel("nn", 2)
+    structure = jax.tree_util.tree_structure
+    assert structure(k1 + k2) != structure(k1 * k2)
+    assert structure(k1 + k2) == structure(perturbed_kernel("rbf", 3) + perturbed_kernel("nn", 4))
+    noise = jnp.asarray(0.1, jnp.float64)
+    assert structure(GPModel(k1 + k2, noise)) != structure(GPModel(k1 * k2, noise))
+
+    @pytree_dataclass
+    @dataclasses.dataclass(frozen=True)
+    class Lookalike(K.Kernel):
+        """RBF's fields, another formula: k(x, x') = signal_variance * exp(-|x - x'| / lengthscale)."""
+
+        lengthscale: jax.Array
+        signal_variance: jax.Array
+
+        def evaluate(self, e1, e2):
+            return self.signal_variance * jnp.exp(-jnp.linalg.norm(e1 - e2) / self.lengthscale)
+
+    assert structure(Lookalike(k1.lengthscale, k1.signal_variance)) != structure(k1)
+
+
+def test_one_jitted_gram_evaluates_every_expression_as_itself():
+    """Regression: all 32 chains l0 op l1 op ... op l5 (op: + or *) through one jitted gram, each
+    against the same fold of its leaves' Gram matrices. With the structures of Sum and Product
+    equal, 6 to 8 of the 32 came back as another chain's values (which ones varies by process)."""
+    leaves = [perturbed_kernel("rbf" if i % 2 else "nn", i, lengthscale=1.0) for i in range(6)]
+    X1, X2 = inputs(0, 3), inputs(1, 2)
+    leaf_grams = [np.asarray(gram(leaf, X1, X2)) for leaf in leaves]
+    gram_once = jax.jit(lambda k, A, B: gram(k, A, B))  # a cache of its own, filled only here
+    for ops in itertools.product("+*", repeat=len(leaves) - 1):
+        kernel, expected = leaves[0], leaf_grams[0]
+        for op, leaf, G in zip(ops, leaves[1:], leaf_grams[1:]):
+            kernel, expected = (kernel + leaf, expected + G) if op == "+" else (kernel * leaf, expected * G)
+        assert_allclose(gram_once(kernel, X1, X2), expected, err_msg=" ".join(ops))
 
 
 def test_registered_kernel_types():

@@ -335,3 +335,12 @@ def test_config_rejects_invalid_values(change):
     with pytest.raises(ValueError):
         GPConfig(**change)
     assert dataclasses.replace(GPConfig(), iterations_retrain=0).iterations_retrain == 0
+
+
+def test_config_kernel_is_any_registered_name_and_nothing_else():
+    for name in KERNEL_NAMES:
+        assert GPConfig(kernel=name).kernel == name
+    with pytest.raises(ValueError) as excinfo:
+        GPConfig(kernel="matern")
+    message = str(excinfo.value)
+    assert message == f"unknown kernel 'matern'; valid: {', '.join(KERNEL_NAMES)}"

@@ -14,6 +14,7 @@ from cli_helpers import run_cli
 from bipednav_cli.commands.app import main
 from bipednav_cli.experiment.mapping import MapConfig, SamplingConfig, map_metrics, prior_samples, run_map
 from bipednav_cli.gp.config import GPConfig
+from bipednav_cli.gp.kernels import KERNELS
 from bipednav_cli.terrain import load_named
 
 FAST = ["--set", "gp.iterations_initial=60", "--set", "gp.lr_hyper=0.1"]
@@ -93,6 +94,7 @@ def test_map_metrics_by_hand():
         (["--samples", "2501"], "at most the 2500 grid points"),
         (["--terrain", "atlantis"], "unknown terrain 'atlantis'"),
         (["--set", "gp.nope=1"], "unknown config key 'gp.nope'"),
+        (["--set", "gp.kernel=bogus"], f"unknown kernel 'bogus'; valid: {', '.join(KERNELS.names())}"),
     ],
 )
 def test_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, argv, needle):
@@ -103,6 +105,36 @@ def test_bad_input_is_one_line_and_leaves_nothing(tmp_path, capsys, argv, needle
     assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0]
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+
+def test_a_terrain_in_other_units_is_warned_first_unless_rescaled(tmp_path, capsys):
+    tile = tmp_path / "tile.npy"
+    np.save(tile, np.linspace(0.0, 255.0, 2500).reshape(50, 50))
+    quick = ["map", "--terrain", str(tile), "--kernel", "rbf", "--samples", "30",
+             "--set", "gp.iterations_initial=2"]
+    code, _, err = run_cli([*quick, "--out", str(tmp_path / "raw")], capsys)
+    assert code == 0
+    first = err.splitlines()[0]
+    assert first.startswith("warning: terrain 'tile'") and "0 to 255 m" in first
+    assert json.loads((tmp_path / "raw" / "map.json").read_text())["terrain"]["source"] == str(tile)
+    code, _, err = run_cli([*quick, "--rescale-elevation", "--out", str(tmp_path / "scaled")], capsys)
+    assert code == 0 and "warning" not in err
+    record = json.loads((tmp_path / "scaled" / "map.json").read_text())
+    assert record["terrain"]["source"] == f"{tile} (rescaled from 0 to 255 onto 0 to 0.5 m)"
+    z = np.load(tmp_path / "scaled" / "predictions.npz")["z_true"]
+    assert z.min() == 0.0 and z.max() == 0.5
+
+
+def test_shipped_and_image_terrains_are_not_warned(tmp_path, capsys):
+    from PIL import Image
+
+    photo = tmp_path / "photo.png"
+    Image.fromarray(np.arange(64, dtype=np.uint8).reshape(8, 8) * 4).save(photo)
+    for i, terrain in enumerate(("rolling", str(photo))):
+        code, _, err = run_cli(["map", "--terrain", terrain, "--kernel", "rbf", "--samples", "30",
+                                "--set", "gp.iterations_initial=2", "--out", str(tmp_path / f"o{i}")], capsys)
+        assert code == 0 and "warning" not in err, err
 
 
 def test_corrupt_terrain_file(tmp_path, capsys):

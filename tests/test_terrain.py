@@ -17,10 +17,12 @@ from bipednav_cli.errors import BipednavError, RegistryError, TerrainError
 from bipednav_cli.terrain import (
     DEFAULT_TERRAIN,
     EMBEDDED_TERRAINS,
+    RESCALE_OPTION,
     Terrain,
     available,
     load_named,
     load_terrain,
+    units_warning,
 )
 from bipednav_cli.terrain import registry, synthetic
 from bipednav_cli.terrain.loaders import min_max, terrain_stem
@@ -364,6 +366,48 @@ def test_bad_arrays_are_terrain_errors(tmp_path, writer):
     one_line_error(excinfo, str(path))
 
 
+
+@pytest.mark.parametrize("suffix", [".npy", ".csv"])
+def test_array_in_grey_levels_is_flagged_and_rescale_scales_it(tmp_path, suffix):
+    z = np.arange(16.0).reshape(4, 4) * 17.0  # 0 .. 255: an 8-bit tile, not metres
+    path = tmp_path / f"tile{suffix}"
+    np.save(path, z) if suffix == ".npy" else np.savetxt(path, z, delimiter=",")
+    raw = load_terrain(path, grid=(4, 4))
+    assert raw.read_as_metres and raw.outside_paper_range and raw.source == str(path)
+    warning = units_warning(raw)
+    assert warning.startswith("warning: terrain 'tile'") and "\n" not in warning
+    assert "0 to 255 m" in warning and RESCALE_OPTION in warning
+    scaled = load_terrain(path, grid=(4, 4), rescale=True)
+    np.testing.assert_allclose(scaled.elevation_m, z / 255 * 0.5, rtol=1e-15)
+    assert scaled.elevation_m.min() == 0.0 and scaled.elevation_m.max() == 0.5
+    assert not scaled.read_as_metres and units_warning(scaled) is None
+    assert scaled.source == f"{path} (rescaled from 0 to 255 onto 0 to 0.5 m)"
+    wide = load_terrain(path, grid=(4, 4), rescale=True, elevation_range_m=(1.0, 2.0))
+    assert (wide.elevation_m.min(), wide.elevation_m.max()) == (1.0, 2.0)
+
+
+@pytest.mark.parametrize("low, high, flagged", [
+    (0.0, 0.5, False), (-0.05, 0.55, False), (0.1, 0.3, False),
+    (-0.051, 0.5, True), (0.0, 0.551, True), (0.0, 1.0, True), (0.0, 50.0, True),
+])
+def test_paper_range_tolerance(tmp_path, low, high, flagged):
+    np.save(tmp_path / "t.npy", np.array([[low, high], [high, low]]))
+    t = load_terrain(tmp_path / "t.npy", grid=(2, 2))
+    assert t.outside_paper_range is flagged and (units_warning(t) is not None) is flagged
+
+
+def test_only_array_files_are_read_as_metres(tmp_path):
+    image = load_terrain(save_image(tmp_path / "hand.png", hand_image()), grid=(2, 2),
+                         elevation_range_m=(0.0, 5.0))
+    assert not image.read_as_metres and units_warning(image) is None  # min-maxed, whatever range
+    assert units_warning(Terrain("code", np.full((2, 2), 300.0))) is None  # built in code: trusted
+    for name in EMBEDDED_TERRAINS:
+        shipped = load_named(name)
+        assert shipped.read_as_metres and units_warning(shipped) is None, name
+        again = load_named(name, rescale=True)  # already 0 to 0.5 m: nothing to scale
+        assert np.array_equal(again.elevation_m, shipped.elevation_m) and again.source == shipped.source
+
+
 def test_missing_and_unsupported_files(tmp_path):
     with pytest.raises(TerrainError, match="no such terrain file"):
         load_terrain(tmp_path / "nothing.npy")
@@ -653,6 +697,7 @@ def test_paper_terrains_load(name):
     assert t.extent_m == (-10.0, 10.0, -10.0, 10.0)
     assert t.elevation_m.min() == 0.0 and t.elevation_m.max() == 0.5
     assert 0.05 < t.untraversable_fraction(0.15) < 0.6
+    assert units_warning(t) is None  # an image: min-maxed onto the paper's range
 
 
 @pytest.mark.parametrize("name", PAPER_TERRAINS)

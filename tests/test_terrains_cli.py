@@ -41,6 +41,44 @@ def test_list_shows_the_embedded_terrains(monkeypatch, tmp_path):
     assert "18.6" in result.output  # hills: 18.6 % above 0.15 m
 
 
+
+def grey_level_tile(folder) -> None:
+    """tile.npy: 50 x 50 elevations 0 .. 255, an 8-bit image saved as an array."""
+    np.save(folder / "tile.npy", np.linspace(0.0, 255.0, 2500).reshape(50, 50))
+
+
+def test_list_flags_an_array_terrain_in_other_units(monkeypatch, tmp_path):
+    grey_level_tile(tmp_path)
+    Image.fromarray(np.arange(64, dtype=np.uint8).reshape(8, 8) * 4).save(tmp_path / "photo.png")
+    monkeypatch.setenv("BIPEDNAV_TERRAIN_PATH", str(tmp_path))
+    result = invoke("list")
+    assert result.exit_code == 0, result.output
+    assert "0.000 to 255.000 !" in result.output
+    notes = [line for line in result.output.splitlines() if line.startswith("! warning: ")]
+    assert len(notes) == 1 and "'tile'" in notes[0] and "--rescale-elevation" in notes[0]
+    assert "0.000 to 0.500 !" not in result.output  # shipped and image terrains: no marker
+
+
+def test_list_with_rescale_scales_array_terrains(monkeypatch, tmp_path):
+    grey_level_tile(tmp_path)
+    monkeypatch.setenv("BIPEDNAV_TERRAIN_PATH", str(tmp_path))
+    result = invoke("list", "--rescale-elevation")
+    assert result.exit_code == 0, result.output
+    row = next(line for line in result.output.splitlines() if "tile" in line)
+    assert "0.000 to 0.500" in row and "!" not in result.output and "warning" not in result.output
+    assert "70.0" in row  # linear 0 .. 0.5 m: 70 % of the nodes above 0.15 m
+
+
+def test_show_warns_on_stderr_unless_rescaled(tmp_path):
+    grey_level_tile(tmp_path)
+    for flags, warned in (([], True), (["--rescale-elevation"], False)):
+        result = CliRunner().invoke(terrains.app, ["show", str(tmp_path / "tile.npy"), "--out",
+                                                   str(tmp_path / "tile.png"), *flags])
+        assert result.exit_code == 0, result.output
+        assert result.stderr.startswith("warning: terrain 'tile'") is warned
+        assert result.stderr.count("\n") == int(warned)
+
+
 def test_list_reports_an_unreadable_file_and_goes_on(monkeypatch, tmp_path):
     (tmp_path / "broken.png").write_bytes(b"not a png")
     monkeypatch.setenv("BIPEDNAV_TERRAIN_PATH", str(tmp_path))

@@ -7,6 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from .options import ConfigFile, OutDir, Overrides, Seed
+from .terrains import RescaleElevation
 
 
 def map_command(
@@ -16,11 +17,14 @@ def map_command(
     samples: Annotated[Optional[int], typer.Option("--samples", help="Prior samples drawn from the grid (default 500).")] = None,
     seed: Seed = 0,
     sparse: Annotated[Optional[bool], typer.Option("--sparse/--exact", help="SGPR with inducing points instead of the exact GP.")] = None,
+    rescale_elevation: RescaleElevation = False,
     out: OutDir,
     config: ConfigFile = None,
     overrides: Overrides = None,
 ) -> None:
-    """Fit the terrain GP to noisy samples of a terrain; write map.json, predictions.npz and map.png."""
+    """Fit the terrain GP to noisy samples of a terrain; write map.json, predictions.npz and map.png.
+
+    A terrain in units other than the paper's metres gets a one-line warning first, on stderr."""
     from rich.console import Console
     from rich.table import Table
 
@@ -28,7 +32,7 @@ def map_command(
     from ..experiment.mapping import MapConfig, run_map, write_map
     from ..gp.kernels import KERNELS
     from ..outputs import check_writable
-    from ..terrain import load_named
+    from ..terrain import load_named, units_warning
 
     flags: list[str] = list(overrides or [])
     if kernel is not None:
@@ -39,8 +43,11 @@ def map_command(
     if sparse is not None:
         flags.append(f"gp.sparse={'true' if sparse else 'false'}")
     cfg = merge(MapConfig(), config, flags)
-    terr = load_named(terrain)
+    terr = load_named(terrain, rescale=rescale_elevation)
     check_writable(out)
+    warning = units_warning(terr)
+    if warning is not None:
+        typer.echo(warning, err=True)
     console = Console(stderr=True)
     with console.status(f"fitting {cfg.gp.kernel} GP to {cfg.sampling.samples} samples of {terr.name}"):
         result = run_map(terr, cfg, seed)

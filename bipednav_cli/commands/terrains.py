@@ -1,4 +1,8 @@
-"""`bipednav terrains list|show`: the named terrains on the search path, as a table or a picture."""
+"""`bipednav terrains list|show`: the named terrains on the search path, as a table or a picture.
+
+Also home of `RescaleElevation`, the `--rescale-elevation` flag every command that loads a terrain
+shares (`load_named(name, rescale=...)`).
+"""
 
 from __future__ import annotations
 
@@ -16,6 +20,15 @@ app = typer.Typer(
 
 _Z_SAFE_HELP = "Height in metres above which a node is untraversable."
 
+RescaleElevation = Annotated[
+    bool,
+    typer.Option(
+        "--rescale-elevation",
+        help="Min-max each .npy/.csv terrain onto the paper's 0 to 0.5 m instead of reading its "
+        "numbers as metres (images and SRTM tiles are always scaled so).",
+    ),
+]
+
 
 def _terrain_names(incomplete: str = "") -> list[str]:
     from ..terrain import available
@@ -27,12 +40,16 @@ def _terrain_names(incomplete: str = "") -> list[str]:
 def list_terrains(
     *,
     z_safe: Annotated[float, typer.Option("--z-safe", help=_Z_SAFE_HELP)] = 0.15,
+    rescale_elevation: RescaleElevation = False,
 ) -> None:
-    """Show every named terrain: its file, grid, elevation range and untraversable share."""
+    """Show every named terrain: its file, grid, elevation range and untraversable share.
+
+    An array terrain whose range is not the paper's 0 to 0.5 m is marked "!" and explained
+    below the table."""
     from rich.console import Console
     from rich.table import Table
 
-    from ..terrain import available, load_named
+    from ..terrain import available, load_named, units_warning
 
     table = Table(title="terrains", title_justify="left")
     table.add_column("name", style="bold")
@@ -40,22 +57,29 @@ def list_terrains(
     table.add_column("grid")
     table.add_column("elevation range m")
     table.add_column(f"% above {z_safe:g} m", justify="right")
+    notes: list[str] = []
     for name, path in available().items():
         try:
-            terrain = load_named(path, name=name)
+            terrain = load_named(path, name=name, rescale=rescale_elevation)
         except TerrainError as exc:
             table.add_row(name, str(path), "-", f"[red]unreadable: {exc}[/red]", "-")
             continue
         ny, nx = terrain.shape
         z = terrain.elevation_m
+        warning = units_warning(terrain)
+        if warning is not None:
+            notes.append(warning)
         table.add_row(
             name,
             str(path),
             f"{nx}x{ny}",
-            f"{z.min():.3f} to {z.max():.3f}",
+            f"{z.min():.3f} to {z.max():.3f}" + (" [yellow]![/yellow]" if warning else ""),
             f"{100 * terrain.untraversable_fraction(z_safe):.1f}",
         )
     Console().print(table)
+    # typer.echo, not rich: a note is one line however narrow the terminal, for grep and logs.
+    for note in notes:
+        typer.echo(f"! {note}")
 
 
 @app.command("show")
@@ -70,10 +94,15 @@ def show(
     *,
     out: Annotated[Path, typer.Option("--out", help="PNG file to write.")],
     z_safe: Annotated[float, typer.Option("--z-safe", help=_Z_SAFE_HELP)] = 0.15,
+    rescale_elevation: RescaleElevation = False,
 ) -> None:
     """Draw terrain NAME as a heat map with its untraversable nodes, start and goal."""
-    from ..terrain import load_named
+    from ..terrain import load_named, units_warning
     from ..terrain.plot import render_png
 
-    written = render_png(load_named(name), out, z_safe=z_safe)
+    terrain = load_named(name, rescale=rescale_elevation)
+    warning = units_warning(terrain)
+    if warning is not None:
+        typer.echo(warning, err=True)
+    written = render_png(terrain, out, z_safe=z_safe)
     typer.echo(f"wrote {written}")

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Literal
+
+from .kernels import KERNELS
 
 
 @dataclasses.dataclass(frozen=True)
 class GPConfig:
     """Kernel, fitting schedule, sparse and local-approximation settings of the terrain GP."""
 
-    kernel: Literal["rbf", "nn", "ak"] = "ak"
+    kernel: str = "ak"
+    """A name registered in `kernels.KERNELS` (checked here, so the registry is the one list)."""
     iterations_initial: int = 450
     iterations_retrain: int = 25
     lr_hyper: float = 0.01
@@ -31,6 +33,8 @@ class GPConfig:
     buckets_per_octave: int = 8
 
     def __post_init__(self) -> None:
+        if self.kernel not in KERNELS:
+            raise ValueError(f"unknown kernel {self.kernel!r}; valid: {', '.join(KERNELS.names())}")
         for name in ("iterations_initial", "num_inducing", "nn_clusters", "nn_neighbours",
                      "buckets_per_octave", "ak_num_lengthscales"):
             if getattr(self, name) < 1:

@@ -21,6 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..registry import Registry
+from ..runtime import enable_float64
+from .pytree import pytree_dataclass
 
 
 class Kernel:
@@ -77,7 +79,7 @@ def _sqdist(x1: jax.Array, x2: jax.Array) -> jax.Array:
     return jnp.dot(d, d)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class RBF(Kernel):
     """k(x, x') = signal_variance * exp(-|x - x'|^2 / (2 lengthscale^2))."""
@@ -90,7 +92,7 @@ class RBF(Kernel):
         return self.signal_variance * jnp.exp(-0.5 * _sqdist(e1, e2) / self.lengthscale**2)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class NeuralNetwork(Kernel):
     """The arcsin (neural-network) kernel of Williams (1998) as the paper writes it:
@@ -207,7 +209,7 @@ def _attentive_gram_sym_bwd(inv2l2, res, G):
 _attentive_gram_sym.defvjp(_attentive_gram_sym_fwd, _attentive_gram_sym_bwd)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Attentive(Kernel):
     """The Attentive Kernel (Chen, Khardon and Liu, RSS 2022), as its authors implement it:
@@ -253,7 +255,7 @@ class Attentive(Kernel):
         return _attentive_gram_sym(self.amplitude, R, D, inv2l2)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Sum(Kernel):
     """k(x, x') = k1(x, x') + k2(x, x')."""
@@ -268,7 +270,7 @@ class Sum(Kernel):
         return self.k1.evaluate(e1[0], e2[0]) + self.k2.evaluate(e1[1], e2[1])
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Product(Kernel):
     """k(x, x') = k1(x, x') * k2(x, x')."""
@@ -318,5 +320,8 @@ KERNELS.register("ak", KernelSpec("ak", "Attentive Kernel (non-stationary, learn
 
 
 def make_kernel(name: str, key: jax.Array, **options) -> Kernel:
-    """The initial kernel registered as `name`, with MLP weights (if any) drawn from `key`."""
+    """The initial kernel registered as `name`, with MLP weights (if any) drawn from `key`.
+
+    Switches JAX to float64 first (`runtime.enable_float64`): the hyperparameters are float64."""
+    enable_float64()
     return KERNELS.get(name).make(key, **options)

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..runtime import enable_float64
 from .kernels import gram
 from .linalg import cho_solve, cholesky
 from .model import GPModel, Prediction, prior_diagonal
@@ -75,7 +76,9 @@ def _predict_batched(model: GPModel, Xn: jax.Array, yn: jax.Array, Xq: jax.Array
 
 def predict_local(model: GPModel, X_train: np.ndarray, y_train: np.ndarray, X_query: np.ndarray,
                   clusters: Clusters, n_neighbours: int) -> Prediction:
-    """Latent posterior at X_query by the clustered local approximation (see module docstring)."""
+    """Latent posterior at X_query by the clustered local approximation (see module docstring),
+    in float64 (`runtime.enable_float64`)."""
+    enable_float64()
     X_train = np.asarray(X_train, np.float64)
     y_train = np.asarray(y_train, np.float64)
     X_query = np.asarray(X_query, np.float64)

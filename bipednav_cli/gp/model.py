@@ -10,10 +10,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..runtime import enable_float64
 from .kernels import Kernel, diagonal, gram
+from .pytree import pytree_dataclass
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class GPModel:
     """y = f(x) + e, f ~ GP(0, kernel), e ~ N(0, noise_variance), in scaled units."""
@@ -57,7 +59,9 @@ def bucket_size(n: int, per_octave: int = 8, minimum: int = 64) -> int:
 
 
 def pad_data(X: np.ndarray, y: np.ndarray, size: int) -> TrainData:
-    """TrainData of `size` rows from n <= size real rows (X (n, d), y (n,))."""
+    """TrainData of `size` rows from n <= size real rows (X (n, d), y (n,)), in float64 (JAX is
+    switched to float64 first, `runtime.enable_float64`)."""
+    enable_float64()
     X = np.asarray(X, np.float64)
     y = np.asarray(y, np.float64)
     n = X.shape[0]

@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..runtime import enable_float64
 from ..seeding import jax_key, rng
 from .config import GPConfig
 from .exact import ExactPosterior, condition, extend_factor, predict, weights_from_factor
@@ -71,6 +72,11 @@ class TerrainGP:
     """A GP over terrain height z(x, y), trained online. All public arrays are in metres."""
 
     def __init__(self, config: GPConfig, extent_m: tuple[float, float, float, float], seed: int):
+        """An unfitted GP over `extent_m` with `config`'s initial kernel (its MLP drawn from `seed`).
+
+        Switches JAX to float64 first (`runtime.enable_float64`): a library user who never runs
+        the command line gets the same float64 GP."""
+        enable_float64()
         self.config = config
         self.seed = int(seed)
         self.input_scaler = InputScaler.from_extent(extent_m)

@@ -5,6 +5,15 @@ Layout. `elevation_m[iy, ix]` is the height of the node at
 row 0 is the southern edge (y = y_min), column 0 the western edge (x = x_min), and the nodes
 include both edges, so the paper's 50 x 50 grid spans [-10, 10] m inclusive with a node spacing
 of 20 / 49 m. Flat node index `k = iy * nx + ix` (`grid_points`, `grid_heights`).
+
+Units. Images and SRTM tiles are min-maxed onto the paper's [0, 0.5] m when read, so their scale
+holds by construction; an array file (.npy, .csv) is read as metres as it is
+(`read_as_metres`), and a tile stored in other units (0 to 255 grey levels, millimetres) would
+silently become a map almost entirely above z_safe = 0.15 m. `outside_paper_range` flags such a
+terrain: elevations below 0 - tol or above 0.5 + tol metres, tol = ELEVATION_TOLERANCE_M = 0.05 m,
+a tenth of the paper's relief. That absorbs what a tile made in metres may carry (observation
+noise of 0.015 m is 0.045 m at three sigma, resampling overshoot) while any slip of units, a
+factor of ten or more, lands far outside.
 """
 
 from __future__ import annotations
@@ -20,6 +29,11 @@ from ..errors import RegistryError, TerrainError
 
 Extent = tuple[float, float, float, float]
 
+PAPER_ELEVATION_RANGE_M = (0.0, 0.5)
+"""The paper's terrain relief: every terrain it maps spans 0 to 0.5 m."""
+ELEVATION_TOLERANCE_M = 0.05
+"""How far an array terrain read as metres may stray beyond PAPER_ELEVATION_RANGE_M unflagged."""
+
 
 @dataclass(frozen=True, eq=False)
 class Terrain:
@@ -32,6 +46,9 @@ class Terrain:
         source: where the grid came from, a file path or e.g. "synthetic:hills seed=0".
         default_start: (x m, y m, heading rad) of the robot when a run names none.
         default_goal: (x m, y m) of the goal when a run names none.
+        read_as_metres: True when elevation_m holds an array file's numbers taken as metres
+            (a .npy or .csv terrain loaded without rescaling); only such a terrain can be
+            `outside_paper_range`.
     """
 
     name: str
@@ -40,6 +57,7 @@ class Terrain:
     source: str = "array"
     default_start: tuple[float, float, float] = (-5.0, -6.0, math.pi / 4)
     default_goal: tuple[float, float] = (6.0, 6.0)
+    read_as_metres: bool = False
 
     def __post_init__(self) -> None:
         try:
@@ -69,11 +87,22 @@ class Terrain:
         object.__setattr__(self, "extent_m", extent)
         object.__setattr__(self, "default_start", tuple(float(v) for v in self.default_start))
         object.__setattr__(self, "default_goal", tuple(float(v) for v in self.default_goal))
+        object.__setattr__(self, "read_as_metres", bool(self.read_as_metres))
 
     @property
     def shape(self) -> tuple[int, int]:
         """(ny, nx): the number of node rows (south to north) and columns (west to east)."""
         return self.elevation_m.shape  # type: ignore[return-value]
+
+    @property
+    def outside_paper_range(self) -> bool:
+        """True if the terrain was read as metres and min z < lo - tol or max z > hi + tol, with
+        (lo, hi) = PAPER_ELEVATION_RANGE_M and tol = ELEVATION_TOLERANCE_M (module docstring)."""
+        lo, hi = PAPER_ELEVATION_RANGE_M
+        z = self.elevation_m
+        return self.read_as_metres and bool(
+            z.min() < lo - ELEVATION_TOLERANCE_M or z.max() > hi + ELEVATION_TOLERANCE_M
+        )
 
     @property
     def x_m(self) -> np.ndarray:

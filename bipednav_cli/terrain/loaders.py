@@ -29,9 +29,13 @@ The result is relative, not metric: about 100 km of ground becomes 20 m and the 
 becomes 0.5 m.
 
 Arrays (.npy, .csv): a 2-D array of elevations in metres, row 0 = south, used as is (no
-rescaling, `elevation_range_m` is ignored). Only if its shape differs from the grid is it
-resampled, per axis box (area average) where it shrinks and end-aligned linear where it grows.
-CSV is comma-separated numbers, lines starting with '#' are comments.
+rescaling, `elevation_range_m` is ignored; the terrain is marked `read_as_metres`, so
+`Terrain.outside_paper_range` can flag a tile in other units). Only if its shape differs from the
+grid is it resampled, per axis box (area average) where it shrinks and end-aligned linear where
+it grows. CSV is comma-separated numbers, lines starting with '#' are comments. With
+`rescale=True` the resampled array is min-maxed to `elevation_range_m` like an image (step 4
+above) and its `source` records the span it was scaled from; an array that already spans exactly
+`elevation_range_m` is left as is.
 
 A constant tile (max == min) of an image or SRTM file maps to `lo` everywhere (all zeros with
 the default range).
@@ -65,11 +69,15 @@ def load_terrain(
     grid: Grid = (50, 50),
     extent_m: tuple[float, float, float, float] = (-10.0, 10.0, -10.0, 10.0),
     elevation_range_m: Range = (0.0, 0.5),
+    rescale: bool = False,
 ) -> Terrain:
     """Read the terrain file `path` onto a `grid` = (ny, nx) node grid spanning `extent_m`.
 
     The reader is chosen by suffix from `READERS`; see the module docstring for what each does.
     `name` defaults to the file name without its terrain suffix ("N37W112.hgt.gz" -> "N37W112").
+    `rescale`: min-max an array file (.npy, .csv) to `elevation_range_m`,
+    z = lo + (v - min v) / (max v - min v) (hi - lo), instead of reading its numbers as metres;
+    images and SRTM tiles are min-maxed either way.
     """
     path = Path(path)
     suffix = terrain_suffix(path)
@@ -82,12 +90,29 @@ def load_terrain(
     if not path.is_file():
         raise TerrainError(f"{path}: no such terrain file")
     elevation = READERS[suffix](path, grid, elevation_range_m)
+    source = str(path)
+    as_metres = suffix in ARRAY_SUFFIXES
+    if as_metres and rescale:
+        elevation, source = _rescaled(elevation, source, elevation_range_m)
+        as_metres = False
     return Terrain(
         name=name if name is not None else terrain_stem(path),
         elevation_m=elevation,
         extent_m=extent_m,
-        source=str(path),
+        source=source,
+        read_as_metres=as_metres,
     )
+
+
+def _rescaled(elevation: np.ndarray, source: str, elevation_range_m: Range) -> tuple[np.ndarray, str]:
+    """`min_max(elevation)` and a source naming the span it came from; an array spanning exactly
+    `elevation_range_m` already comes back unchanged (min-max would only move its last bits)."""
+    v_min, v_max = float(elevation.min()), float(elevation.max())
+    lo, hi = elevation_range_m
+    if (v_min, v_max) == (lo, hi):
+        return elevation, source
+    return (min_max(elevation, elevation_range_m),
+            f"{source} (rescaled from {v_min:g} to {v_max:g} onto {lo:g} to {hi:g} m)")
 
 
 def terrain_suffix(path: Path) -> str | None:
@@ -230,6 +255,9 @@ def _array_to_grid(path: Path, array: np.ndarray, grid: Grid) -> np.ndarray:
 
 
 # ----- registry and checks --------------------------------------------------------------------
+
+ARRAY_SUFFIXES = frozenset({".npy", ".csv"})
+"""Suffixes whose files hold elevations in metres, read as they are unless `rescale`."""
 
 READERS: dict[str, Reader] = {
     ".png": _read_image,

@@ -95,7 +95,9 @@ def resolve(name_or_path: str | Path) -> Path:
 
 
 def load_named(name_or_path: str | Path, **kwargs) -> Terrain:
-    """`load_terrain(resolve(name_or_path), name=..., **kwargs)`, named after the registry entry."""
+    """`load_terrain(resolve(name_or_path), name=..., **kwargs)`, named after the registry entry.
+
+    `load_named(name, rescale=True)` min-maxes an array terrain (.npy, .csv) to 0 to 0.5 m."""
     path = resolve(name_or_path)
     kwargs.setdefault("name", terrain_stem(path))
     return load_terrain(path, **kwargs)
