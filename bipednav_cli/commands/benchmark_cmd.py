@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .options import ConfigFile, Overrides
+from .options import ConfigFile, Overrides, RescaleElevation
 
 
 def benchmark_command(
@@ -21,6 +21,7 @@ def benchmark_command(
     address: Annotated[Optional[str], typer.Option("--address", help="Address of an existing Ray cluster (with --executor ray).")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the interrupted sweep in --out, running only its missing runs.")] = False,
     out: Annotated[Path, typer.Option("--out", help="Sweep folder: sweep.json, runs.csv, cadences.csv, runs/<run>/.")],
+    rescale_elevation: RescaleElevation = False,
     config: ConfigFile = None,
     overrides: Overrides = None,
 ) -> None:
@@ -34,6 +35,7 @@ def benchmark_command(
     from ..experiment.sweep_scheduler import PROTOCOLS, RunFinished, Scheduled, run_sweep
     from ..experiment.sweep_store import open_sweep
     from ..records import RUNS_CSV, RunRow
+    from ..terrain import units_warning
 
     if seeds < 1:
         raise ConfigError("--seeds must be at least 1")
@@ -41,8 +43,13 @@ def benchmark_command(
     check_executor(executor, jobs, address)
     spec = SweepSpec(kernels=sweep_kernels(kernel), terrains=sweep_terrains(terrain), seeds=seeds,
                      protocol=protocol, overrides=tuple(overrides or ()),
-                     config_file=str(config) if config is not None else None)
+                     config_file=str(config) if config is not None else None,
+                     rescale_elevation=rescale_elevation)
     sweep = Sweep(spec)
+    for terrain_obj in sweep.terrains.values():
+        warning = units_warning(terrain_obj)
+        if warning is not None:
+            typer.echo(warning, err=True)
     done = open_sweep(sweep, out, resume=resume)
     pool = make_executor(executor, jobs, address)
     try:

@@ -6,13 +6,12 @@ from typing import Annotated, Optional
 
 import typer
 
-from .options import ConfigFile, OutDir, Overrides, Seed
-from .terrains import RescaleElevation
+from .options import ConfigFile, OutDir, Overrides, RescaleElevation, Seed, TerrainName
 
 
 def map_command(
     *,
-    terrain: Annotated[str, typer.Option("--terrain", help="Terrain name or file (see `bipednav terrains list`).")] = "hills",
+    terrain: TerrainName = "hills",
     kernel: Annotated[Optional[str], typer.Option("--kernel", help="GP kernel: rbf, nn or ak (default: ak).")] = None,
     samples: Annotated[Optional[int], typer.Option("--samples", help="Prior samples drawn from the grid (default 500).")] = None,
     seed: Seed = 0,
@@ -32,7 +31,7 @@ def map_command(
     from ..experiment.mapping import MapConfig, run_map, write_map
     from ..gp.kernels import KERNELS
     from ..outputs import check_writable
-    from ..terrain import load_named, units_warning
+    from .terrain_notice import load_terrain
 
     flags: list[str] = list(overrides or [])
     if kernel is not None:
@@ -43,11 +42,8 @@ def map_command(
     if sparse is not None:
         flags.append(f"gp.sparse={'true' if sparse else 'false'}")
     cfg = merge(MapConfig(), config, flags)
-    terr = load_named(terrain, rescale=rescale_elevation)
     check_writable(out)
-    warning = units_warning(terr)
-    if warning is not None:
-        typer.echo(warning, err=True)
+    terr = load_terrain(terrain, rescale_elevation)
     console = Console(stderr=True)
     with console.status(f"fitting {cfg.gp.kernel} GP to {cfg.sampling.samples} samples of {terr.name}"):
         result = run_map(terr, cfg, seed)

@@ -57,3 +57,11 @@ Video = Annotated[
     typer.Option("--video", help="Write a video of the walk (.gif, or .mp4 with imageio-ffmpeg), "
                                  "for a backend that records one (mujoco).", dir_okay=False),
 ]
+RescaleElevation = Annotated[
+    bool,
+    typer.Option(
+        "--rescale-elevation",
+        help="Min-max each .npy/.csv terrain onto the paper's 0 to 0.5 m instead of reading its "
+        "numbers as metres (images and SRTM tiles are always scaled so).",
+    ),
+]

@@ -6,12 +6,13 @@ from typing import Annotated, Optional
 
 import typer
 
-from .options import ConfigFile, Goal, ModelError, OutDir, Overrides, Seed, Start, TerrainName, Video
+from .options import ConfigFile, Goal, ModelError, OutDir, Overrides, RescaleElevation, Seed, Start, TerrainName, Video
 
 
 def plan_command(
     *,
     terrain: TerrainName = "hills",
+    rescale_elevation: RescaleElevation = False,
     map_kind: Annotated[str, typer.Option("--map", help="Map the planners see: true, or a kernel's name for a GP fitted to --samples.")] = "true",
     samples: Annotated[Optional[int], typer.Option("--samples", help="Prior samples for a GP map (default 500).")] = None,
     start: Start = None,
@@ -55,7 +56,7 @@ def plan_command(
     if not all_targets:
         rules["max_epochs"] = "without --all (one epoch is planned)"
     refuse_ineffective(given_keys(config, flags), rules)
-    terr = load_terrain(terrain)
+    terr = load_terrain(terrain, rescale_elevation)
     check_writable(out)
     if video is not None:
         check_writable(video.parent)

@@ -6,12 +6,13 @@ from typing import Annotated, Optional
 
 import typer
 
-from .options import Backend, ConfigFile, Goal, Kernel, ModelError, OutDir, Overrides, Seed, Start, TerrainName, Video
+from .options import Backend, ConfigFile, Goal, Kernel, ModelError, OutDir, Overrides, RescaleElevation, Seed, Start, TerrainName, Video
 
 
 def simulate_command(
     *,
     terrain: TerrainName = "hills",
+    rescale_elevation: RescaleElevation = False,
     kernel: Kernel = "ak",
     backend: Backend = None,
     retrain_every: Annotated[Optional[int], typer.Option("--retrain-every", help="Steps between GP retrains; 0 = at each local waypoint (default 20).")] = None,
@@ -49,7 +50,7 @@ def simulate_command(
     cfg = merge(EpisodeConfig(), config, flags)
     refuse_ineffective(given_keys(config, flags), ineffective_rules(cfg))
     check_backend_options(cfg.backend, video=video)
-    terr = load_terrain(terrain)
+    terr = load_terrain(terrain, rescale_elevation)
     check_writable(out)
     console = Console(stderr=True)
     with console.status(f"{terr.name} / {kernel}: planning epoch 0") as status:

@@ -5,8 +5,13 @@ from __future__ import annotations
 import typer
 
 
-def load_terrain(name: str):
-    """`terrain.load_named(name)`; a warning about the terrain's units goes to stderr first."""
-    from ..terrain import load_named
+def load_terrain(name: str, rescale: bool = False):
+    """`terrain.load_named(name, rescale=rescale)`; a terrain whose numbers look like another unit
+    than metres (`terrain.units_warning`) is named on stderr before any work."""
+    from ..terrain import load_named, units_warning
 
-    return load_named(name)
+    terrain = load_named(name, rescale=rescale)
+    warning = units_warning(terrain)
+    if warning is not None:
+        typer.echo(warning, err=True)
+    return terrain

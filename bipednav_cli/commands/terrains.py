@@ -1,7 +1,4 @@
 """`bipednav terrains list|show`: the named terrains on the search path, as a table or a picture.
-
-Also home of `RescaleElevation`, the `--rescale-elevation` flag every command that loads a terrain
-shares (`load_named(name, rescale=...)`).
 """
 
 from __future__ import annotations
@@ -12,6 +9,7 @@ from typing import Annotated
 import typer
 
 from ..errors import TerrainError
+from .options import RescaleElevation
 
 app = typer.Typer(
     help="List the named terrains (shipped and on $BIPEDNAV_TERRAIN_PATH) or draw one.",
@@ -19,16 +17,6 @@ app = typer.Typer(
 )
 
 _Z_SAFE_HELP = "Height in metres above which a node is untraversable."
-
-RescaleElevation = Annotated[
-    bool,
-    typer.Option(
-        "--rescale-elevation",
-        help="Min-max each .npy/.csv terrain onto the paper's 0 to 0.5 m instead of reading its "
-        "numbers as metres (images and SRTM tiles are always scaled so).",
-    ),
-]
-
 
 def _terrain_names(incomplete: str = "") -> list[str]:
     from ..terrain import available

@@ -17,7 +17,7 @@ import hashlib
 from pathlib import Path
 from typing import Any
 
-from ..config import merge, to_dict
+from ..config import given_keys, merge, refuse_ineffective, to_dict
 from ..errors import ConfigError
 from ..terrain import Terrain, load_named
 from .sweep_scheduler import PAPER_SCHEDULE, PROTOCOLS, REQUIRED_SUCCESSES
@@ -35,6 +35,8 @@ class SweepSpec:
     schedule: tuple[int, ...] = PAPER_SCHEDULE
     overrides: tuple[str, ...] = ()
     config_file: str | None = None
+    rescale_elevation: bool = False
+    """Min-max array terrains onto the paper's 0 to 0.5 m (`terrain.load_named(rescale=True)`)."""
 
 
 class Sweep:
@@ -46,6 +48,7 @@ class Sweep:
     def __init__(self, spec: SweepSpec) -> None:
         from ..gp.kernels import KERNELS
         from .episode import EpisodeConfig
+        from .navigation import ineffective_rules
 
         if spec.seeds < 1:
             raise ConfigError("--seeds must be at least 1")
@@ -61,7 +64,9 @@ class Sweep:
         self.spec = spec
         config_file = Path(spec.config_file) if spec.config_file else None
         self.base_config = merge(EpisodeConfig(), config_file, list(spec.overrides))
-        self.terrains: dict[str, Terrain] = {name: load_named(name) for name in spec.terrains}
+        refuse_ineffective(given_keys(config_file, list(spec.overrides)), ineffective_rules(self.base_config))
+        self.terrains: dict[str, Terrain] = {name: load_named(name, rescale=spec.rescale_elevation)
+                                             for name in spec.terrains}
         self.required_successes = min(REQUIRED_SUCCESSES, spec.seeds)
         self.cadences: tuple[int, ...] = (tuple(int(c) for c in spec.schedule) if self.protocol.adaptive
                                           else (self.base_config.retrain_every,))
@@ -76,7 +81,7 @@ class Sweep:
             "cadences": list(self.cadences),
             "required_successes": self.required_successes,
             "overrides": list(self.spec.overrides),
-            "config": to_dict(self.base_config),
+            "config": to_dict(self.base_config.resolved()),
         }
 
     def job(self, kernel: str, terrain: str, seed: int, level: int) -> RunJob:

@@ -77,7 +77,7 @@ def failed_output(job: RunJob, exc: BaseException) -> RunOutput:
         "kernel": job.kernel, "terrain": {"name": job.terrain_name}, "seed": job.seed,
         "error": {"type": type(exc).__name__, "message": str(exc),
                   "traceback": "".join(traceback.format_exception(exc))},
-        "config": to_dict(job.config),
+        "config": to_dict(job.config.resolved()),
         **provenance(),
     }
     files = {RUN_JSON: (json.dumps(record, indent=2, default=str) + "\n").encode()}

@@ -45,6 +45,7 @@ from ..gp.fit import objective
 from ..gp.model import GPModel, pad_data
 from ..gp.sparse import condition_sparse
 from ..gp.transforms import constrain, unconstrain
+from ..runtime import enable_float64
 from ..seeding import rng
 from .dataset import Dataset
 from .kernel import ARDRBF
@@ -181,6 +182,7 @@ def _posterior_arrays(model: GPModel, X: np.ndarray, y: np.ndarray, Z: np.ndarra
 def fit_model_error(dataset: Dataset, config: FitConfig | None = None, *, seed: int | None = None,
                     provenance: dict[str, Any] | None = None) -> FitOutcome:
     """Fit the model-error GP to `dataset` (module docstring); `seed` defaults to the dataset's."""
+    enable_float64()
     cfg = FitConfig() if config is None else config
     seed = dataset.config.seed if seed is None else int(seed)
     split = split_indices(dataset, cfg.heldout_fraction, seed)

@@ -17,9 +17,10 @@ import jax
 import jax.numpy as jnp
 
 from ..gp.kernels import Kernel
+from ..gp.pytree import pytree_dataclass
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class ARDRBF(Kernel):
     """k(x, x') = signal_variance * exp(-sum_j (x_j - x'_j)^2 / (2 lengthscale_j^2))."""
