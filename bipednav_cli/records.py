@@ -31,8 +31,25 @@ EPOCHS_CSV = "epochs.csv"
 RUN_PNG = "run.png"
 ROW_JSON = "row.json"
 
+OUTCOMES = {
+    "reached": "reached the goal",
+    "unsafe_untraversable": "stepped on untraversable ground",
+    "unsafe_fell": "fell",
+    "cornered": "cornered: no way ahead on the map in force",
+    "planner_timeout": "a planner ran out of budget",
+    "budget_spent": "the step or epoch budget ran out",
+    "no_route": "no safe route on the true map",
+    "invalid_start_goal": "invalid start or goal",
+    "error": "raised an error",
+    "other": "another failure",
+}
+"""The one category of a run's end (`outcome` in runs.csv and run.json), with its description."""
+
+UNSAFE_OUTCOMES = ("unsafe_untraversable", "unsafe_fell")
+"""The ends a safe navigation planner promises never to reach; every other failure is a safe stop."""
+
 SUMMARY_COLUMNS = (
-    "kernel", "terrain", "seed", "backend", "reached_goal", "reason", "steps", "total_time_s",
+    "kernel", "terrain", "seed", "backend", "reached_goal", "outcome", "reason", "steps", "total_time_s",
     "retrain_every_steps", "path_error_m2", "path_error_mean_abs_m", "path_std_m", "env_error_sum_m",
     "env_error_mean_m", "env_std_m", "fit_time_s", "predict_time_s", "epochs", "mean_abs_deviation_m",
 )
@@ -64,7 +81,7 @@ def summary_row(record: dict[str, Any]) -> dict[str, Any]:
     return {
         "kernel": record["kernel"], "terrain": record["terrain"]["name"], "seed": record["seed"],
         "backend": record["backend"], "reached_goal": record["outcome"]["reached_goal"],
-        "reason": record["outcome"]["reason"], "steps": record["steps"], "total_time_s": record["total_time_s"],
+        "outcome": record["outcome"]["category"], "reason": record["outcome"]["reason"], "steps": record["steps"], "total_time_s": record["total_time_s"],
         "retrain_every_steps": m["retrain_every_steps"], "path_error_m2": m["path_error_m2"],
         "path_error_mean_abs_m": m["path_error_mean_abs_m"], "path_std_m": m["path_std_m"],
         "env_error_sum_m": m["env_error_sum_m"], "env_error_mean_m": m["env_error_mean_m"],
@@ -138,6 +155,8 @@ class RunRow:
     protocol: str | None = None
     seed: int | None = None
     backend: str | None = None
+    outcome: str | None = None
+    """A key of `OUTCOMES`; None in records written before the categories existed."""
     reason: str | None = None
     steps: int | None = None
     total_time_s: float = math.nan
@@ -152,6 +171,11 @@ class RunRow:
     predict_time_s: float = math.nan
     epochs: int | None = None
     mean_abs_deviation_m: float = math.nan
+
+    @property
+    def unsafe(self) -> bool:
+        """The run ended on an unsafe step (`UNSAFE_OUTCOMES`)."""
+        return self.outcome in UNSAFE_OUTCOMES
 
     @property
     def raised(self) -> bool:

@@ -57,6 +57,7 @@ def _strip_timings(record: dict) -> dict:
 def test_each_kernel_reaches_the_goal(kernel, rolling, rbf_run):
     res = rbf_run if kernel == "rbf" else run_episode(rolling, _config(kernel), 0, start=START, goal=GOAL)
     assert res.reached_goal, res.reason
+    assert res.category == "reached"
     assert np.hypot(*(res.com_path[-1, :2] - np.array(GOAL))) < 0.5
     m = res.metrics
     assert m["steps"] == len(res.executed) == len(res.footholds) > 10
@@ -113,6 +114,7 @@ def test_walking_onto_an_unseen_wall_is_recorded_not_raised():
     res = run_episode(wall, cfg, 0)
     assert not res.reached_goal
     assert res.reason.startswith("untraversable:") and "z_safe" in res.reason
+    assert res.category == "unsafe_untraversable" and episode_record(res)["outcome"]["category"] == res.category
     assert res.executed[-1]["untraversable"] and res.executed[-1]["terrain_height_m"] > 0.15
 
 

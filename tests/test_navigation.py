@@ -132,14 +132,22 @@ def test_at_local_target_tells_the_goal_from_a_dead_end():
 def test_verdict_order():
     robot = RobotState(np.array([2.9, 0.0, 0.0]), 0.4, "left", 30)
     ep = navigation.EpochPlan(0, np.array([3.0, 0.0]), None, 1.0, None, None, None, None, None, None, None, {})
-    assert navigation.verdict(ep, robot, 0.3) == (True, "reached the goal in 30 steps")
+    assert navigation.verdict(ep, robot, 0.3) == (True, "reached the goal in 30 steps", "reached")
     far = dataclasses.replace(robot, pose=np.array([0.0, 0.0, 0.0]))
-    assert navigation.verdict(ep, far, 0.3) == (False, "")
-    assert navigation.verdict(ep, far, 0.3, max_steps=30)[1] == "step budget of 30 steps ran out"
+    assert navigation.verdict(ep, far, 0.3) == (False, "", None)
+    assert navigation.verdict(ep, far, 0.3, max_steps=30)[1:] == ("step budget of 30 steps ran out", "budget_spent")
     at_goal = ep._replace(failure=recoveries.AT_GOAL)
     assert navigation.verdict(at_goal, far, 0.3)[0] is True
-    failed = ep._replace(failure="fell: no foot switch")
-    assert navigation.verdict(failed, robot, 0.3) == (False, "fell: no foot switch")
+    failed = ep._replace(failure="fell: no foot switch", category="unsafe_fell")
+    assert navigation.verdict(failed, robot, 0.3) == (False, "fell: no foot switch", "unsafe_fell")
+
+
+def test_status_categories():
+    cat = navigation.status_category
+    assert cat(PlannerStatus.TIMEOUT, first=False) == cat(PlannerStatus.APPROXIMATE, first=True) == "planner_timeout"
+    assert cat(PlannerStatus.INVALID_START, first=True) == cat(PlannerStatus.INVALID_GOAL, first=True) \
+        == "invalid_start_goal"
+    assert cat(PlannerStatus.INVALID_START, first=False) == cat(PlannerStatus.INFEASIBLE, first=True) == "cornered"
 
 
 def _navigator(config: NavigationConfig, goal, seed: int = 0) -> Navigator:

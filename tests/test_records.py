@@ -21,7 +21,7 @@ from bipednav_cli.records import (
 
 def _row(**changes):
     row = {"run_id": "ak__hills__seed1", "protocol": "paper", "kernel": "ak", "terrain": "hills", "seed": 1,
-           "backend": "pipm", "reached_goal": True, "reason": "reached", "steps": 638, "total_time_s": 0.1 + 0.2,
+           "backend": "pipm", "reached_goal": True, "outcome": "reached", "reason": "reached", "steps": 638, "total_time_s": 0.1 + 0.2,
            "retrain_every_steps": 20, "path_error_m2": 2.0357e-4, "path_error_mean_abs_m": 1 / 3,
            "path_std_m": 0.0258, "env_error_sum_m": 52.6, "env_error_mean_m": 52.6 / 2500,
            "env_std_m": math.nan, "fit_time_s": 1e-9, "predict_time_s": 12345.678901234567, "epochs": 7,
@@ -91,7 +91,7 @@ def test_a_malformed_row_is_a_one_line_error(row, message):
 
 def test_summary_row_flattens_a_run_record_in_column_order():
     record = {
-        "outcome": {"reached_goal": True, "reason": "reached"}, "kernel": "nn", "backend": "pipm",
+        "outcome": {"reached_goal": True, "category": "reached", "reason": "reached"}, "kernel": "nn", "backend": "pipm",
         "terrain": {"name": "ridge"}, "seed": 3, "steps": 40, "total_time_s": 9.5,
         "metrics": {"retrain_every_steps": 15, "path_error_m2": 1e-4, "path_error_mean_abs_m": 0.01,
                     "path_std_m": 0.02, "env_error_sum_m": 50.0, "env_error_mean_m": 0.02, "env_std_m": 0.03,

@@ -148,3 +148,40 @@ def test_a_malformed_runs_csv_is_a_one_line_error(fixed_sweep):
     message = str(exc.value)
     assert "runs.csv, line 2: column steps: 'a hundred' is not an integer" in message
     assert len(message.splitlines()) == 1
+
+
+def test_wilson_interval_matches_its_formula_and_stays_in_range():
+    from bipednav_cli.report.outcomes import wilson_interval
+
+    z = stats.norm.ppf(0.975)
+    k, n = 7, 9
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    assert wilson_interval(k, n) == pytest.approx((centre - half, centre + half))
+    low, high = wilson_interval(0, 5)
+    assert low == 0.0 and 0 < high < 0.6
+    low, high = wilson_interval(5, 5)
+    assert 0.4 < low < 1 and high == 1.0
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+def test_outcomes_table_separates_unsafe_ends_from_safe_stops(tmp_path):
+    rows = [_row("ak__a__seed0", "ak", "a", 0, True, 40.0), _row("ak__a__seed1", "ak", "a", 1, False, 1.0),
+            _row("ak__a__seed2", "ak", "a", 2, False, 1.0), _row("ak__a__seed3", "ak", "a", 3, False, 1.0)]
+    for row, outcome in zip(rows, ("reached", "unsafe_untraversable", "cornered", "unsafe_fell")):
+        row["outcome"] = outcome
+    pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
+    records = load_sweep(tmp_path)
+    from bipednav_cli.report.outcomes import outcome_table
+
+    table = outcome_table(records.runs, ["ak"])
+    overall = table[table["terrain"] == "overall"].iloc[0]
+    assert (overall["runs"], overall["reached"], overall["unsafe"], overall["safe_stops"]) == (4, 1, 2, 1)
+    assert overall["unsafe_fell"] == overall["unsafe_untraversable"] == overall["cornered"] == 1
+    md = render(records, "md")
+    assert "## How the other runs ended" in md and "| AK | overall | 4 | 2 | 1 |" in md
+    success = success_table(records)
+    row = success[success["terrain"] == "overall"].iloc[0]
+    assert 0 < row["rate_low"] < 0.25 < row["rate_high"] < 1
+    assert "outcomes" in set(pd.read_csv(__import__("io").StringIO(render(records, "csv")))["table"])

@@ -101,6 +101,8 @@ class EpisodeResult(NamedTuple):
     goal: np.ndarray
     reached_goal: bool
     reason: str
+    category: str
+    """The run's outcome, a key of `records.OUTCOMES`."""
     epochs: list[dict[str, Any]]
     executed: list[dict[str, Any]]
     """One record per walked step (`sim.StepOutcome.record`) plus the GP prediction at its foothold."""
@@ -277,7 +279,7 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
                "mean_abs_deviation_m": float(np.mean([abs(e["lateral_deviation_m"]) for e in executed]))
                if executed else float("nan"),
                "total_time_s": timings["total_s"]}
-    return EpisodeResult(terrain, config, seed, start_a, goal_a, nav.reached_goal, nav.reason, learner.rows,
+    return EpisodeResult(terrain, config, seed, start_a, goal_a, nav.reached_goal, nav.reason, nav.category, learner.rows,
                          executed, np.array(learner.com_path), np.array(learner.footholds).reshape(-1, 3),
                          np.vstack(learner.samples), learner.world.mean, learner.world.var, metrics, timings)
 
@@ -286,7 +288,7 @@ def episode_record(result: EpisodeResult) -> dict[str, Any]:
     """The JSON record of an episode (run.json)."""
     t = result.terrain
     return {
-        "outcome": {"reached_goal": result.reached_goal, "reason": result.reason},
+        "outcome": {"reached_goal": result.reached_goal, "category": result.category, "reason": result.reason},
         "kernel": result.config.gp.kernel,
         "backend": result.config.backend,
         "terrain": {"name": t.name, "source": t.source, "grid": list(t.shape), "extent_m": list(t.extent_m)},

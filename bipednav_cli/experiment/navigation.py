@@ -176,6 +176,8 @@ class Walk(NamedTuple):
     """Why the walk failed (a fall, an untraversable foothold, no step at all), or None."""
     execution: Execution | None
     """The simulator's record of the walk; None for a walk that is the plan itself."""
+    category: str | None = None
+    """The failure's category (a key of `records.OUTCOMES`), or None."""
 
 
 class Walker(Protocol):
@@ -209,6 +211,8 @@ class EpochPlan(NamedTuple):
     when the robot stands at the goal's foot-room point."""
     timings: dict[str, float]
     """global_plan_s, local_plan_s, psp_s, sim_s."""
+    category: str | None = None
+    """The failure's category (a key of `records.OUTCOMES`), or None."""
 
 
 class Navigator:
@@ -239,22 +243,23 @@ class Navigator:
         gplan, factor = recoveries.plan_global_with_recoveries(global_plan, cfg.global_planner, lim)
         timings["global_plan_s"] = time.perf_counter() - t0
 
-        def ended(failure: str, waypoint=None, target=None, lplan=None, local_map=None, sp=None) -> EpochPlan:
-            return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, None,
-                             failure, timings)
+        def ended(failure: str, category: str, waypoint=None, target=None, lplan=None, local_map=None) -> EpochPlan:
+            return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, None, None,
+                             failure, timings, category)
 
         if gplan.status is not PlannerStatus.EXACT:
-            return ended(gplan.failure_message())
+            return ended(gplan.failure_message(), status_category(gplan.status, first=index == 0))
         waypoint = gplan.reachable_local_waypoint(pose, lim.d_safe, lim.dtheta_safe)
         if waypoint is None:
-            return ended("the global plan has no local waypoint beyond the robot")
+            return ended("the global plan has no local waypoint beyond the robot", "cornered")
         target = world.foot.nearest_clear(waypoint, lim.z_safe, cfg.target_shift_max_m)
         if target is None:
-            return ended(f"local target ({waypoint[0]:.2f}, {waypoint[1]:.2f}) has no room for the feet", waypoint)
+            return ended(f"local target ({waypoint[0]:.2f}, {waypoint[1]:.2f}) has no room for the feet", "cornered",
+                         waypoint)
         there = recoveries.at_local_target(pose, waypoint, target, goal_seen, cfg.local_planner.search.goal_radius_m,
                                            cfg.goal_radius_m)
         if there is not None:
-            return ended(there, waypoint, target)
+            return ended(there, None if there == recoveries.AT_GOAL else "cornered", waypoint, target)
         t0 = time.perf_counter()
 
         def local_plan(height_map) -> LocalPlan:
@@ -266,7 +271,7 @@ class Navigator:
         if lplan.chosen_index is None or lplan.status not in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE) \
                 or len(lplan.path) < 2:
             return ended(f"local plan to ({target[0]:.2f}, {target[1]:.2f}) ended {lplan.status.name}",
-                         waypoint, target, lplan, local_map)
+                         status_category(lplan.status, first=False), waypoint, target, lplan, local_map)
         t0 = time.perf_counter()
         sp = plan_steps(lplan.path, lambda xs, ys: world.grid.height(np.stack([xs, ys], axis=-1)), cfg.locomotion,
                         limits=lim, initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance)
@@ -281,23 +286,43 @@ class Navigator:
         if walk.execution is not None:
             timings["sim_s"] = walk.execution.wall_s
         return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, walk,
-                         walk.failure, timings)
+                         walk.failure, timings, walk.category)
 
 
-def verdict(epoch: EpochPlan, robot: RobotState, goal_radius_m: float,
-            max_steps: int | None = None) -> tuple[bool, str]:
-    """(reached the goal, why the run ends; '' while it goes on) after `epoch`, the robot now
-    `robot`: at the goal's foot-room point or within `goal_radius_m` of the goal as the map
-    allows the feet (reached), any failure, or the step budget spent."""
+def status_category(status: PlannerStatus, *, first: bool) -> str:
+    """The run's outcome category when a planner ends with `status` (not EXACT): a budget spent
+    is a planner timeout; an invalid start or goal on the first plan is the user's; later, or an
+    INFEASIBLE plan, the map in force leaves the robot no way ahead (cornered)."""
+    if status in (PlannerStatus.TIMEOUT, PlannerStatus.APPROXIMATE):
+        return "planner_timeout"
+    if first and status in (PlannerStatus.INVALID_START, PlannerStatus.INVALID_GOAL):
+        return "invalid_start_goal"
+    return "cornered"
+
+
+class Verdict(NamedTuple):
+    """How the run stands after an epoch."""
+
+    reached: bool
+    reason: str
+    """Why the run ends; '' while it goes on."""
+    category: str | None
+    """A key of `records.OUTCOMES` once the run ends, else None."""
+
+
+def verdict(epoch: EpochPlan, robot: RobotState, goal_radius_m: float, max_steps: int | None = None) -> Verdict:
+    """How the run stands after `epoch`, the robot now `robot`: at the goal's foot-room point or
+    within `goal_radius_m` of the goal as the map allows the feet (reached), any failure (with
+    its category), or the step budget spent."""
     if epoch.failure == recoveries.AT_GOAL:
-        return True, f"reached the goal's nearest point with room for the feet in {robot.steps} steps"
+        return Verdict(True, f"reached the goal's nearest point with room for the feet in {robot.steps} steps", "reached")
     if epoch.failure is not None:
-        return False, epoch.failure
+        return Verdict(False, epoch.failure, epoch.category or "other")
     if np.hypot(*(robot.pose[:2] - epoch.goal_seen)) <= goal_radius_m:
-        return True, f"reached the goal in {robot.steps} steps"
+        return Verdict(True, f"reached the goal in {robot.steps} steps", "reached")
     if max_steps is not None and robot.steps >= max_steps:
-        return False, f"step budget of {max_steps} steps ran out"
-    return False, ""
+        return Verdict(False, f"step budget of {max_steps} steps ran out", "budget_spent")
+    return Verdict(False, "", None)
 
 
 class Learner(Protocol):
@@ -330,6 +355,8 @@ class NavigationResult(NamedTuple):
     reason: str
     world: MapInForce
     """The map in force at the end."""
+    category: str
+    """The run's outcome, a key of `records.OUTCOMES`."""
 
 
 def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, learner: Learner | None = None,
@@ -340,7 +367,7 @@ def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, lear
     loop's: statuses, timings, steps walked)."""
     cfg = navigator.config
     epochs: list[EpochPlan] = []
-    reached, reason = False, ""
+    reached, reason, category = False, "", None
     for index in range(cfg.max_epochs):
         row: dict[str, Any] = {"epoch": index, "steps": robot.steps}
         if learner is not None:
@@ -354,7 +381,7 @@ def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, lear
         row.update(epoch_fields(ep))
         if learner is not None:
             learner.observe(ep, row)
-        reached, reason = verdict(ep, robot, cfg.goal_radius_m, navigator.max_steps)
+        reached, reason, category = verdict(ep, robot, cfg.goal_radius_m, navigator.max_steps)
         if learner is not None:
             replaced = learner.finish(row, bool(reason))
             world = replaced if replaced is not None else world
@@ -363,8 +390,8 @@ def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, lear
         if reason:
             break
     else:
-        reason = f"epoch budget of {cfg.max_epochs} planning epochs ran out"
-    return NavigationResult(robot, epochs, reached, reason, world)
+        reason, category = f"epoch budget of {cfg.max_epochs} planning epochs ran out", "budget_spent"
+    return NavigationResult(robot, epochs, reached, reason, world, category)
 
 
 def epoch_fields(ep: EpochPlan) -> dict[str, Any]:

@@ -70,10 +70,10 @@ def failed_output(job: RunJob, exc: BaseException) -> RunOutput:
     reason = f"{ERROR_PREFIX} {type(exc).__name__}" + (f": {message}" if message else "")
     row: dict[str, Any] = {c: None for c in SUMMARY_COLUMNS}
     row.update(kernel=job.kernel, terrain=job.terrain_name, seed=job.seed,
-               backend=getattr(job.config, "backend", None), reached_goal=False, reason=reason,
+               backend=getattr(job.config, "backend", None), reached_goal=False, outcome="error", reason=reason,
                retrain_every_steps=job.retrain_every)
     record = {
-        "outcome": {"reached_goal": False, "reason": reason},
+        "outcome": {"reached_goal": False, "category": "error", "reason": reason},
         "kernel": job.kernel, "terrain": {"name": job.terrain_name}, "seed": job.seed,
         "error": {"type": type(exc).__name__, "message": str(exc),
                   "traceback": "".join(traceback.format_exception(exc))},

@@ -45,10 +45,12 @@ class SimulatorWalker:
                                     max_steps=n_steps)
         walked = ex.steps
         if not walked:
-            return Walk(0, None, "the simulator walked no step", ex)
+            return Walk(0, None, "the simulator walked no step", ex, "other")
         last = walked[-1]
         if not last.ok:
-            return Walk(len(walked), None, ("fell: " if last.fell else "untraversable: ") + last.reason, ex)
+            fell = last.fell
+            return Walk(len(walked), None, ("fell: " if fell else "untraversable: ") + last.reason, ex,
+                        "unsafe_fell" if fell else "unsafe_untraversable")
         wp = plan_waypoints(step_plan)
         k = last.index + 1
         pose = np.array([wp[k, 0] + last.deviation_world_m[0], wp[k, 1] + last.deviation_world_m[1], wp[k, 2]])
@@ -64,7 +66,7 @@ class PlanWalker:
         """The robot at waypoint `n_steps` of `path`, or a failure at the plan's first infeasible step."""
         k = step_plan.first_infeasible
         if k is not None and k < n_steps:
-            return Walk(k, None, f"phase-space plan: step {k} is infeasible ({step_plan.reason[k]})", None)
+            return Walk(k, None, f"phase-space plan: step {k} is infeasible ({step_plan.reason[k]})", None, "other")
         after = dataclasses.replace(robot, pose=np.asarray(path[n_steps], np.float64).copy(),
                                     velocity_m_s=float(step_plan.apex_velocity_m_s[n_steps]),
                                     stance=step_plan.foot[n_steps], steps=robot.steps + n_steps)

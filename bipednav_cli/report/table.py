@@ -29,8 +29,9 @@ import numpy as np
 import pandas as pd
 
 from ..errors import BipednavError
-from ..records import CADENCES_CSV, ROW_JSON, RUN_COLUMNS, RUNS_CSV, RUNS_DIR, RecordError, RunRow, parse_bool
+from ..records import CADENCES_CSV, OUTCOMES, ROW_JSON, RUN_COLUMNS, RUNS_CSV, RUNS_DIR, RecordError, RunRow, parse_bool
 from ..registry import Registry
+from .outcomes import failure_grid, outcome_legend, outcome_table, wilson_interval
 
 PAPER_GRID_CELLS = 2500
 """The paper's 50 x 50 grid: its sum-form env error divided by this is its per-cell mean."""
@@ -234,7 +235,8 @@ def kernel_table(records: SweepRecords) -> pd.DataFrame:
 
 
 def success_table(records: SweepRecords) -> pd.DataFrame:
-    """Runs and runs that reached the goal per (kernel, terrain), and per kernel over all terrains."""
+    """Runs and runs that reached the goal per (kernel, terrain), and per kernel over all terrains,
+    with the 95 % Wilson interval of each success rate (`outcomes.wilson_interval`)."""
     runs = records.runs
     out = []
     for kernel in kernels_of(runs):
@@ -243,8 +245,9 @@ def success_table(records: SweepRecords) -> pd.DataFrame:
             part = sub if terrain == "overall" else sub[sub["terrain"] == terrain]
             n, k = int(len(part)), int(part["reached_goal"].sum())
             errors = int(part["reason"].astype(str).str.startswith("error:").sum()) if "reason" in part else 0
+            low, high = wilson_interval(k, n)
             out.append({"kernel": kernel, "terrain": terrain, "runs": n, "reached_goal": k, "errors": errors,
-                        "success_rate": k / n if n else math.nan})
+                        "success_rate": k / n if n else math.nan, "rate_low": low, "rate_high": high})
     return pd.DataFrame(out)
 
 
@@ -302,11 +305,16 @@ def _success_grid(success: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
         line = [kernel_label(k)]
         for t in terrains:
             r = success[(success["kernel"] == k) & (success["terrain"] == t)].iloc[0]
-            rate = "-" if not r["runs"] else f"{100 * r['success_rate']:.0f} %"
+            rate = "-" if not r["runs"] else (f"{100 * r['success_rate']:.0f} % "
+                                              f"[{100 * r['rate_low']:.0f}, {100 * r['rate_high']:.0f}]")
             extra = f", {r['errors']} raised" if r["errors"] else ""
             line.append(f"{r['reached_goal']}/{r['runs']} ({rate}{extra})")
         body.append(line)
     return header, body
+
+
+def _failure_grid(records: SweepRecords) -> tuple[list[str], list[list[str]]]:
+    return failure_grid(outcome_table(records.runs, kernels_of(records.runs)), kernel_label)
 
 
 def _cadence_grid(cadences: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
@@ -349,22 +357,29 @@ def render_markdown(records: SweepRecords) -> str:
     for scope in dict.fromkeys(table["scope"]):
         if scope != "overall":
             parts += ["", f"## Table I, {scope}", "", _md_table(*_scope_grid(table, scope, False))]
-    parts += ["", "## Runs that reached the goal", "", _md_table(*_success_grid(success_table(records)))]
+    parts += ["", "## Runs that reached the goal", "", "Reached / runs (success rate [95 % Wilson interval]).", "",
+              _md_table(*_success_grid(success_table(records)))]
+    parts += ["", "## How the other runs ended", "", f"Unsafe ends apart from safe stops. {outcome_legend()}.", "",
+              _md_table(*_failure_grid(records))]
     if records.cadences is not None and len(records.cadences):
         parts += ["", "## Retrain cadence per kernel and terrain", "", _md_table(*_cadence_grid(records.cadences))]
     return "\n".join(parts) + "\n"
 
 
 def render_csv(records: SweepRecords) -> str:
-    """CSV: the tidy Table I (`kernel_table`, table = "kernel_table") then the success rates
-    (`success_table`, table = "success"), in one long frame."""
+    """CSV: the tidy Table I (`kernel_table`, table = "kernel_table"), the success rates with their
+    Wilson intervals (`success_table`, table = "success") and the outcome counts
+    (`outcomes.outcome_table`, table = "outcomes"), in one long frame."""
     table = kernel_table(records).assign(table="kernel_table")
     success = success_table(records).assign(table="success", scope=lambda d: d["terrain"])
-    frame = pd.concat([table, success.drop(columns=["terrain"])], ignore_index=True)
-    for col in ("runs", "n", "reached_goal", "errors"):
+    outcomes = outcome_table(records.runs, kernels_of(records.runs)).assign(table="outcomes")
+    outcomes = outcomes.rename(columns={"terrain": "scope", "reached": "reached_goal"})
+    frame = pd.concat([table, success.drop(columns=["terrain"]), outcomes], ignore_index=True)
+    categories = [c for c in OUTCOMES if c != "reached"]
+    for col in ("runs", "n", "reached_goal", "errors", "unsafe", "safe_stops", *categories):
         frame[col] = frame[col].astype("Int64")
     cols = ["table", "scope", "kernel", "metric", "label", "runs", "n", "mean", "ci_low", "ci_high", "paper",
-            "reached_goal", "errors", "success_rate"]
+            "reached_goal", "errors", "success_rate", "rate_low", "rate_high", "unsafe", "safe_stops", *categories]
     buf = io.StringIO()
     frame[cols].to_csv(buf, index=False, quoting=csv.QUOTE_MINIMAL, lineterminator="\n")
     return buf.getvalue()
@@ -396,6 +411,7 @@ def render_latex(records: SweepRecords) -> str:
         if scope != "overall":
             parts.append(_latex_table(*_scope_grid(table, scope, False), f"Benchmarking of the GP kernels, {scope}"))
     parts.append(_latex_table(*_success_grid(success_table(records)), "Runs that reached the goal"))
+    parts.append(_latex_table(*_failure_grid(records), "How the other runs ended"))
     return "\n\n".join(parts) + "\n"
 
 
