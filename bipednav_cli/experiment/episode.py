@@ -1,22 +1,18 @@
 """`bipednav simulate`: the paper's Algorithm 1, from start to goal on an unknown terrain.
 
-One episode:
-1. the terrain GP is fitted to the prior (`sampling.samples` random grid nodes) and predicted at
-   the grid nodes: the map the planners see (`GridMap`; the local planner sees its
-   `FootprintMap`, so the feet beside the apex waypoints stay on traversable ground);
-2. each planning epoch: LDA-G-RRT* from the robot to the goal; its next local waypoint is the
-   target of LDA-L-RRT* (m candidates, j* = argmax -alpha error + beta info, the error from the
-   model-error GP); the phase-space plan of the chosen trajectory; the backend walks it on the
-   true terrain, at most up to the next retrain (`retrain_every` steps; 0: the whole local plan,
+One episode runs the navigation loop (`navigation.navigate`) with the simulator as its walker
+(`walkers.SimulatorWalker`) and this module's `EpisodeLearner`:
+1. the range sensor samples around the start, and the terrain GP is fitted to those samples and
+   the prior (`sampling.samples` random grid nodes) and predicted at the grid nodes: the map
+   in force (`navigation.MapInForce`);
+2. each planning epoch plans globally and locally on it and walks the phase-space plan on the
+   TRUE terrain, at most up to the next retrain (`retrain_every` steps; 0: the whole local plan,
    retraining at each local waypoint as the paper does);
 3. after every step the range sensor takes its samples around the robot; at each retrain the GP
    conditions on the new samples, refits its hyperparameters (warm-started) and predicts the
-   grid again;
-until the robot is within `goal_radius_m` of the goal (success; a goal without room for the feet
-on the current map is replaced by the nearest point that has it, at most `target_shift_max_m`
-away), steps on
-untraversable ground or falls (failure, recorded), a planner fails (recorded), or the step
-budget runs out.
+   grid again, with the footholds stood on known traversable (`MapInForce`);
+until the loop's verdict: the goal reached, a fall or an untraversable foothold, a planner
+failure, or a budget spent (each run's outcome category, `records.OUTCOMES`).
 
 Metrics (`episode_metrics`), per run:
 - path error: at every foothold the robot stepped on, the GP prediction in force when it
@@ -144,10 +140,10 @@ class EpisodeLearner:
     and a retrain (conditioning on the new samples, warm-started refit, new grid prediction)
     every `retrain_every` steps (0: after every epoch)."""
 
-    def __init__(self, terrain: Terrain, config: EpisodeConfig, seed: int, gp: TerrainGP,
+    def __init__(self, terrain: Terrain, config: EpisodeConfig, sensor: RangeSensor, gp: TerrainGP,
                  world: MapInForce, prior_X: np.ndarray, start: np.ndarray) -> None:
         self.terrain, self.config, self.gp, self.world = terrain, config, gp, world
-        self.sensor = RangeSensor(terrain, config.sensor, rng(seed, "sensor"))
+        self.sensor = sensor
         self.samples = [prior_X]
         self.pending_X: list[np.ndarray] = []
         self.pending_y: list[np.ndarray] = []
@@ -219,7 +215,8 @@ class EpisodeLearner:
             self.gp.add_and_retrain(np.vstack(self.pending_X) if self.pending_X else np.empty((0, 2)),
                                     np.concatenate(self.pending_y) if self.pending_y else np.empty(0))
             self.pending_X, self.pending_y = [], []
-            new_world = self.world = predict_map(self.terrain, self.gp, self.config.locomotion.lateral_foot_offset_m)
+            new_world = self.world = predict_map(self.terrain, self.gp, self.config,
+                                                 np.array(self.footholds).reshape(-1, 3))
             self.since_retrain, self.retrained, self.refits = 0, True, self.refits + 1
             self.map_fit_s = self.gp.timings.fit_s - before.fit_s
             self.map_predict_s = self.gp.timings.predict_s - before.predict_s
@@ -227,10 +224,13 @@ class EpisodeLearner:
         return new_world
 
 
-def predict_map(terrain: Terrain, gp: TerrainGP, foot_offset_m: float) -> MapInForce:
-    """The GP's prediction at the grid nodes as the map in force."""
+def predict_map(terrain: Terrain, gp: TerrainGP, config: NavigationConfig,
+                known_safe: np.ndarray | None = None) -> MapInForce:
+    """The GP's prediction at the grid nodes as the map in force, the footholds stood on
+    `known_safe` (`MapInForce`)."""
     pred = gp.predict(terrain.grid_points())
-    return MapInForce.from_prediction(terrain, pred.mean, pred.var, foot_offset_m)
+    return MapInForce.from_prediction(terrain, pred.mean, pred.var, config.locomotion.lateral_foot_offset_m,
+                                      config.traversability, known_safe)
 
 
 def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
@@ -251,11 +251,15 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
     limits = config.safety_limits()
     loc = config.locomotion
 
+    # The robot senses where it stands before its first plan, as after every step.
+    sensor = RangeSensor(terrain, config.sensor, rng(seed, "sensor"))
     X0, y0 = prior_samples(terrain, config.sampling.samples, config.sampling.noise_std_m, seed)
+    Xs, ys = sensor.sense(start_a[None, :2])
+    X0, y0 = np.vstack([X0, Xs]), np.concatenate([y0, ys])
     gp = TerrainGP(config.gp, terrain.extent_m, seed)
     gp.fit(X0, y0)
-    world = predict_map(terrain, gp, loc.lateral_foot_offset_m)
-    learner = EpisodeLearner(terrain, config, seed, gp, world, X0, start_a)
+    world = predict_map(terrain, gp, config)
+    learner = EpisodeLearner(terrain, config, sensor, gp, world, X0, start_a)
     walker = SimulatorWalker(simulator, terrain, limits, seed, loc)
     navigator = Navigator(config, goal_a, walker, global_rng=rng(seed, "global_rrt"),
                           local_rng=rng(seed, "local_rrt"), model_error=predictor, max_steps=config.max_steps)

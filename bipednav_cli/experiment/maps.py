@@ -121,6 +121,11 @@ class FootprintMap:
     def extent_m(self) -> tuple[float, float, float, float]:
         return self.base.extent_m
 
+    @property
+    def shape(self) -> tuple[int, int]:
+        """The base map's node grid, so a planner can flood-fill this map too."""
+        return self.base.shape
+
     def nearest_clear(self, xy: np.ndarray, z_safe: float, search_radius_m: float) -> np.ndarray | None:
         """The point nearest `xy` within `search_radius_m` whose footprint height is <= z_safe
         (searched on rings 0.05 m apart, 16 directions), or None."""

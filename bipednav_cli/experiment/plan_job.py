@@ -85,7 +85,7 @@ def build_map(terrain: Terrain, map_kind: str, config: PlanConfig, seed: int) ->
     samples and predicted at the grid nodes."""
     offset = config.locomotion.lateral_foot_offset_m
     if map_kind == "true":
-        return MapInForce.true_map(terrain, config.sampling.noise_std_m, offset), None
+        return MapInForce.true_map(terrain, config.sampling.noise_std_m, offset, config.traversability), None
     from ..gp.kernels import KERNELS
 
     KERNELS.get(map_kind)
@@ -93,7 +93,7 @@ def build_map(terrain: Terrain, map_kind: str, config: PlanConfig, seed: int) ->
     gp = TerrainGP(dataclasses.replace(config.gp, kernel=map_kind), terrain.extent_m, seed)
     gp.fit(X, y)
     pred = gp.predict(terrain.grid_points())
-    return MapInForce.from_prediction(terrain, pred.mean, pred.var, offset), X
+    return MapInForce.from_prediction(terrain, pred.mean, pred.var, offset, config.traversability), X
 
 
 def _stitch(paths: list[np.ndarray]) -> np.ndarray:
@@ -123,7 +123,7 @@ def run_plan(terrain: Terrain, config: PlanConfig, seed: int, *, start: tuple[fl
 
     def finish(ok: bool, message: str) -> PlanResult:
         targets = np.array([ep.target for ep in planned]).reshape(-1, 2)
-        return PlanResult(terrain, config, seed, map_kind, world.grid, start_a, goal_a, nav.epochs[0].global_plan,
+        return PlanResult(terrain, config, seed, map_kind, world.belief, start_a, goal_a, nav.epochs[0].global_plan,
                           [ep.local_plan for ep in planned], targets,
                           [ep.global_plan.status.name for ep in nav.epochs[1:]], step_plan, timings, ok, message,
                           samples)
@@ -138,7 +138,7 @@ def run_plan(terrain: Terrain, config: PlanConfig, seed: int, *, start: tuple[fl
     if not walked:
         return finish(True, "the robot stands at the goal")
     t0 = time.perf_counter()
-    step_plan = plan_steps(_stitch(walked), lambda xs, ys: world.grid.height(np.stack([xs, ys], axis=-1)),
+    step_plan = plan_steps(_stitch(walked), lambda xs, ys: world.belief.height(np.stack([xs, ys], axis=-1)),
                            config.locomotion, limits=config.safety_limits())
     timings["psp_s"] = time.perf_counter() - t0
     if not step_plan.feasible:
