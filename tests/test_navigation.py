@@ -225,3 +225,61 @@ def test_non_finite_start_is_a_usage_error(start, tmp_path, capsys):
     code, _, stderr = run_cli(["plan", "--terrain", "ridge", "--start", *map(str, start), "--out", str(tmp_path / "p")],
                               capsys)
     assert code == 2 and "finite" in stderr and not (tmp_path / "p").exists()
+
+
+def _belief_with_a_doubtful_band():
+    """A flat terrain whose belief has mean 0.10 m (safe) but std 0.05 m across x in [-0.5, 0.5]."""
+    terrain = _flat()
+    nodes = terrain.grid_points()
+    band = np.abs(nodes[:, 0]) <= 0.5
+    mean = np.where(band, 0.10, 0.0)
+    var = np.where(band, 0.05 ** 2, 1e-6)
+    return terrain, mean, var
+
+
+def test_kappa_makes_ground_with_a_doubtful_upper_bound_untraversable():
+    from bipednav_cli.experiment.navigation import TraversabilityConfig
+
+    terrain, mean, var = _belief_with_a_doubtful_band()
+    point = np.array([0.0, 0.0])
+    paper = MapInForce.from_prediction(terrain, mean, var, 0.135)
+    risky = MapInForce.from_prediction(terrain, mean, var, 0.135, TraversabilityConfig(kappa=2.0))
+    assert float(paper.grid.height(point)) <= 0.15 < float(risky.grid.height(point))
+    assert paper.grid is paper.belief  # kappa 0: the paper's map, unchanged
+    np.testing.assert_allclose(risky.belief.height(point), 0.10)  # the plan still follows the mean
+    # The planners see the difference: the paper's plan crosses the band, the risk-aware one cannot.
+    cfg = NavigationConfig()
+    lim = cfg.safety_limits()
+    start, goal = np.array([-3.0, 0.0, 0.0]), np.array([3.0, 0.0])
+    from bipednav_cli.planning import plan_global
+
+    crosses = plan_global(paper.grid, start, goal, cfg.global_planner, lim, rng=rng(0, "global_rrt"))
+    blocked = plan_global(risky.grid, start, goal, cfg.global_planner, lim, rng=rng(0, "global_rrt"))
+    assert crosses.status is PlannerStatus.EXACT
+    assert blocked.status is PlannerStatus.INFEASIBLE
+
+
+def test_clearance_keeps_the_path_away_from_untraversable_ground():
+    from bipednav_cli.experiment.navigation import TraversabilityConfig
+
+    z = np.zeros((50, 50))
+    z[np.ix_(np.abs(X - 0.0) < 0.3, np.abs(X - 0.0) < 0.3)] = 0.4  # one tall node at the origin
+    terrain = _terrain(z)
+    near = np.array([0.0, 0.55])
+    plain = MapInForce.true_map(terrain, 0.015, 0.135)
+    wide = MapInForce.true_map(terrain, 0.015, 0.135, TraversabilityConfig(clearance_m=0.3))
+    assert float(plain.grid.height(near)) <= 0.15 < float(wide.grid.height(near))
+    assert float(wide.foot.height(np.array([0.0, 0.7]))) > 0.15 >= float(plain.foot.height(np.array([0.0, 0.7])))
+    assert wide.grid.shape == terrain.shape
+
+
+def test_a_foothold_stood_on_is_never_made_an_obstacle():
+    terrain, mean, var = _belief_with_a_doubtful_band()
+    foothold = np.array([[0.1, 0.2, 0.02]])
+    from bipednav_cli.experiment.navigation import TraversabilityConfig
+
+    world = MapInForce.from_prediction(terrain, mean + 0.1, var, 0.135, TraversabilityConfig(kappa=2.0),
+                                       known_safe=foothold)
+    assert float(world.grid.height(foothold[:, :2])[0]) <= 0.02 + 1e-12
+    assert float(world.grid.height(np.array([-0.3, -3.0]))) > 0.15  # elsewhere the band stays doubtful
+    np.testing.assert_allclose(world.belief.height(foothold[:, :2]), 0.2)  # the belief is not rewritten
