@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from bipednav_cli.commands import terrains
 from bipednav_cli.errors import OutputError, TerrainError
 from bipednav_cli.terrain import EMBEDDED_TERRAINS
+from terrain_helpers import PAPER_TERRAINS
 
 runner = CliRunner()
 
@@ -41,6 +42,72 @@ def test_list_shows_the_embedded_terrains(monkeypatch, tmp_path):
     assert "18.6" in result.output  # hills: 18.6 % above 0.15 m
 
 
+def rows(output: str) -> dict[str, list[str]]:
+    """Table rows of `terrains list`, name -> cells (the first line of each row)."""
+    found: dict[str, list[str]] = {}
+    for line in output.splitlines():
+        cells = [cell.strip() for cell in line.strip("│ ").split("│")]
+        if line.startswith("│") and cells[0]:
+            assert cells[0] not in found, f"{cells[0]} listed twice"
+            found[cells[0]] = cells
+    return found
+
+
+def test_list_shows_descriptions_tasks_and_routes(monkeypatch):
+    monkeypatch.delenv("BIPEDNAV_TERRAIN_PATH", raising=False)
+    result = invoke("list")
+    assert result.exit_code == 0, result.output
+    table = rows(result.output)
+    assert set(table) == {*EMBEDDED_TERRAINS, *PAPER_TERRAINS}
+    assert "route, feet 0.135 m" in result.output
+    hills = table["hills"]
+    assert hills[1] == "synthetic, seed 0: many standalone hills" and hills[2] == "(shipped) hills.npy"
+    assert hills[6:] == ["(-5, -6) 45 deg -> (6, 6)", "yes"]
+    assert table["N17E102"][6:] == ["(-5, -6) 45 deg -> (6, 6)", "yes"]
+    assert table["N24W102"][6:] == ["(-5, -9) 47 deg -> (6, 3)", "none !"]
+    notes = [line for line in result.output.splitlines() if line.startswith("! ")]
+    assert notes == ["! no safe route from start (-5, -9) to goal (6, 3) on terrain 'N24W102', even "
+                     "with the map known: untraversable ground separates them (footprint height <= "
+                     "z_safe 0.15 m, foot offset 0.135 m)"]
+
+
+def test_list_names_a_terrain_once_when_its_image_is_on_the_path(monkeypatch, tmp_path):
+    Image.fromarray(np.arange(64, dtype=np.uint8).reshape(8, 8) * 4).save(tmp_path / "N17E102.png")
+    monkeypatch.setenv("BIPEDNAV_TERRAIN_PATH", str(tmp_path))
+    result = invoke("list")
+    assert result.exit_code == 0, result.output
+    assert rows(result.output)["N17E102"][2] == "(shipped) N17E102.npy"  # the shipped folder wins
+
+
+def walled_terrain(path, gap_rows) -> None:
+    """A flat 50 x 50 .npy with a 0.5 m north-south wall at x = 0.2 m, open on `gap_rows`."""
+    z = np.zeros((50, 50))
+    z[:, 25] = 0.5
+    z[gap_rows, 25] = 0.0
+    np.save(path, z)
+
+
+def test_list_route_follows_the_foot_offset(monkeypatch, tmp_path):
+    walled_terrain(tmp_path / "slit.npy", [40])  # one node open: too narrow for the feet
+    monkeypatch.setenv("BIPEDNAV_TERRAIN_PATH", str(tmp_path))
+    for flags, route in (([], "none !"), (["--foot-offset", "0"], "yes")):
+        result = invoke("list", *flags)
+        assert result.exit_code == 0, result.output
+        slit = rows(result.output)["slit"]
+        assert slit[1] == "-" and slit[6:] == ["(-5, -6) 45 deg -> (6, 6)", route]
+        assert ("terrain 'slit'" in result.output) is (route != "yes")
+
+
+def test_show_prints_the_description_and_the_route(tmp_path):
+    result = invoke("show", "N24W102", "--out", str(tmp_path / "n24.png"))
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    assert lines[0] == "N24W102: SRTM N24W102 as the paper renders it: gradual, fewer abrupt changes"
+    assert lines[1].startswith("default start -> goal (-5, -9) 47 deg -> (6, 3): no safe route")
+    result = invoke("show", "hills", "--out", str(tmp_path / "hills.png"))
+    assert result.output.splitlines()[1] == ("default start -> goal (-5, -6) 45 deg -> (6, 6): joined "
+                                              "on the true map with room for the feet")
+
 
 def grey_level_tile(folder) -> None:
     """tile.npy: 50 x 50 elevations 0 .. 255, an 8-bit image saved as an array."""
@@ -65,7 +132,8 @@ def test_list_with_rescale_scales_array_terrains(monkeypatch, tmp_path):
     result = invoke("list", "--rescale-elevation")
     assert result.exit_code == 0, result.output
     row = next(line for line in result.output.splitlines() if "tile" in line)
-    assert "0.000 to 0.500" in row and "!" not in result.output and "warning" not in result.output
+    assert "0.000 to 0.500" in row and "warning" not in result.output
+    assert " to 255.000" not in result.output and "0.000 to 0.500 !" not in result.output
     assert "70.0" in row  # linear 0 .. 0.5 m: 70 % of the nodes above 0.15 m
 
 
@@ -159,6 +227,17 @@ def test_through_bipednav_main(tmp_path, capsys):
     out = tmp_path / "ridge.png"
     assert run_main(["terrains", "show", "ridge", "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_malformed_manifest_through_main_is_one_error_line(tmp_path, capsys, monkeypatch):
+    np.save(tmp_path / "mesa.npy", np.zeros((5, 5)))
+    (tmp_path / "manifest.yaml").write_text("terrains:\n  mesa: {start: [0, 0]}\n")
+    monkeypatch.setenv("BIPEDNAV_TERRAIN_PATH", str(tmp_path))
+    assert run_main(["terrains", "show", "mesa", "--out", str(tmp_path / "x.png")]) == 1
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith(f"error: {tmp_path / 'manifest.yaml'}: malformed terrain manifest")
+    assert not (tmp_path / "x.png").exists()
 
 
 def test_unknown_name_through_main_is_one_error_line(tmp_path, capsys):

@@ -44,11 +44,14 @@ class Terrain:
         elevation_m: (ny, nx) float64 heights in metres, row 0 = south, column 0 = west.
         extent_m: (x_min, x_max, y_min, y_max) in metres; the outermost nodes lie on it.
         source: where the grid came from, a file path or e.g. "synthetic:hills seed=0".
-        default_start: (x m, y m, heading rad) of the robot when a run names none.
-        default_goal: (x m, y m) of the goal when a run names none.
+        default_start: (x m, y m, heading rad) of the robot when a run names none; a named
+            terrain's comes from its manifest, any other keeps this generic (-5, -6, pi / 4).
+        default_goal: (x m, y m) of the goal when a run names none; likewise, generic (6, 6).
         read_as_metres: True when elevation_m holds an array file's numbers taken as metres
             (a .npy or .csv terrain loaded without rescaling); only such a terrain can be
             `outside_paper_range`.
+        description: one line about the terrain ("" when none; a named terrain's comes from its
+            manifest, see `manifest`).
     """
 
     name: str
@@ -58,6 +61,7 @@ class Terrain:
     default_start: tuple[float, float, float] = (-5.0, -6.0, math.pi / 4)
     default_goal: tuple[float, float] = (6.0, 6.0)
     read_as_metres: bool = False
+    description: str = ""
 
     def __post_init__(self) -> None:
         try:
@@ -88,6 +92,7 @@ class Terrain:
         object.__setattr__(self, "default_start", tuple(float(v) for v in self.default_start))
         object.__setattr__(self, "default_goal", tuple(float(v) for v in self.default_goal))
         object.__setattr__(self, "read_as_metres", bool(self.read_as_metres))
+        object.__setattr__(self, "description", str(self.description))
 
     @property
     def shape(self) -> tuple[int, int]:

@@ -272,6 +272,9 @@ READERS: dict[str, Reader] = {
     ".csv": _read_csv,
 }
 
+IMAGE_SUFFIXES = frozenset(suffix for suffix, reader in READERS.items() if reader is _read_image)
+"""Suffixes of the images read with the paper's preprocessing (`_read_image`)."""
+
 
 def _check_grid(grid: Grid) -> Grid:
     try:

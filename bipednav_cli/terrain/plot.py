@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 from ..outputs import atomic_file
@@ -14,7 +15,7 @@ def render_png(terrain: Terrain, out_path: Path, *, z_safe: float = 0.15, dpi: i
 
     Each node is a pixel centred on it; the region of nodes with elevation_m > z_safe is hatched
     and its z = z_safe contour outlined; the default start (triangle, with a heading arrow) and goal
-    (star) are marked. Raises `OutputError` if `out_path` cannot be written.
+    (star) are marked; the title gives the untraversable share and the terrain's description. Raises `OutputError` if `out_path` cannot be written.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -61,7 +62,10 @@ def render_png(terrain: Terrain, out_path: Path, *, z_safe: float = 0.15, dpi: i
     ax.set_aspect("equal")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=8, frameon=False)
     share = terrain.untraversable_fraction(z_safe)
-    ax.set_title(f"{terrain.name}: {share:.1%} above z_safe = {z_safe:g} m (hatched)")
+    title = f"{terrain.name}: {share:.1%} above z_safe = {z_safe:g} m (hatched)"
+    # a long description wraps rather than running past the colour bar
+    lines = [title, *textwrap.wrap(terrain.description, 70)]
+    ax.set_title("\n".join(lines), fontsize=9)
     out_path = Path(out_path)
     with atomic_file(out_path) as tmp:
         fig.savefig(tmp, format="png", dpi=dpi)

@@ -1,6 +1,7 @@
-"""Named terrains: files found on a search path, looked up by name.
+"""Named terrains: files found on a search path, looked up by name, with their manifest's task.
 
-The search path is the shipped folder (the synthetic `hills`, `rolling`, `ridge`), then every
+The search path is the shipped folder (the synthetic `hills`, `rolling`, `ridge` and the grids of
+the paper's N17E102, N24W102, N37W112 made from its images), then every
 folder of the environment variable BIPEDNAV_TERRAIN_PATH (separated by `os.pathsep`; missing
 folders are skipped). A terrain's name is its file name without the terrain suffix
 ("N17E102.png" -> "N17E102", "N37W112.hgt.gz" -> "N37W112"). When two files share a name the one
@@ -9,6 +10,11 @@ in the earlier folder wins; within one folder, the first in sorted file-name ord
 The shipped folder is the repository's top-level terrains/. A wheel carries it as the package
 data `bipednav_cli._terrains`; a source checkout or editable install reaches it through that
 package or, failing that, as <repository>/terrains beside the package.
+
+Each folder of the search path may hold a `manifest.yaml` (see `manifest`) giving its terrains'
+default start, heading, goal and description; `load_named` applies the entry for the loaded
+file when the file lies in a search-path folder, whether it was asked for by name or by path.
+A file elsewhere, or one its folder's manifest does not name, keeps the generic default.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from pathlib import Path
 from ..errors import TerrainError
 from .grid import Terrain
 from .loaders import load_terrain, terrain_stem, terrain_suffix
+from .manifest import MANIFEST_NAME, TerrainTask, folder_manifest, with_task
 
 ENV_VAR = "BIPEDNAV_TERRAIN_PATH"
 DEFAULT_TERRAIN = "hills"
@@ -95,9 +102,23 @@ def resolve(name_or_path: str | Path) -> Path:
 
 
 def load_named(name_or_path: str | Path, **kwargs) -> Terrain:
-    """`load_terrain(resolve(name_or_path), name=..., **kwargs)`, named after the registry entry.
+    """`load_terrain(resolve(name_or_path), name=..., **kwargs)`, named after the registry entry,
+    with the task of its folder's manifest (`manifest_entry`) when it has one.
 
     `load_named(name, rescale=True)` min-maxes an array terrain (.npy, .csv) to 0 to 0.5 m."""
     path = resolve(name_or_path)
     kwargs.setdefault("name", terrain_stem(path))
-    return load_terrain(path, **kwargs)
+    terrain = load_terrain(path, **kwargs)
+    task = manifest_entry(path)
+    if task is None:
+        return terrain
+    return with_task(terrain, task, path.parent / MANIFEST_NAME)
+
+
+def manifest_entry(path: Path) -> TerrainTask | None:
+    """The `TerrainTask` of terrain file `path` in the manifest of its folder, if that folder is on
+    the search path and its manifest names the file's stem; else None."""
+    folder = Path(path).resolve().parent
+    if folder not in {f.resolve() for f in search_path()}:
+        return None
+    return folder_manifest(folder).get(terrain_stem(Path(path)))
