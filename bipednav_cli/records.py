@@ -55,10 +55,11 @@ SUMMARY_COLUMNS = (
 )
 """Columns of one run's CSV row, units in the names."""
 
-RUN_COLUMNS = ("run_id", "protocol", *SUMMARY_COLUMNS)
-"""Columns of runs.csv: the sweep's run id and protocol, then `SUMMARY_COLUMNS`."""
+RUN_COLUMNS = ("run_id", "protocol", "varied", *SUMMARY_COLUMNS)
+"""Columns of runs.csv: the sweep's run id, protocol and the values of its `--vary` keys
+("key=value;key=value", '' without), then `SUMMARY_COLUMNS`."""
 
-CADENCE_COLUMNS = ("kernel", "terrain", "protocol", "reached", "retrain_every_steps", "successes",
+CADENCE_COLUMNS = ("kernel", "terrain", "varied", "protocol", "reached", "retrain_every_steps", "successes",
                    "runs_at_cadence", "required_successes", "levels_tried", "attempts")
 """cadences.csv: `retrain_every_steps` is the cadence reached (paper, when `reached`), the last
 one tried (paper, not reached) or the configured one (fixed); `successes` and
@@ -153,6 +154,8 @@ class RunRow:
     reached_goal: bool
     run_id: str | None = None
     protocol: str | None = None
+    varied: str | None = None
+    """The run's values of the sweep's `--vary` keys, "key=value;key=value" ('' or None without)."""
     seed: int | None = None
     backend: str | None = None
     outcome: str | None = None

@@ -21,6 +21,7 @@ def benchmark_command(
     address: Annotated[Optional[str], typer.Option("--address", help="Address of an existing Ray cluster (with --executor ray).")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the interrupted sweep in --out, running only its missing runs.")] = False,
     out: Annotated[Path, typer.Option("--out", help="Sweep folder: sweep.json, runs.csv, cadences.csv, runs/<run>/.")],
+    vary: Annotated[Optional[list[str]], typer.Option("--vary", help="A config axis KEY=V1,V2,...: every (kernel, terrain, seed) runs with each value (repeatable: every combination).")] = None,
     rescale_elevation: RescaleElevation = False,
     config: ConfigFile = None,
     overrides: Overrides = None,
@@ -31,7 +32,7 @@ def benchmark_command(
 
     from ..errors import ConfigError
     from ..experiment.executors import check_executor, make_executor
-    from ..experiment.sweep import Sweep, SweepSpec, sweep_kernels, sweep_terrains
+    from ..experiment.sweep import Sweep, SweepSpec, parse_vary, sweep_kernels, sweep_terrains
     from ..experiment.sweep_scheduler import PROTOCOLS, RunFinished, Scheduled, run_sweep
     from ..experiment.sweep_store import open_sweep
     from ..records import RUNS_CSV, RunRow
@@ -44,7 +45,7 @@ def benchmark_command(
     spec = SweepSpec(kernels=sweep_kernels(kernel), terrains=sweep_terrains(terrain), seeds=seeds,
                      protocol=protocol, overrides=tuple(overrides or ()),
                      config_file=str(config) if config is not None else None,
-                     rescale_elevation=rescale_elevation)
+                     rescale_elevation=rescale_elevation, vary=parse_vary(vary))
     sweep = Sweep(spec)
     for terrain_obj in sweep.terrains.values():
         warning = units_warning(terrain_obj)
@@ -72,7 +73,8 @@ def benchmark_command(
     for o in summary.groups:
         what = (f"reached at retrain every {o.retrain_every_steps} steps" if o.reached
                 else f"not reached (last cadence {o.retrain_every_steps} steps)")
-        typer.echo(f"{o.kernel} on {o.terrain}: {o.successes}/{o.runs_at_cadence} reached the goal; {what}")
+        at = f" with {o.varied}" if o.varied else ""
+        typer.echo(f"{o.kernel} on {o.terrain}{at}: {o.successes}/{o.runs_at_cadence} reached the goal; {what}")
     typer.echo(f"{summary.total} runs ({summary.ran} run now, {summary.resumed} resumed): "
                f"{summary.reached_goal} reached the goal, {summary.errors} raised")
     typer.echo(f"wrote {Path(out) / RUNS_CSV}")

@@ -37,6 +37,8 @@ class SweepSpec:
     config_file: str | None = None
     rescale_elevation: bool = False
     """Min-max array terrains onto the paper's 0 to 0.5 m (`terrain.load_named(rescale=True)`)."""
+    vary: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    """Config axes: (dotted key, its values as `--set` text), every combination run in turn."""
 
 
 class Sweep:
@@ -67,6 +69,9 @@ class Sweep:
         refuse_ineffective(given_keys(config_file, list(spec.overrides)), ineffective_rules(self.base_config))
         self.terrains: dict[str, Terrain] = {name: load_named(name, rescale=spec.rescale_elevation)
                                              for name in spec.terrains}
+        self.variants = variants(spec.vary)
+        self.variant_configs = [merge(self.base_config, None, [f"{k}={v}" for k, v in variant])
+                                for variant in self.variants]
         self.required_successes = min(REQUIRED_SUCCESSES, spec.seeds)
         self.cadences: tuple[int, ...] = (tuple(int(c) for c in spec.schedule) if self.protocol.adaptive
                                           else (self.base_config.retrain_every,))
@@ -81,21 +86,63 @@ class Sweep:
             "cadences": list(self.cadences),
             "required_successes": self.required_successes,
             "overrides": list(self.spec.overrides),
+            "vary": [[key, list(values)] for key, values in self.spec.vary],
             "config": to_dict(self.base_config.resolved()),
         }
 
-    def job(self, kernel: str, terrain: str, seed: int, level: int) -> RunJob:
-        """The job of `kernel` on `terrain` with `seed` at cadence level `level`."""
+    def job(self, kernel: str, terrain: str, seed: int, level: int, variant: int = 0) -> RunJob:
+        """The job of `kernel` on `terrain` with `seed` at cadence level `level`, with the values
+        of variant `variant` (an index into `variants`)."""
         cadence = self.cadences[level]
-        run_id = f"{kernel}__{terrain}__seed{seed}" + (f"__r{cadence}" if self.protocol.adaptive else "")
-        config = dataclasses.replace(self.base_config, gp=dataclasses.replace(self.base_config.gp, kernel=kernel),
-                                     retrain_every=cadence)
-        return RunJob(run_id, kernel, terrain, seed, cadence, level, config, self.terrains[terrain])
+        values = self.variants[variant]
+        run_id = (f"{kernel}__{terrain}__seed{seed}" + "".join(f"__{k}={v}" for k, v in values)
+                  + (f"__r{cadence}" if self.protocol.adaptive else ""))
+        base = self.variant_configs[variant]
+        config = dataclasses.replace(base, gp=dataclasses.replace(base.gp, kernel=kernel), retrain_every=cadence)
+        return RunJob(run_id, kernel, terrain, seed, cadence, level, config, self.terrains[terrain],
+                      variant_label(values))
 
     def candidate_jobs(self) -> list[RunJob]:
-        """Every job the sweep may run, in job order (kernel, terrain, level, seed)."""
-        return [self.job(k, t, s, lv) for k in self.spec.kernels for t in self.spec.terrains
-                for lv in range(len(self.cadences)) for s in range(self.spec.seeds)]
+        """Every job the sweep may run, in job order (kernel, terrain, variant, level, seed)."""
+        return [self.job(k, t, s, lv, v) for k in self.spec.kernels for t in self.spec.terrains
+                for v in range(len(self.variants)) for lv in range(len(self.cadences)) for s in range(self.spec.seeds)]
+
+
+UNVARIED = ("gp.kernel", "retrain_every")
+"""Keys `--vary` refuses: the kernel is an axis of its own (`--kernel`), the cadence the protocol's."""
+
+
+def parse_vary(items: list[str] | None) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """`--vary KEY=V1,V2,...` (repeatable) as ((key, (v1, v2, ...)), ...); a malformed one, a key
+    given twice or a key of `UNVARIED` raises ConfigError."""
+    out: dict[str, tuple[str, ...]] = {}
+    for item in items or ():
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        values = tuple(v.strip() for v in raw.split(",") if v.strip())
+        if not sep or not key or not values:
+            raise ConfigError(f"--vary {item!r} is not of the form KEY=V1,V2,...")
+        if key in UNVARIED:
+            raise ConfigError(f"--vary cannot vary {key} (use --kernel or --protocol)")
+        if key in out:
+            raise ConfigError(f"--vary {key} given twice")
+        if len(set(values)) != len(values):
+            raise ConfigError(f"--vary {key} repeats a value")
+        out[key] = values
+    return tuple(out.items())
+
+
+def variants(vary: tuple[tuple[str, tuple[str, ...]], ...]) -> list[tuple[tuple[str, str], ...]]:
+    """Every combination of the varied values, the first key slowest; [()] without `--vary`."""
+    import itertools
+
+    keys = [key for key, _ in vary]
+    return [tuple(zip(keys, combo)) for combo in itertools.product(*(values for _, values in vary))]
+
+
+def variant_label(values: tuple[tuple[str, str], ...]) -> str:
+    """"key=value;key=value" (the runs.csv `varied` column); '' for none."""
+    return ";".join(f"{k}={v}" for k, v in values)
 
 
 def _terrain_hash(terrain: Terrain) -> str:

@@ -59,6 +59,7 @@ class GroupOutcome(NamedTuple):
 
     kernel: str
     terrain: str
+    varied: str
     protocol: str
     reached: bool
     retrain_every_steps: int
@@ -108,8 +109,8 @@ class SweepSummary(NamedTuple):
     groups: list[GroupOutcome]
 
 
-Group = tuple[str, str]
-"""A (kernel, terrain) pair."""
+Group = tuple[str, str, int]
+"""A (kernel, terrain, variant index) triple."""
 
 
 class _Scheduler:
@@ -123,7 +124,9 @@ class _Scheduler:
         self.rows: dict[str, dict[str, Any]] = {}
         self.order: dict[str, tuple[int, ...]] = {}
         self.group_of: dict[str, Group] = {}
-        self.level: dict[Group, int] = {(k, t): 0 for k in spec.kernels for t in spec.terrains}
+        self.varied_of: dict[str, str] = {}
+        self.level: dict[Group, int] = {(k, t, v): 0 for k in spec.kernels for t in spec.terrains
+                                        for v in range(len(sweep.variants))}
         self.waiting: dict[Group, set[str]] = {g: set() for g in self.level}
         self.attempts = {g: 0 for g in self.level}
         self.outcomes: dict[Group, GroupOutcome] = {}
@@ -140,15 +143,15 @@ class _Scheduler:
     def decide(self, g: Group) -> bool:
         """Close the group's current level; True if the group is done."""
         sweep, spec = self.sweep, self.sweep.spec
-        k, t = g
+        k, t, v = g
         lv = self.level[g]
-        ids = [sweep.job(k, t, s, lv).run_id for s in range(spec.seeds)]
+        ids = [sweep.job(k, t, s, lv, v).run_id for s in range(spec.seeds)]
         successes = sum(1 for r in ids if RunRow.from_csv(self.rows[r]).reached_goal)
         enough = successes >= sweep.required_successes
         if sweep.protocol.adaptive and not enough and lv + 1 < len(sweep.cadences):
             self.level[g] = lv + 1
             return False
-        self.outcomes[g] = GroupOutcome(k, t, sweep.protocol.name, enough, sweep.cadences[lv], successes, len(ids),
+        self.outcomes[g] = GroupOutcome(k, t, sweep.job(k, t, 0, lv, v).varied, sweep.protocol.name, enough, sweep.cadences[lv], successes, len(ids),
                                         sweep.required_successes, lv + 1, self.attempts[g])
         self.save_cadences()
         self.emit(GroupDecided(self.outcomes[g]))
@@ -158,15 +161,16 @@ class _Scheduler:
         """Submit the group's current level (its runs not on disk yet), moving on while a level
         is complete from disk alone and not enough."""
         sweep, spec, counts = self.sweep, self.sweep.spec, self.counts
-        k, t = g
+        k, t, v = g
         ki, ti = spec.kernels.index(k), spec.terrains.index(t)
         while True:
             lv = self.level[g]
-            jobs = [sweep.job(k, t, s, lv) for s in range(spec.seeds)]
+            jobs = [sweep.job(k, t, s, lv, v) for s in range(spec.seeds)]
             resumed = []
             for j in jobs:
-                self.order[j.run_id] = (ki, ti, lv, j.seed)
+                self.order[j.run_id] = (ki, ti, v, lv, j.seed)
                 self.group_of[j.run_id] = g
+                self.varied_of[j.run_id] = j.varied
                 self.attempts[g] += 1
                 if j.run_id in self.done_rows:
                     self.rows[j.run_id] = self.done_rows[j.run_id]
@@ -188,7 +192,8 @@ class _Scheduler:
     def finish(self, output: RunOutput) -> None:
         """Publish a run that came back, then decide its group if its level is complete."""
         counts = self.counts
-        row = {"run_id": output.run_id, "protocol": self.sweep.protocol.name, **output.row}
+        row = {"run_id": output.run_id, "protocol": self.sweep.protocol.name,
+               "varied": self.varied_of[output.run_id], **output.row}
         sweep_store.publish_run(self.out_dir, output, row)
         self.rows[output.run_id] = row
         self.save_runs()

@@ -34,8 +34,10 @@ class RunJob:
     level: int
     """Index of the cadence level (0 for the fixed protocol)."""
     config: Any
-    """The run's `EpisodeConfig` (kernel and retrain_every set)."""
+    """The run's `EpisodeConfig` (kernel, retrain_every and the varied values set)."""
     terrain: Terrain
+    varied: str = ""
+    """The run's values of the sweep's `--vary` keys (`sweep.variant_label`)."""
 
 
 class RunOutput(NamedTuple):

@@ -32,6 +32,7 @@ from ..errors import BipednavError
 from ..records import CADENCES_CSV, OUTCOMES, ROW_JSON, RUN_COLUMNS, RUNS_CSV, RUNS_DIR, RecordError, RunRow, parse_bool
 from ..registry import Registry
 from .outcomes import failure_grid, outcome_legend, outcome_table, wilson_interval
+from .variants import compact_grid, runs_with, variant_values
 
 PAPER_GRID_CELLS = 2500
 """The paper's 50 x 50 grid: its sum-form env error divided by this is its per-cell mean."""
@@ -363,6 +364,16 @@ def render_markdown(records: SweepRecords) -> str:
               _md_table(*_failure_grid(records))]
     if records.cadences is not None and len(records.cadences):
         parts += ["", "## Retrain cadence per kernel and terrain", "", _md_table(*_cadence_grid(records.cadences))]
+    values = variant_values(records.runs)
+    if values:
+        parts += ["", "## Against the varied values", "",
+                  "Reached / runs [95 % Wilson interval], unsafe ends; mean steps and time of the runs that reached.",
+                  "", _md_table(*compact_grid(records.runs, kernels_of(records.runs), kernel_label))]
+        for value in values:
+            subset = records._replace(runs=runs_with(records.runs, value))
+            parts += ["", f"## Table I, {value}", "", _md_table(*_scope_grid(kernel_table(subset), "overall", True)),
+                      "", f"## Runs that reached the goal, {value}", "",
+                      _md_table(*_success_grid(success_table(subset)))]
     return "\n".join(parts) + "\n"
 
 
