@@ -112,20 +112,44 @@ def test_shipped_default_tasks_have_a_route(name):
     assert route_problem(t, t.default_start, t.default_goal, **LIMITS) is None
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "N24W102's research-code task (-5, -9) -> (6, 3) is cut off on our grid at z_safe 0.15 m, with "
-    "or without the foot footprint: the start's region of nodes <= 0.15 m (273 nodes) touches the "
-    "goal's only through nodes at 0.1516 and 0.1535 m (x = -1.02 m, y = -7.55 and -7.14 m); it "
-    "joins at z_safe 0.155 m. Reported to the lead; the manifest keeps the research code's values."))
-def test_n24w102_default_task_has_a_route():
+def test_n24w102_default_task_is_cut_by_a_thin_crest():
+    # The research code's task (-5, -9) -> (6, 3) is cut off on our grid at z_safe 0.15 m, with or
+    # without the footprint: the start's region touches the goal's only through nodes at 0.1516
+    # and 0.1535 m; it joins at z_safe 0.155 m. The manifest keeps the research code's values.
     t = load_named("N24W102")
     assert (t.default_start[:2], t.default_goal) == ((-5.0, -9.0), (6.0, 3.0))
-    assert route_problem(t, t.default_start, t.default_goal, **LIMITS) is None
-
-
-def test_n24w102_default_task_is_cut_by_a_thin_crest():
-    # the finding the xfail above records, pinned so that a change of grid or rule shows up
-    t = load_named("N24W102")
     start, goal = t.default_start, t.default_goal
     assert not route_exists(t, start, goal, z_safe=0.15, foot_offset_m=0.0)
     assert route_exists(t, start, goal, z_safe=0.155, foot_offset_m=0.135)
+
+
+def test_a_run_without_a_safe_route_is_refused_before_any_work(tmp_path, capsys):
+    import numpy as np
+
+    from cli_helpers import run_cli
+
+    z = np.zeros((50, 50))
+    z[:, 24:26] = 0.4  # a wall across the whole map
+    path = tmp_path / "walled.npy"
+    np.save(path, z)
+    for command in (["simulate", "--kernel", "rbf"], ["plan"]):
+        code, _, err = run_cli([*command, "--terrain", str(path), "--start", "-5", "0", "0", "--goal", "5", "0",
+                                "--out", str(tmp_path / "o")], capsys)
+        assert code == 1 and "no safe route" in err and len(err.strip().splitlines()) == 1
+        assert not (tmp_path / "o").exists()
+
+
+def test_a_sweep_records_a_run_without_a_route_as_no_route(tmp_path):
+    import numpy as np
+
+    from bipednav_cli.experiment.navigation import NavigationConfig  # noqa: F401
+    from bipednav_cli.experiment.episode import EpisodeConfig
+    from bipednav_cli.experiment.sweep_worker import RunJob, execute_run
+    from bipednav_cli.terrain import Terrain
+
+    z = np.zeros((50, 50))
+    z[:, 24:26] = 0.4
+    terrain = Terrain("walled", z, default_start=(-5.0, 0.0, 0.0), default_goal=(5.0, 0.0))
+    out = execute_run(RunJob("rbf__walled__seed0", "rbf", "walled", 0, 20, 0, EpisodeConfig(), terrain))
+    assert out.error is None and out.row["outcome"] == "no_route" and out.row["reached_goal"] is False
+    assert "no safe route" in out.row["reason"]

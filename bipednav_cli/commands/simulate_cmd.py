@@ -32,6 +32,7 @@ def simulate_command(
     from ..config import given_keys, merge, refuse_ineffective
     from ..errors import BipednavError
     from ..experiment.episode import EpisodeConfig, run_episode, write_episode
+    from ..experiment.feasibility import config_route_problem
     from ..experiment.navigation import ineffective_rules
     from ..gp.kernels import KERNELS
     from ..outputs import check_writable
@@ -51,6 +52,9 @@ def simulate_command(
     refuse_ineffective(given_keys(config, flags), ineffective_rules(cfg))
     check_backend_options(cfg.backend, video=video)
     terr = load_terrain(terrain, rescale_elevation)
+    problem = config_route_problem(terr, start or terr.default_start, goal or terr.default_goal, cfg)
+    if problem is not None:
+        raise BipednavError(problem)
     check_writable(out)
     console = Console(stderr=True)
     with console.status(f"{terr.name} / {kernel}: planning epoch 0") as status:

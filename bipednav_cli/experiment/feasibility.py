@@ -141,3 +141,10 @@ def _check_limits(z_safe: float, foot_offset_m: float, snap_radius_m: float) -> 
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= low):
             bound = "finite" if low == -math.inf else f"finite and at least {low:g}"
             raise ConfigError(f"route check: {name} must be {bound}, got {value!r}")
+
+
+def config_route_problem(terrain: Terrain, start, goal, config) -> str | None:
+    """`route_problem` under a navigation config's limits: z_safe in force, and the feet's room
+    its lateral foot offset plus its clearance (what `navigation.MapInForce.foot` checks)."""
+    return route_problem(terrain, start, goal, z_safe=config.safety_limits().z_safe,
+                         foot_offset_m=config.locomotion.lateral_foot_offset_m + config.traversability.clearance_m)

@@ -53,7 +53,11 @@ class RunOutput(NamedTuple):
 def execute_run(job: RunJob) -> RunOutput:
     """Run one episode and return its row and files; an exception becomes a failed run's output."""
     from . import episode
+    from .feasibility import config_route_problem
 
+    problem = config_route_problem(job.terrain, job.terrain.default_start, job.terrain.default_goal, job.config)
+    if problem is not None:
+        return unplayable_output(job, problem)
     try:
         result = episode.run_episode(job.terrain, job.config, job.seed)
         with tempfile.TemporaryDirectory(prefix="bipednav-run-") as tmp:
@@ -64,6 +68,19 @@ def execute_run(job: RunJob) -> RunOutput:
         return RunOutput(job.run_id, row, files, None)
     except Exception as exc:  # a run that raises is data, not the end of the sweep
         return failed_output(job, exc)
+
+
+def unplayable_output(job: RunJob, problem: str) -> RunOutput:
+    """The output of a run refused before any work: no safe route joins its start and goal on
+    the true map (`feasibility.route_problem`), outcome "no_route"."""
+    row: dict[str, Any] = {c: None for c in SUMMARY_COLUMNS}
+    row.update(kernel=job.kernel, terrain=job.terrain_name, seed=job.seed, backend=getattr(job.config, "backend", None),
+               reached_goal=False, outcome="no_route", reason=problem, retrain_every_steps=job.retrain_every, steps=0)
+    record = {"outcome": {"reached_goal": False, "category": "no_route", "reason": problem},
+              "kernel": job.kernel, "terrain": {"name": job.terrain_name}, "seed": job.seed,
+              "config": to_dict(job.config.resolved()), **provenance()}
+    files = {RUN_JSON: (json.dumps(record, indent=2, default=str) + "\n").encode()}
+    return RunOutput(job.run_id, row, files, None)
 
 
 def failed_output(job: RunJob, exc: BaseException) -> RunOutput:
