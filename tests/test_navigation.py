@@ -283,3 +283,30 @@ def test_a_foothold_stood_on_is_never_made_an_obstacle():
     assert float(world.grid.height(foothold[:, :2])[0]) <= 0.02 + 1e-12
     assert float(world.grid.height(np.array([-0.3, -3.0]))) > 0.15  # elsewhere the band stays doubtful
     np.testing.assert_allclose(world.belief.height(foothold[:, :2]), 0.2)  # the belief is not rewritten
+
+
+def test_global_on_mean_map_only_when_the_risk_aware_map_has_no_route():
+    risky, mean = object(), object()
+    calls = []
+
+    def plan_on(m):
+        calls.append(m)
+        return _Plan(PlannerStatus.EXACT), 1.0
+
+    blocked = _Plan(PlannerStatus.INFEASIBLE, "flood fill")
+    plan, factor, which = recoveries.global_on_mean_map(blocked, 1.0, risky, mean, plan_on)
+    assert which == "mean" and calls == [mean] and plan.status is PlannerStatus.EXACT
+    stall = _Plan(PlannerStatus.INFEASIBLE, "stall")  # cornered, not blocked: the mean map would not help
+    assert recoveries.global_on_mean_map(stall, 4.0, risky, mean, plan_on) == (stall, 4.0, "risk-aware")
+    ok = _Plan(PlannerStatus.EXACT)
+    assert recoveries.global_on_mean_map(ok, 1.0, risky, mean, plan_on)[2] == "risk-aware"
+    assert recoveries.global_on_mean_map(blocked, 1.0, mean, mean, plan_on) == (blocked, 1.0, "mean")
+    assert len(calls) == 1
+
+
+def test_the_start_is_known_ground():
+    from bipednav_cli.experiment.episode import stance_footholds
+
+    z = np.full((50, 50), 0.05)
+    feet = stance_footholds(_terrain(z), np.array([0.0, 0.0, 0.0]), 0.135)
+    np.testing.assert_allclose(feet, [[0.0, 0.135, 0.05], [0.0, -0.135, 0.05]], atol=1e-12)

@@ -79,7 +79,7 @@ EPOCH_COLUMNS = (
     "epoch", "steps", "n_train", "retrained", "fit_time_s", "predict_time_s", "global_plan_s",
     "local_plan_s", "psp_s", "sim_s", "env_error_sum_m", "env_error_mean_m", "env_std_m",
     "path_error_m2", "path_error_mean_abs_m", "path_std_m", "steps_walked", "global_status",
-    "global_cone_factor", "local_status", "local_map",
+    "global_cone_factor", "global_map", "local_status", "local_map",
 )
 """Columns of epochs.csv, one row per planning epoch. The map of the epoch is the one measured;
 `retrained` says it was fitted for this epoch (the first fit for epoch 0), and `fit_time_s` /
@@ -154,6 +154,7 @@ class EpisodeLearner:
         self.executed: list[dict[str, Any]] = []
         self.com_path = [np.array([*start[:2], np.nan])]
         self.footholds: list[np.ndarray] = []
+        self.known_safe = stance_footholds(terrain, start, config.locomotion.lateral_foot_offset_m)
         self.path_true: list[float] = []
         self.path_mean: list[float] = []
         self.path_std: list[float] = []
@@ -215,13 +216,21 @@ class EpisodeLearner:
             self.gp.add_and_retrain(np.vstack(self.pending_X) if self.pending_X else np.empty((0, 2)),
                                     np.concatenate(self.pending_y) if self.pending_y else np.empty(0))
             self.pending_X, self.pending_y = [], []
-            new_world = self.world = predict_map(self.terrain, self.gp, self.config,
-                                                 np.array(self.footholds).reshape(-1, 3))
+            known = np.vstack([self.known_safe, np.array(self.footholds).reshape(-1, 3)])
+            new_world = self.world = predict_map(self.terrain, self.gp, self.config, known)
             self.since_retrain, self.retrained, self.refits = 0, True, self.refits + 1
             self.map_fit_s = self.gp.timings.fit_s - before.fit_s
             self.map_predict_s = self.gp.timings.predict_s - before.predict_s
         self.rows.append({c: row.get(c) for c in EPOCH_COLUMNS})
         return new_world
+
+
+def stance_footholds(terrain: Terrain, start: np.ndarray, foot_offset_m: float) -> np.ndarray:
+    """(2, 3): where the robot's two feet stand at the start, x_s +- F (-sin theta, cos theta),
+    with the ground height under each: it stands there, so that ground is known traversable."""
+    left = np.array([-np.sin(start[2]), np.cos(start[2])])
+    feet = np.stack([start[:2] + foot_offset_m * left, start[:2] - foot_offset_m * left])
+    return np.column_stack([feet, terrain.height(feet)])
 
 
 def predict_map(terrain: Terrain, gp: TerrainGP, config: NavigationConfig,
@@ -258,7 +267,7 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
     X0, y0 = np.vstack([X0, Xs]), np.concatenate([y0, ys])
     gp = TerrainGP(config.gp, terrain.extent_m, seed)
     gp.fit(X0, y0)
-    world = predict_map(terrain, gp, config)
+    world = predict_map(terrain, gp, config, stance_footholds(terrain, start_a, loc.lateral_foot_offset_m))
     learner = EpisodeLearner(terrain, config, sensor, gp, world, X0, start_a)
     walker = SimulatorWalker(simulator, terrain, limits, seed, loc)
     navigator = Navigator(config, goal_a, walker, global_rng=rng(seed, "global_rrt"),

@@ -171,7 +171,9 @@ class MapInForce:
       stood on (`known_safe`), and dilated by the clearance (the highest height within
       `clearance_m`, `FootprintMap`);
     - `foot`: the same within the lateral foot offset plus the clearance, for the local planner,
-      whose waypoints have a foot on either side.
+      whose waypoints have a foot on either side;
+    - `mean_grid`: the GP mean dilated by the clearance, for a global plan that finds no route
+      on `grid` (`recoveries.global_on_mean_map`).
     With kappa 0, no clearance and no foothold, `grid` is `belief` itself."""
 
     def __init__(self, terrain: Terrain, mean: np.ndarray, var: np.ndarray, belief: GridMap,
@@ -189,6 +191,10 @@ class MapInForce:
         clearance = traversability.clearance_m
         self.grid = FootprintMap(upper, clearance) if clearance > 0 else upper
         self.foot = FootprintMap(upper, foot_offset_m + clearance)
+        if upper is belief:
+            self.mean_grid = self.grid
+        else:
+            self.mean_grid = FootprintMap(belief, clearance) if clearance > 0 else belief
 
     @classmethod
     def from_prediction(cls, terrain: Terrain, mean: np.ndarray, var: np.ndarray, foot_offset_m: float,
@@ -276,6 +282,8 @@ class EpochPlan(NamedTuple):
     """global_plan_s, local_plan_s, psp_s, sim_s."""
     category: str | None = None
     """The failure's category (a key of `records.OUTCOMES`), or None."""
+    global_map: str = "mean"
+    """The map LDA-G-RRT* planned on: 'risk-aware' (mu + kappa sigma) or 'mean'."""
 
 
 class Navigator:
@@ -300,15 +308,20 @@ class Navigator:
         goal_seen = recoveries.goal_with_foot_room(world.foot, self.goal, lim.z_safe, cfg.target_shift_max_m)
         pose = robot.pose
 
-        def global_plan(g_cfg: GlobalPlannerConfig, limits: SafetyLimits) -> GlobalPlan:
-            return plan_global(world.grid, pose, goal_seen, g_cfg, limits, rng=self.global_rng)
+        def global_plan_on(height_map) -> tuple[GlobalPlan, float]:
+            def plan(g_cfg: GlobalPlannerConfig, limits: SafetyLimits) -> GlobalPlan:
+                return plan_global(height_map, pose, goal_seen, g_cfg, limits, rng=self.global_rng)
 
-        gplan, factor = recoveries.plan_global_with_recoveries(global_plan, cfg.global_planner, lim)
+            return recoveries.plan_global_with_recoveries(plan, cfg.global_planner, lim)
+
+        gplan, factor = global_plan_on(world.grid)
+        gplan, factor, global_map = recoveries.global_on_mean_map(gplan, factor, world.grid, world.mean_grid,
+                                                                 global_plan_on)
         timings["global_plan_s"] = time.perf_counter() - t0
 
         def ended(failure: str, category: str, waypoint=None, target=None, lplan=None, local_map=None) -> EpochPlan:
             return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, None, None,
-                             failure, timings, category)
+                             failure, timings, category, global_map)
 
         if gplan.status is not PlannerStatus.EXACT:
             return ended(gplan.failure_message(), status_category(gplan.status, first=index == 0))
@@ -349,7 +362,7 @@ class Navigator:
         if walk.execution is not None:
             timings["sim_s"] = walk.execution.wall_s
         return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, walk,
-                         walk.failure, timings, walk.category)
+                         walk.failure, timings, walk.category, global_map)
 
 
 def status_category(status: PlannerStatus, *, first: bool) -> str:
@@ -462,4 +475,5 @@ def epoch_fields(ep: EpochPlan) -> dict[str, Any]:
     map and the steps walked."""
     return {**ep.timings, "global_status": ep.global_plan.status.name, "global_cone_factor": ep.cone_factor,
             "local_status": None if ep.local_plan is None else ep.local_plan.status.name,
-            "local_map": ep.local_map, "steps_walked": 0 if ep.walk is None else ep.walk.walked}
+            "local_map": ep.local_map, "global_map": ep.global_map,
+            "steps_walked": 0 if ep.walk is None else ep.walk.walked}

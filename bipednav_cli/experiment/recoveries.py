@@ -7,6 +7,10 @@
 - `widen_barriers`: LDA-G-RRT* whose tree cannot leave the start inside its safety barriers
   (INFEASIBLE by stall: the robot faces ground the retrained map now marks untraversable) runs
   again with the barriers' half-angle widened by each factor of `CONE_WIDENING` in turn;
+- `global_on_mean_map`: LDA-G-RRT* that finds no route on the risk-aware map (mu + kappa sigma,
+  kappa > 0: far from the robot, where the GP knows little, the upper bound blocks everything)
+  plans its coarse path on the GP mean instead; the local planner, which plans where the robot
+  has sensed, keeps the risk-aware map;
 - `plan_on_centre_line`: LDA-L-RRT* whose start is invalid on the footprint map (ground above
   z_safe within a foot's offset of where the robot stands) plans on the centre-line map;
 - `steps_to_leave`: a walk is cut at the last pose from which the next global plan can leave
@@ -92,6 +96,17 @@ def plan_global_with_recoveries(plan: GlobalPlanner, config: GlobalPlannerConfig
     `widen_barriers`. Returns (plan, barrier widening factor)."""
     gplan = retry_with_bigger_budget(plan, config, limits, plan(config, limits))
     return widen_barriers(plan, config, limits, gplan)
+
+
+def global_on_mean_map(gplan: GlobalPlan, factor: float, risky: object, mean: object,
+                       plan_on: Callable[[object], tuple[GlobalPlan, float]]) -> tuple[GlobalPlan, float, str]:
+    """`gplan` (made on `risky` with widening `factor`) unless it is INFEASIBLE for want of a
+    route and `risky` is not the mean map itself; then `plan_on(mean)`. Returns (plan, factor,
+    "risk-aware" or "mean")."""
+    if risky is mean or gplan.status is not PlannerStatus.INFEASIBLE or stalled(gplan):
+        return gplan, factor, "risk-aware" if risky is not mean else "mean"
+    again, again_factor = plan_on(mean)
+    return again, again_factor, "mean"
 
 
 def plan_on_centre_line(plan: Callable[[object], LocalPlan], foot: FootprintMap,
