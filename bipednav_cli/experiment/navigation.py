@@ -10,8 +10,8 @@ Each planning epoch, from the robot's state (`RobotState`) and the map in force 
    the centre-line map when the robot's own footprint is marked untraversable;
 5. the phase-space plan (PIPM) from the robot's apex velocity and stance foot;
 6. the walk, by a `Walker` (a simulator on the true terrain, or the plan itself): at most the
-   epoch's step budget, and no further than the last pose from which the next global plan can
-   leave (`recoveries.steps_to_leave`).
+   epoch's step budget, never onto a step the phase-space plan found infeasible, and no further
+   than the last pose from which the next global plan can leave (`recoveries.steps_to_leave`).
 A `Learner` (the episode's sensing and retraining) sets the step budget, hears each walk and may
 replace the map in force; without one (`plan --all`) the prior map serves every epoch.
 
@@ -353,6 +353,13 @@ class Navigator:
                         limits=lim, initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance)
         timings["psp_s"] = time.perf_counter() - t0
         n_walk = len(lplan.path) - 1
+        infeasible = sp.first_infeasible
+        if infeasible is not None:
+            # The plan itself says that step has no safe foot switch: walk up to it, never onto it.
+            if infeasible == 0:
+                return ended(f"phase-space plan: step 0 is infeasible ({sp.reason[0]})", "cornered",
+                             waypoint, target, lplan, local_map)
+            n_walk = infeasible
         if budget is not None:
             n_walk = min(n_walk, budget)
         if self.max_steps is not None:
