@@ -17,7 +17,9 @@ goal bias, step, sampling bounds (the terrain's extent) and the validity functio
 `HeightLimit` (Terrain.contains and bilinear Terrain.height <= z_safe), sampled along edges every
 quarter grid cell (ours: `segments_traversable`; OMPL: its `DiscreteMotionValidator` with
 `setStateValidityCheckingResolution(resolution / maximum extent)`). LDA-L-RRT* runs with
-`check_edges=True` here (its default checks vertices only) so that it checks what the others do.
+`check_edges=True` here (its default checks vertices only) and both of ours without the dz_safe
+foothold rule (`planning.footholds`, which the others have no counterpart of), so that they
+check what the others do.
 
 Per terrain, query and planner, over seeds 1..N (medians):
 * time to first solution (s): a run that stops at the first vertex within the goal radius, capped
@@ -684,7 +686,8 @@ def main(argv: list[str] | None = None) -> int:
     names = args.terrains or list(QUICK_TERRAINS if args.quick else ALL_TERRAINS)
     budgets = sorted(set(args.budgets))
     t_start = time.perf_counter()
-    limits = default_limits()
+    # dz_safe off: the plain RRT* and OMPL's test heights against z_safe only
+    limits = dataclasses.replace(default_limits(), dz_safe=math.inf)
 
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     print(f"bench_planning  {datetime.datetime.now().isoformat(timespec='seconds')}")
@@ -692,7 +695,8 @@ def main(argv: list[str] | None = None) -> int:
           f"usable={affinity}; python {platform.python_version()}, numpy {np.__version__}, "
           f"ompl {ompl_version() or 'not installed'}")
     print(f"limits: d_safe={limits.d_safe:.4f} m, dtheta_safe={limits.dtheta_safe:.4f} rad, "
-          f"z_safe={limits.z_safe} m; seeds 1..{n_seeds}; budgets {budgets}; ttfs cap {args.ttfs_cap} s")
+          f"z_safe={limits.z_safe} m, dz_safe off; seeds 1..{n_seeds}; budgets {budgets}; "
+          f"ttfs cap {args.ttfs_cap} s")
 
     terrains, queries = {}, []
     for name in names:

@@ -305,6 +305,71 @@ def test_limits_are_validated_frozen_and_unsafe_configs_refused():
         derive_limits(dataclasses.replace(CFG, max_step_length_m=0.1))
 
 
+def test_dz_safe_puts_the_longest_leg_at_the_end_of_its_range():
+    from bipednav_cli.locomotion import reachable_height_change_m
+    assert LIMITS.dz_safe < 0.06  # the biped fell on height changes of 6 to 10 cm
+    d, h = CFG.max_step_length_m, CFG.h_apex_m
+    lo, hi = CFG.leg_length_range_m
+    dz_max = LIMITS.dz_safe * (1 + CFG.dz_safe_margin_fraction)
+    outer = CFG.lateral_foot_offset_range_m[1]
+    # stepping up by dz_max with the switch at the next foot: the stance leg is exactly l_max
+    assert math.sqrt(d ** 2 + outer ** 2 + (h + dz_max) ** 2) == pytest.approx(hi, abs=1e-12)
+    assert h - dz_max > lo
+    # shorter steps leave the leg more room
+    assert reachable_height_change_m(LIMITS.d_safe, CFG) > dz_max
+    assert LIMITS.lateral_foot_offset_m == CFG.lateral_foot_offset_m
+
+
+@pytest.mark.parametrize("leg_range, grows", [
+    ((0.65, 1.25), True),
+    ((0.65, 1.18), False),
+])
+def test_dz_safe_follows_the_leg_length_range(leg_range, grows):
+    other = derive_limits(dataclasses.replace(CFG, leg_length_range_m=leg_range))
+    assert (other.dz_safe > LIMITS.dz_safe) == grows
+    assert other.dz_safe != LIMITS.dz_safe
+    assert (other.d_safe, other.dtheta_safe) == (LIMITS.d_safe, LIMITS.dtheta_safe)
+    looser = derive_limits(dataclasses.replace(CFG, dz_safe_margin_fraction=0.0))
+    assert looser.dz_safe == pytest.approx(LIMITS.dz_safe * (1 + CFG.dz_safe_margin_fraction))
+
+
+def test_dz_safe_is_set_outright_or_derived_and_off_by_default_when_built_by_hand():
+    from bipednav_cli.locomotion import LimitsConfig
+    assert LimitsConfig(dz_safe=0.2).resolve(CFG).dz_safe == 0.2
+    assert LimitsConfig().resolve(CFG) == LIMITS
+    assert LimitsConfig(dz_safe=math.inf).resolve(CFG).dz_safe == math.inf
+    wider = LimitsConfig().resolve(dataclasses.replace(CFG, leg_length_range_m=(0.65, 1.25)))
+    assert wider.dz_safe > LIMITS.dz_safe
+    by_hand = SafetyLimits(d_safe=0.2, dtheta_safe=0.1, z_safe=0.15)
+    assert by_hand.dz_safe == math.inf
+    for bad in (0.0, -0.1, math.nan):
+        with pytest.raises(ConfigError):
+            LimitsConfig(dz_safe=bad)
+        with pytest.raises(ConfigError):
+            SafetyLimits(d_safe=0.2, dtheta_safe=0.1, dz_safe=bad)
+    for leg_range in ((0.65, 1.0), (1.05, 1.2), (0.0, 1.2)):
+        with pytest.raises(ConfigError):
+            dataclasses.replace(CFG, leg_length_range_m=leg_range)
+    with pytest.raises(BipednavError, match="no safe height change"):
+        derive_limits(dataclasses.replace(CFG, leg_length_range_m=(0.65, 1.1)))
+
+
+@pytest.mark.parametrize("rise_m, feasible", [(0.10, False), (-0.10, False), (0.02, True), (-0.02, True)])
+def test_a_step_onto_a_foothold_beyond_dz_safe_is_infeasible(rise_m, feasible):
+    z = 0.07 + rise_m * np.array([-0.5, -0.5, 0.5, 0.5])
+    plan = plan_steps(straight(4, LIMITS.d_safe), z)
+    assert plan.feasible == feasible
+    if not feasible:
+        assert plan.status == (StepStatus.FEASIBLE, StepStatus.HEIGHT_CHANGE_TOO_LARGE, StepStatus.FEASIBLE)
+        assert "foothold 2" in plan.reason[1] and "dz_safe" in plan.reason[1]
+        assert ("above" if rise_m > 0 else "below") in plan.reason[1]
+        # the step is flagged, not dropped: it is still planned
+        assert np.isfinite(plan.t1_s).all()
+    # a hand-built limit without dz_safe lets the step through
+    free = plan_steps(straight(4, LIMITS.d_safe), z, limits=dataclasses.replace(LIMITS, dz_safe=math.inf))
+    assert free.feasible
+
+
 # --- sequence planning ----------------------------------------------------------------------
 
 
@@ -424,7 +489,7 @@ def test_infeasible_steps_are_reported_with_reasons():
     assert StepStatus.LATERAL_RANGE in sharp.status
     long = plan_steps(straight(3, 0.6), np.zeros(3))
     assert long.status[0] is StepStatus.STEP_TOO_LONG and "max_step_length_m" in long.reason[0]
-    high = plan_steps(straight(4, 0.2), np.array([0.0, 0.1, 0.2, 0.1]))
+    high = plan_steps(straight(4, 0.2), np.array([0.12, 0.14, 0.16, 0.14]))
     assert high.status == (StepStatus.FEASIBLE, StepStatus.FOOTHOLD_TOO_HIGH, StepStatus.FEASIBLE)
     assert "foothold 2" in high.reason[1] and "z_safe" in high.reason[1]
 

@@ -124,7 +124,8 @@ def plan_steps(
 
     A step with no sagittally feasible candidate is NO_SWITCH (or INVALID_INPUT); the steps
     after it are AFTER_INFEASIBLE, with their feet at the nominal offset and NaN dynamics.
-    Steps longer than max_step_length_m or onto footholds above z_safe are flagged but planned.
+    Steps longer than max_step_length_m, onto footholds above z_safe, or onto footholds more than
+    dz_safe above or below the previous one (|z_{k+1} - z_k| > dz_safe) are flagged but planned.
     Foothold heights come from `heights` at the planned feet."""
     cfg = LocomotionConfig() if config is None else config
     lim = derive_limits(cfg) if limits is None else limits
@@ -254,6 +255,16 @@ def plan_steps(
             if status[k] is StepStatus.FEASIBLE:
                 status[k] = StepStatus.FOOTHOLD_TOO_HIGH
             reasons[k] = "; ".join(r for r in (reasons[k], text) if r)
+    # dz_safe: the leg reaches a foothold at most dz_safe above or below the previous one.
+    # A foothold of unknown height is already flagged above.
+    with np.errstate(invalid="ignore"):
+        rise = z_foot[1:] - z_foot[:-1]
+    for k in np.flatnonzero(np.abs(rise) > lim.dz_safe):
+        text = (f"foothold {k + 1} is {abs(rise[k]):.3f} m {'above' if rise[k] > 0 else 'below'} "
+                f"foothold {k}; dz_safe = {lim.dz_safe:.3f} m")
+        if status[k] is StepStatus.FEASIBLE:
+            status[k] = StepStatus.HEIGHT_CHANGE_TOO_LARGE
+        reasons[k] = "; ".join(r for r in (reasons[k], text) if r)
     omega_steps = np.where(np.isfinite(t1)[:, None], w, np.nan) * np.ones((m, 2))
 
     return StepPlan(

@@ -24,6 +24,8 @@ class StepStatus(str, enum.Enum):
     LATERAL_RANGE = "lateral_range"
     STEP_TOO_LONG = "step_too_long"
     FOOTHOLD_TOO_HIGH = "foothold_too_high"
+    HEIGHT_CHANGE_TOO_LARGE = "height_change_too_large"
+    """The step's foothold differs in height from the previous one by more than dz_safe."""
     AFTER_INFEASIBLE = "after_infeasible"
 
 

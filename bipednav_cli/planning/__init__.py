@@ -2,11 +2,12 @@
 
 Modules: `search` (the RRT* search, its statuses, results, budgets and the steering protocol),
 `tree` (the search tree and its nearest-neighbour index), `validity` (vertex heights against
-z_safe), `geometry`, `protocols` (what the planners receive), `global_rrt` (LDA-G-RRT*),
-`local_steering`, `smoothing`, `selection` and `local_rrt` (LDA-L-RRT*).
+z_safe), `footholds` (height changes against dz_safe), `geometry`, `protocols` (what the
+planners receive), `global_rrt` (LDA-G-RRT*), `local_steering`, `smoothing`, `selection` and
+`local_rrt` (LDA-L-RRT*).
 
 Both planners take their budgets from the config's nested `search: SearchConfig` and the
-step-safety limits (d_safe, dtheta_safe, z_safe) as an argument `SafetyLimits`. They return
+step-safety limits (d_safe, dtheta_safe, z_safe, dz_safe) as an argument `SafetyLimits`. They return
 values (`GlobalPlan`, `LocalPlan`, `PlannerResult`) carrying a `PlannerStatus`, and never print.
 """
 
@@ -37,6 +38,7 @@ from .protocols import (
     BoundedMap,
     ConstantUncertainty,
     CostFunction,
+    DilatedHeightMap,
     GriddedHeightMap,
     HeightMap,
     ModelErrorPredictor,
@@ -70,6 +72,7 @@ __all__ = [
     "BoundedMap",
     "ConstantUncertainty",
     "CostFunction",
+    "DilatedHeightMap",
     "ERROR_MEASURES",
     "Extension",
     "GlobalPlan",

@@ -14,7 +14,11 @@ v' = v + d_step (p_rand - v) / ||p_rand - v||_2 (the paper's formula omits the "
   2. no edge properly crosses lsb_1 or lsb_2 (`geometry.segments_cross`);
   3. mu_z(v') <= z_safe (and v' is on the map);
   4. (our addition, `check_edges`, on by default) mu_z <= z_safe along the edge, sampled every
-     `segment_resolution_m`; the paper tests the vertex only.
+     `segment_resolution_m`; the paper tests the vertex only. Under a finite dz_safe, also
+     the footholds of walking the edge straight in steps of d_safe keep to dz_safe
+     (`footholds.edges_walkable`): the coarse vertices carry no heading and so no feet, but an
+     edge does, and one that crosses a terrace edge, climbs a ramp too steep head-on or runs
+     along a flank too steep across is one the local planner's steps could not follow.
 The candidate's parent is RRT*'s choose-parent among the vertices within `rewire_radius_m` and v
 itself, under rules 1, 2 and 4; rewiring re-parents near vertices through v' under the same rules;
 the cost is path length. dtheta_safe and z_safe are those of the `SafetyLimits` the planner is
@@ -34,6 +38,7 @@ import math
 import numpy as np
 
 from ..locomotion.safety import SafetyLimits
+from .footholds import FootholdRule, edges_walkable, foothold_rule_active
 from .geometry import in_triangle, segment_resolution_m, segments_cross, segments_traversable, wrap_angle
 from .protocols import BoundedMap, HeightMap, PathLength
 from .search import (
@@ -124,6 +129,7 @@ class GlobalSteering:
         self.barriers = safety_barriers(start, config.d_step, limits.dtheta_safe)
         self.hull = barrier_hull(self.barriers)
         self._resolution = segment_resolution_m(height_map, config.segment_resolution_m)
+        self.footholds = FootholdRule(height_map, limits) if foothold_rule_active(limits) else None
 
     def edges_allowed(self, a: np.ndarray, b: np.ndarray, from_start: np.ndarray) -> np.ndarray:
         """Rules 1 and 2 for edges a[i] -> b[i]; `from_start[i]` marks edges leaving v_0."""
@@ -139,10 +145,15 @@ class GlobalSteering:
         return ok
 
     def edges_clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Rule 4 (when `check_edges`): mu_z <= z_safe at every sample of a[i] -> b[i]."""
+        """Rule 4 (when `check_edges`): mu_z <= z_safe at every sample of a[i] -> b[i], and its
+        footholds, walked straight, within dz_safe."""
         if not self.config.check_edges:
             return np.ones(np.atleast_2d(a).shape[0], dtype=bool)
-        return segments_traversable(self.height_map, a, b, self.limits.z_safe, self._resolution)
+        ok = segments_traversable(self.height_map, a, b, self.limits.z_safe, self._resolution)
+        if self.footholds is not None and ok.any():
+            a, b = np.atleast_2d(a), np.atleast_2d(b)
+            ok[ok] = edges_walkable(self.footholds, a[ok], b[ok], self.limits.d_safe, self._resolution)
+        return ok
 
     def extend(self, ctx: SearchContext, target_xy: np.ndarray) -> Extension | None:
         """v' = v + d_step (p_rand - v) / ||p_rand - v||, kept if on the map and mu_z(v') <= z_safe."""

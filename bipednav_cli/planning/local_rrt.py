@@ -2,12 +2,14 @@
 
 One run (`plan_lda_l_rrt`) is the RRT* search (`search.solve`) under the LDA-L steering rule
 (`local_steering.LocalSteering`: steps of d_safe turning by at most dtheta_safe onto ground with
-mu_z <= z_safe). The planner (`plan_local`) makes m such runs, smooths each (`smoothing`) and
-chooses j* = argmax_j [-alpha error_j + beta info_j] among them (`selection`).
+mu_z <= z_safe, whose footholds differ in height by at most dz_safe). The planner
+(`plan_local`) makes m such runs, smooths each (`smoothing`) and chooses
+j* = argmax_j [-alpha error_j + beta info_j] among them (`selection`).
 
-The step-safety limits d_safe, dtheta_safe and z_safe are an argument (`SafetyLimits`), not
-config: they are the robot's, derived from its locomotion (`locomotion.safety`). So is the
-stance foot of the first step (`first_foot`), which is the robot's state.
+The step-safety limits d_safe, dtheta_safe, z_safe and dz_safe are an argument
+(`SafetyLimits`), not config: they are the robot's, derived from its locomotion
+(`locomotion.safety`). So is the stance foot of the first step (`first_foot`), which is the
+robot's state.
 """
 
 from __future__ import annotations
@@ -85,10 +87,11 @@ def plan_lda_l_rrt(
     """One LDA-L-RRT* run from start (x, y, theta) to the target (x, y); no smoothing.
 
     Every step is d_safe long (a rewired one down to d_safe (1 - step_length_tol)), turns by
-    |wrap(theta' - theta)| <= dtheta_safe and lands where mu_z <= z_safe, with d_safe,
-    dtheta_safe (below pi) and z_safe from `limits`. `rng` is a Generator, or a run seed for the
-    stream `seeding.rng(seed, "local_rrt")`. The path's rows are apex waypoints (x, y, theta);
-    see `PlannerStatus` for the statuses.
+    |wrap(theta' - theta)| <= dtheta_safe, lands where mu_z <= z_safe and has footholds (the
+    lateral foot offset beside its waypoints, `footholds`) within dz_safe of each other in
+    height, with d_safe, dtheta_safe (below pi), z_safe and dz_safe from `limits`. `rng` is a
+    Generator, or a run seed for the stream `seeding.rng(seed, "local_rrt")`. The path's rows
+    are apex waypoints (x, y, theta); see `PlannerStatus` for the statuses.
     """
     start = np.asarray(start, dtype=np.float64).copy()
     if start.shape != (3,):

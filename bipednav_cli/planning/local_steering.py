@@ -7,15 +7,18 @@ w_1 = (x_1, y_1, theta_1) nearest to it, the candidate is
     theta'   = atan2(y_rand - y_1, x_rand - x_1),
 
 (the paper's formula omits the "+ (x_1, y_1)"; a step *from* w_1 is what its figure and text
-describe), accepted iff |wrap(theta' - theta_1)| <= dtheta_safe and mu_z(x', y') <= z_safe (and
-(x', y') is on the map). Otherwise the same is tried from the next-closest vertex w_2, w_3, ...
-through every vertex. If none passes, the fallback: the childless vertex w_near nearest to
+describe), accepted iff |wrap(theta' - theta_1)| <= dtheta_safe, mu_z(x', y') <= z_safe (and
+(x', y') is on the map) and, our addition, the step's footholds differ in height by at most
+dz_safe (`footholds`: the feet the lateral foot offset beside w_1 and the candidate, both ways
+they may fall). Otherwise the same is tried from the next-closest vertex w_2, w_3, ... through
+every vertex. If none passes, the fallback: the childless vertex w_near nearest to
 p_rand proposes
 
     (x'', y'') = (x_near, y_near) + d_safe (cos(theta_near + dtheta_safe), sin(theta_near + dtheta_safe)),
     theta''    = theta_near + dtheta_safe,
 
-added iff mu_z(x'', y'') <= z_safe (and on the map); else nothing is added this iteration.
+added iff mu_z(x'', y'') <= z_safe (and on the map) and its footholds keep to dz_safe; else
+nothing is added this iteration.
 
 Every vertex's heading is therefore the direction of the edge into it, and every edge is d_safe
 long. RRT* rewiring under those rules (our reading; the paper does not spell it out): vertex
@@ -23,8 +26,9 @@ positions never move, so an edge u -> v may replace v's edge only if
 d_safe (1 - step_length_tol) <= ||v - u||_2 <= d_safe (shorter than d_safe by a small
 tolerance, never longer, since d_safe bounds a safe step); v's heading becomes the new edge's
 direction phi = atan2(v - u), and the move is allowed only if |wrap(phi - theta_u)| <=
-dtheta_safe and, for every child c of v, |wrap(theta_c - phi)| <= dtheta_safe. The same rule
-governs choose-parent for a new vertex. The near set is that annulus; the cost is path length.
+dtheta_safe and, for every child c of v, |wrap(theta_c - phi)| <= dtheta_safe; the footholds
+of u -> v and, since v's feet turn with its heading, of every v -> c keep to dz_safe. The same
+rule governs choose-parent for a new vertex. The near set is that annulus; the cost is path length.
 Without a tolerance (exactly d_safe) rewiring would almost never fire, as two random vertices
 are almost never exactly d_safe apart.
 
@@ -40,6 +44,7 @@ import numpy as np
 
 from ..locomotion.safety import SafetyLimits
 from . import geometry
+from .footholds import FootholdRule, foothold_rule_active
 from .geometry import (
     HEADING_TOL_RAD,
     has_point_lookup,
@@ -82,13 +87,17 @@ class LocalSteering:
 
         A rewired edge may be `step_length_tol` (relative) shorter than d_safe, never longer;
         `check_edges` also requires mu_z <= z_safe along each edge, sampled every
-        `segment_resolution_m` (None: `geometry.segment_resolution_m`'s default).
+        `segment_resolution_m` (None: `geometry.segment_resolution_m`'s default). A finite
+        `limits.dz_safe` limits every edge's foothold heights (`footholds.FootholdRule`).
         """
         if not limits.dtheta_safe < math.pi:
             raise ValueError("dtheta_safe must be below pi")
         self.height_map = height_map
         self.limits = limits
         self.check_edges = bool(check_edges)
+        self.footholds = FootholdRule(height_map, limits) if foothold_rule_active(limits) else None
+        # an edge is tested (and counted) when its heights or its footholds are checked
+        self._tests_edges = self.check_edges or self.footholds is not None
         self.d_safe = limits.d_safe
         self.dtheta = limits.dtheta_safe + HEADING_TOL_RAD
         # rewired edges may be shorter than d_safe, never longer: d_safe is a safe step bound
@@ -105,17 +114,32 @@ class LocalSteering:
         self._edge_samples = short if short == long else None
 
     def _edges_ok(self, ctx: SearchContext, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        if not self.check_edges:
+        """Heights along (with `check_edges`) and footholds of the edges a[i] -> b[i] of states
+        (n, 3), counted."""
+        if not self._tests_edges:
             return np.ones(a.shape[0], dtype=bool)
         ctx.count(a.shape[0])
-        return segments_traversable(self.height_map, a, b, self.limits.z_safe, self._resolution)
+        ok = np.ones(a.shape[0], dtype=bool)
+        if self.check_edges:
+            ok &= segments_traversable(self.height_map, a[:, :2], b[:, :2], self.limits.z_safe,
+                                       self._resolution)
+        if self.footholds is not None and ok.any():
+            ok[ok] = self.footholds.edges_ok(a[ok], b[ok])
+        return ok
 
-    def _edge_ok_at(self, ax: float, ay: float, bx: float, by: float, k: int) -> bool:
-        """One edge (uncounted) sampled at k + 1 points, as `segments_traversable` samples it."""
-        if self._point_lookup:
-            return segment_traversable_at(self.height_map, ax, ay, bx, by, self.limits.z_safe, k)
-        return bool(segments_traversable(self.height_map, np.array([[ax, ay]]), np.array([[bx, by]]),
-                                         self.limits.z_safe, self._resolution)[0])
+    def _edge_ok_at(self, a: tuple[float, float, float], b: tuple[float, float, float], k: int) -> bool:
+        """One edge a -> b of states (uncounted): heights at k + 1 points as
+        `segments_traversable` samples them (with `check_edges`), then its footholds."""
+        if self.check_edges:
+            (ax, ay, _), (bx, by, _) = a, b
+            if self._point_lookup:
+                clear = segment_traversable_at(self.height_map, ax, ay, bx, by, self.limits.z_safe, k)
+            else:
+                clear = bool(segments_traversable(self.height_map, np.array([[ax, ay]]), np.array([[bx, by]]),
+                                                  self.limits.z_safe, self._resolution)[0])
+            if not clear:
+                return False
+        return self.footholds is None or self.footholds.edge_ok_at(a, b)
 
     def _first_valid_at(
         self, ctx: SearchContext, candidates: list[tuple[int, float, float, float, float, float]]
@@ -130,12 +154,14 @@ class LocalSteering:
         ok = [c for c in candidates if ctx.valid_one((c[3], c[4], c[5]))]
         if not ok:
             return None
-        if self.check_edges:
+        if self._tests_edges:
             ctx.count(len(ok))
             k = self._edge_samples
-            if k is None:
+            if k is None and self.check_edges:
                 k = max(segment_sample_count(c[3] - c[1], c[4] - c[2], self._resolution) for c in ok)
-            ok = (c for c in ok if self._edge_ok_at(c[1], c[2], c[3], c[4], k))
+            states = ctx.tree.states
+            ok = (c for c in ok
+                  if self._edge_ok_at(tuple(states[c[0]].tolist()), (c[3], c[4], c[5]), k))
         for vertex, _, _, x, y, theta in ok:
             return Extension(np.array([x, y, theta]), vertex, vertex)
         return None
@@ -156,17 +182,19 @@ class LocalSteering:
         xy_new = xy_from + self.d_safe * delta / dist[:, None]
         states = np.column_stack([xy_new, theta_new])
         hit = np.flatnonzero(ctx.valid(states))
-        if hit.size and self.check_edges:
+        if hit.size and self._tests_edges:
             ctx.count(hit.size)
-            if self._point_lookup and self._edge_samples is not None:
+            if self._point_lookup and (self._edge_samples is not None or not self.check_edges):
                 for i in hit[:_SCALAR_EDGES].tolist():
-                    (ax, ay), (bx, by) = xy_from[i].tolist(), xy_new[i].tolist()
-                    if self._edge_ok_at(ax, ay, bx, by, self._edge_samples):
+                    parent = tuple(tree.states[order[i]].tolist())
+                    if self._edge_ok_at(parent, tuple(states[i].tolist()), self._edge_samples):
                         return Extension(states[i], int(order[i]), int(order[i]))
                 hit = hit[_SCALAR_EDGES:]
-            if hit.size:
+            if hit.size and self.check_edges:
                 hit = hit[segments_traversable(self.height_map, xy_from[hit], xy_new[hit],
                                                self.limits.z_safe, self._resolution)]
+            if hit.size and self.footholds is not None:
+                hit = hit[self.footholds.edges_ok(tree.states[order[hit]], states[hit])]
         if hit.size:
             k = int(hit[0])
             return Extension(states[k], int(order[k]), int(order[k]))
@@ -250,13 +278,13 @@ class LocalSteering:
         theta = wrap_angle_at(theta0 + self.limits.dtheta_safe)
         x, y = x0 + self.d_safe * math.cos(theta), y0 + self.d_safe * math.sin(theta)
         if ctx.valid_one((x, y, theta)):
-            if not self.check_edges:
+            if not self._tests_edges:
                 return Extension(np.array([x, y, theta]), near, near)
             ctx.count(1)
             k = self._edge_samples
-            if k is None:
+            if k is None and self.check_edges:
                 k = segment_sample_count(x - x0, y - y0, self._resolution)
-            if self._edge_ok_at(x0, y0, x, y, k):
+            if self._edge_ok_at((x0, y0, theta0), (x, y, theta), k):
                 return Extension(np.array([x, y, theta]), near, near)
         return None
 
@@ -295,13 +323,21 @@ class LocalSteering:
         return ok, states
 
     def motion_valid(self, ctx: SearchContext, parents: np.ndarray, children: np.ndarray) -> np.ndarray:
-        """Heights along the edges when `check_edges` (the paper checks vertices only)."""
-        return self._edges_ok(ctx, ctx.tree.xy[parents], np.asarray(children)[:, :2])
+        """Heights along the edges when `check_edges` (the paper checks vertices only), and
+        their footholds under a finite dz_safe."""
+        return self._edges_ok(ctx, ctx.tree.states[parents], np.atleast_2d(np.asarray(children)))
 
     def keeps_children(self, ctx: SearchContext, vertex: int, state: np.ndarray) -> bool:
-        """Every child c keeps |wrap(theta_c - theta_vertex)| <= dtheta_safe under the new heading."""
+        """Every child c keeps |wrap(theta_c - theta_vertex)| <= dtheta_safe under the new
+        heading, and the footholds of vertex -> c keep to dz_safe (counted)."""
         kids = ctx.tree.children[vertex]
         if not kids:
             return True
         theta_c = ctx.tree.states[kids, 2]
-        return bool(np.all(np.abs(wrap_angle(theta_c - state[2])) <= self.dtheta))
+        if not np.all(np.abs(wrap_angle(theta_c - state[2])) <= self.dtheta):
+            return False
+        if self.footholds is None:
+            return True
+        ctx.count(len(kids))
+        parent = np.broadcast_to(np.asarray(state, dtype=np.float64), (len(kids), 3))
+        return bool(np.all(self.footholds.edges_ok(parent, ctx.tree.states[kids])))

@@ -45,6 +45,21 @@ class PointHeightMap(HeightMap, Protocol):
 
 
 @runtime_checkable
+class DilatedHeightMap(HeightMap, Protocol):
+    """A height map whose height at a point is the highest of `base`'s near it, such as a
+    footprint map (the ground a waypoint's feet may stand on, `experiment.maps.FootprintMap`).
+
+    The planners test waypoints against z_safe on the dilated map; footholds, which they place
+    themselves, they read on `base` (`footholds.foothold_heights`): dilation would make a foot
+    beside steep ground look as if it stood on it."""
+
+    @property
+    def base(self) -> HeightMap:
+        """The map before dilation."""
+        ...
+
+
+@runtime_checkable
 class BoundedMap(Protocol):
     """A map that states its rectangle, where the planners draw their random points."""
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..locomotion.safety import SafetyLimits
 from . import geometry
+from .footholds import FootholdRule, foothold_rule_active
 from .geometry import HEADING_TOL_RAD, segments_traversable, wrap_angle
 from .protocols import HeightMap
 
@@ -42,7 +43,10 @@ def smooth_path(
          (the paper's condition, on the waypoints' headings; the second is void for i = l);
       3. the heading changes the replacement creates stay within dtheta_safe:
          |wrap(phi - theta_a)| <= dtheta_safe and |wrap(theta_{i+1} - phi)| <= dtheta_safe, with
-         phi = atan2(y_i - y_a, x_i - x_a) (the paper's Fig. 4(a) rejects w_3 for this reason).
+         phi = atan2(y_i - y_a, x_i - x_a) (the paper's Fig. 4(a) rejects w_3 for this reason);
+      4. (our addition, under a finite dz_safe) the footholds of every step of w_a, the new
+         waypoints, w_i (heading phi) and w_{i+1} keep to dz_safe (`footholds.FootholdRule`:
+         both ways the feet may fall), as the LDA-L-RRT* edges do.
     w_{a+1}, ..., w_{i-1} are replaced by waypoints w_a + k d_safe u, u = (cos phi, sin phi),
     k = 1, 2, ... while short of w_i; so every new step is d_safe long except the last of each
     segment, which is ||w_i - w_a|| - (K - 1) d_safe in (0, d_safe]. The new waypoints and w_i
@@ -54,6 +58,7 @@ def smooth_path(
     if n <= 2:
         return SmoothedPath(path.copy(), np.arange(n), np.zeros(max(n - 1, 0), dtype=bool))
     resolution = geometry.segment_resolution_m(height_map, segment_resolution_m)
+    footholds = FootholdRule(height_map, limits) if foothold_rule_active(limits) else None
     limit = limits.dtheta_safe + HEADING_TOL_RAD
     d = limits.d_safe
     out = [path[0].copy()]
@@ -80,6 +85,14 @@ def smooth_path(
             new_xy = path[a, :2] + np.arange(1, steps)[:, None] * d * (delta / length)
             if not _polyline_ok(height_map, path[a, :2], path[i, :2], new_xy, limits.z_safe, resolution):
                 continue
+            if footholds is not None:
+                # the anchor keeps the heading it has in the output (a replaced segment's phi)
+                steps_xy = np.vstack([new_xy, path[i, :2]])
+                chain = [out[-1][None], np.column_stack([steps_xy, np.full(len(steps_xy), phi)])]
+                if after is not None:
+                    chain.append(path[i + 1][None])
+                if not np.all(footholds.path_ok(np.vstack(chain))):
+                    continue
             chosen = (i, phi, new_xy)
             break
         if chosen is None:

@@ -1,0 +1,194 @@
+"""The dz_safe rule on a planner's map: consecutive footholds beside apex waypoints, and the
+footholds of walking a global edge straight.
+
+Footholds. The local planner's vertices are apex waypoints (x, y, theta); the feet land the
+lateral foot offset F (`SafetyLimits.lateral_foot_offset_m`) to either side of them,
+
+    f_+(w) = (x, y) + F n,   f_-(w) = (x, y) - F n,   n = (-sin theta, cos theta),
+
+on alternating sides. Two footholds p, q keep to the limit when
+
+    |z(p) - z(q)| <= dz_safe   and   relief(p), relief(q) <= dz_safe,
+
+relief the height range of the ground within r (`SafetyLimits.foothold_radius_m`) of the
+foothold, probed at the foot and r ahead, behind and to either side of it (along theta and n).
+The feet do not land exactly at the nominal footholds: the phase-space plan moves each foot up
+to r = max(F - lo, hi - F) within the lateral placement range, and the controller corrects it.
+On smooth ground that moves a height difference by the slope times the shift, which the margin
+of dz_safe and the phase-space plan's own check of its footholds (`psp.plan_steps`) answer for;
+the relief keeps a foot from landing where the ground jumps by more than dz_safe, and so from
+passing a terrace edge by standing on its lip, where a map bilinear on a fine grid has a point
+halfway up. (Comparing the highest ground near one foot with the lowest near the other would
+answer for every shift, but would lower the steepest side slope walked along from
+dz_safe / 2F to dz_safe / 2(F + r), by more than a quarter; in a trial that left the navigation
+loop with no global plan on hilly ground the robot walked without the rule.)
+
+Which side a vertex's foot is on depends on its depth in the tree, and RRT*'s rewiring changes
+depths (so whole subtrees swap sides), so an edge u -> v is allowed only if both ways its feet
+may fall keep to the limit: (f_+(u), f_-(v)) and (f_-(u), f_+(v)). Any tree built of such edges
+satisfies the rule whatever the first stance foot. It is conservative only where the two
+diagonals of a step differ, which on a plane (a slope along or across the path) they do not.
+
+The heights are those of the map the planner plans on, read at the footholds themselves; where
+that map is a dilation of another (`protocols.DilatedHeightMap`, the navigation loop's footprint
+map: the highest ground within F plus a clearance of each point), of the map it was dilated
+from, since the feet are placed here and dilation would make a foot beside steep ground look as
+if it stood on it. (The waypoints' own heights on the footprint map would not do: walking along
+a slope they stay level while the feet alternate up and down it.)
+
+Global edges (`edges_walkable`). LDA-G-RRT*'s vertices are d_step (0.3 m) apart and carry no
+heading, but an edge has one: the local planner would walk it in steps of d_safe with its feet
+F either side of it. An edge is allowed only if those footholds keep to the rule from whatever
+point along the edge the steps start, which keeps global paths off terrace edges, off ramps too
+steep to climb head-on, and off flanks too steep to walk across, where the local planner would
+find its targets but no steps to them. The local planner still checks its own footholds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..locomotion.safety import SafetyLimits
+from .geometry import has_point_lookup, segment_samples
+from .protocols import DilatedHeightMap, HeightMap
+
+# probe offsets of one foot in its waypoint's frame, in units of r: the foot, then ahead, behind
+# and to either side
+_PROBES = np.array([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+
+
+def foothold_heights(height_map: HeightMap) -> HeightMap:
+    """The map footholds are read on: `height_map.base` for a `DilatedHeightMap`, else itself."""
+    return height_map.base if isinstance(height_map, DilatedHeightMap) else height_map
+
+
+def foothold_rule_active(limits: SafetyLimits) -> bool:
+    """Whether `limits` limit the height change between footholds (dz_safe is finite)."""
+    return math.isfinite(limits.dz_safe)
+
+
+class FootholdRule:
+    """The foothold half of the dz_safe rule on one map (see the module docstring).
+
+    The probed ground of each waypoint state is cached (a tree's vertices take part in many
+    edges), keyed by the state itself, so a vertex whose heading changes is probed anew."""
+
+    def __init__(self, height_map: HeightMap, limits: SafetyLimits) -> None:
+        self.height_map = foothold_heights(height_map)
+        self.dz_safe = float(limits.dz_safe)
+        self.offset_m = float(limits.lateral_foot_offset_m)
+        self.radius_m = float(limits.foothold_radius_m)
+        self._point_lookup = has_point_lookup(self.height_map)
+        self._cache: dict[tuple[float, float, float], tuple[float, float, float, float]] = {}
+
+    def _probe_points(self, states: np.ndarray) -> np.ndarray:
+        """(n, 2, 5, 2) probe points of the feet f_+, f_- of waypoints (n, 3)."""
+        c, s = np.cos(states[:, 2]), np.sin(states[:, 2])
+        along = np.stack([c, s], axis=-1)
+        side = np.stack([-s, c], axis=-1)
+        sign = np.array([1.0, -1.0])[None, :, None]
+        feet = states[:, None, :2] + sign * self.offset_m * side[:, None]
+        offsets = self.radius_m * (_PROBES[None, :, :1] * along[:, None]
+                                   + _PROBES[None, :, 1:] * side[:, None])
+        return feet[:, :, None, :] + offsets[:, None]
+
+    def ground(self, states: np.ndarray) -> np.ndarray:
+        """(n, 4) (z_+, relief_+, z_-, relief_-): the height at each foot of waypoints (n, 3)
+        and the height range of its probes; NaN where a probe's height is unknown."""
+        states = np.atleast_2d(np.asarray(states, dtype=np.float64))
+        z = np.asarray(self.height_map.height(self._probe_points(states)), dtype=np.float64)
+        # ptp propagates NaN, so an unknown probe fails every comparison
+        return np.stack([z[:, 0, 0], np.ptp(z[:, 0], axis=-1), z[:, 1, 0], np.ptp(z[:, 1], axis=-1)], axis=-1)
+
+    def _ground_at(self, state: tuple[float, float, float]) -> tuple[float, float, float, float]:
+        """`ground` of one waypoint (Python floats), cached."""
+        found = self._cache.get(state)
+        if found is None:
+            if self._point_lookup:
+                found = self._ground_by_points(*state)
+            else:
+                found = tuple(self.ground(np.array([state]))[0].tolist())
+            self._cache[state] = found
+        return found
+
+    def _ground_by_points(self, x: float, y: float, theta: float) -> tuple[float, float, float, float]:
+        """`ground` of one waypoint through the map's one-point lookups."""
+        c, s = math.cos(theta), math.sin(theta)
+        at, f, r = self.height_map.height_at, self.offset_m, self.radius_m
+        out = []
+        for sign in (1.0, -1.0):
+            fx, fy = x - sign * f * s, y + sign * f * c
+            z = [at(fx + r * (u * c - v * s), fy + r * (u * s + v * c)) for u, v in _PROBES.tolist()]
+            # Python's max and min skip a NaN depending on its place, so it is caught here
+            if any(math.isnan(v) for v in z):
+                out += [math.nan, math.nan]
+            else:
+                out += [z[0], max(z) - min(z)]
+        return tuple(out)
+
+    def edge_ok_at(self, a: tuple[float, float, float], b: tuple[float, float, float]) -> bool:
+        """The rule for one edge a -> b of (x, y, theta) waypoints, in Python floats (False
+        where a height is NaN, which fails every comparison)."""
+        az_p, ar_p, az_m, ar_m = self._ground_at(a)
+        bz_p, br_p, bz_m, br_m = self._ground_at(b)
+        dz = self.dz_safe
+        return (ar_p <= dz and ar_m <= dz and br_p <= dz and br_m <= dz
+                and abs(az_p - bz_m) <= dz and abs(az_m - bz_p) <= dz)
+
+    def _steps_ok(self, ga: np.ndarray, gb: np.ndarray) -> np.ndarray:
+        """Both ways the feet may fall, for `ground` rows ga[i] -> gb[i]."""
+        dz = self.dz_safe
+        with np.errstate(invalid="ignore"):
+            steady = np.all(ga[:, 1::2] <= dz, axis=1) & np.all(gb[:, 1::2] <= dz, axis=1)
+            return steady & (np.abs(ga[:, 0] - gb[:, 2]) <= dz) & (np.abs(ga[:, 2] - gb[:, 0]) <= dz)
+
+    def edges_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Bool (n,): the rule for edges a[i] -> b[i] of waypoints (n, 3)."""
+        a = np.atleast_2d(np.asarray(a, dtype=np.float64))
+        b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+        if a.shape[0] <= 2 and self._point_lookup:
+            pairs = zip(a.tolist(), b.tolist())
+            return np.array([self.edge_ok_at(tuple(p), tuple(q)) for p, q in pairs], dtype=bool)
+        return self._steps_ok(self.ground(a), self.ground(b))
+
+    def path_ok(self, path: np.ndarray) -> np.ndarray:
+        """Bool (p - 1,): the rule for each step of a path of waypoints (p, 3)."""
+        path = np.atleast_2d(np.asarray(path, dtype=np.float64))
+        if path.shape[0] < 2:
+            return np.zeros(0, dtype=bool)
+        g = self.ground(path)
+        return self._steps_ok(g[:-1], g[1:])
+
+
+def edges_walkable(
+    rule: FootholdRule, a: np.ndarray, b: np.ndarray, d_safe: float, resolution_m: float
+) -> np.ndarray:
+    """Bool (n,): walking segment a[i] -> b[i] straight in steps of d_safe keeps the footholds
+    within dz_safe (`rule`, heading along the segment), whichever station it starts at.
+
+    Stations s_j = j L / k along the segment (k as `geometry.segment_samples` finds it for the
+    longest segment) are paired with s_j + d_safe while that is on the segment; a segment
+    shorter than d_safe is its one step."""
+    a = np.atleast_2d(np.asarray(a, dtype=np.float64))
+    b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+    if a.shape[0] == 0:
+        return np.ones(0, dtype=bool)
+    delta = b - a
+    length = np.hypot(delta[:, 0], delta[:, 1])
+    theta = np.arctan2(delta[:, 1], delta[:, 0])
+    k = segment_samples(a, b, resolution_m).shape[1] - 1
+    fraction = np.linspace(0.0, 1.0, k + 1)
+    # the step from station s_j ends at min(s_j + d_safe, L); stations past L - d_safe repeat
+    # the last full step, so every segment has k + 1 pairs and one vectorised lookup serves all
+    reach = np.minimum(d_safe / np.where(length > 0.0, length, np.inf), 1.0)
+    begin = np.minimum(fraction[None, :], 1.0 - reach[:, None])
+    end = begin + reach[:, None]
+
+    def states(f: np.ndarray) -> np.ndarray:
+        xy = a[:, None, :] + f[..., None] * delta[:, None, :]
+        return np.concatenate([xy, np.broadcast_to(theta[:, None, None], f.shape + (1,))], axis=-1)
+
+    first, second = states(begin).reshape(-1, 3), states(end).reshape(-1, 3)
+    return rule.edges_ok(first, second).reshape(a.shape[0], k + 1).all(axis=1)
