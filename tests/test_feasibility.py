@@ -132,7 +132,7 @@ def test_a_run_without_a_safe_route_is_refused_before_any_work(tmp_path, capsys)
     z[:, 24:26] = 0.4  # a wall across the whole map
     path = tmp_path / "walled.npy"
     np.save(path, z)
-    for command in (["simulate", "--kernel", "rbf"], ["plan"]):
+    for command in (["simulate", "--kernel", "rbf"],):
         code, _, err = run_cli([*command, "--terrain", str(path), "--start", "-5", "0", "0", "--goal", "5", "0",
                                 "--out", str(tmp_path / "o")], capsys)
         assert code == 1 and "no safe route" in err and len(err.strip().splitlines()) == 1

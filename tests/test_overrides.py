@@ -58,6 +58,7 @@ def test_a_margin_that_derives_nothing_is_refused(tmp_path, capsys):
     ("limits.z_safe=0.12", "z_safe", 0.12),
     ("limits.d_safe=0.2", "d_safe", 0.2),
     ("limits.dtheta_safe=0.06", "dtheta_safe", 0.06),
+    ("limits.dz_safe=0.02", "dz_safe", 0.02),
 ])
 def test_a_limit_set_outright_changes_the_plan(override, field, value, default_plan, tmp_path, capsys):
     code, err, record = _plan(tmp_path, capsys, "p", "--set", override)
@@ -71,7 +72,7 @@ def test_a_locomotion_setting_changes_the_derived_limits_and_the_plan(default_pl
     assert record is not None, err
     expected = derive_limits(LocomotionConfig(max_apex_velocity_change_m_s=0.05))
     assert record["config"]["limits"] == {"z_safe": expected.z_safe, "d_safe": expected.d_safe,
-                                          "dtheta_safe": expected.dtheta_safe}
+                                          "dtheta_safe": expected.dtheta_safe, "dz_safe": expected.dz_safe}
     assert record["config"]["limits"]["d_safe"] < default_plan["config"]["limits"]["d_safe"]
     assert _footsteps(record) != _footsteps(default_plan)
 
@@ -79,6 +80,8 @@ def test_a_locomotion_setting_changes_the_derived_limits_and_the_plan(default_pl
 def test_the_record_shows_the_limits_once_and_resolved(default_plan):
     limits = default_plan["config"]["limits"]
     derived = derive_limits(LocomotionConfig())
-    assert limits == {"z_safe": 0.15, "d_safe": derived.d_safe, "dtheta_safe": derived.dtheta_safe}
+    assert limits == {"z_safe": 0.15, "d_safe": derived.d_safe, "dtheta_safe": derived.dtheta_safe,
+                      "dz_safe": derived.dz_safe}
     text = json.dumps(default_plan["config"])
-    assert text.count('"z_safe"') == 1 and text.count('"d_safe"') == 1 and text.count('"dtheta_safe"') == 1
+    for name in ("z_safe", "d_safe", "dtheta_safe", "dz_safe"):
+        assert text.count(f'"{name}"') == 1, name

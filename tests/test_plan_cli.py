@@ -36,7 +36,7 @@ def test_plan_record_has_every_stage(hills_plan):
     assert len(record["global"]["waypoints"]) >= 2 and record["global"]["iterations"] > 0
     assert len(record["local"][0]["candidates"]) == 3
     limits = record["config"]["limits"]
-    assert set(limits) == {"d_safe", "dtheta_safe", "z_safe"} and limits["z_safe"] == 0.15
+    assert set(limits) == {"d_safe", "dtheta_safe", "z_safe", "dz_safe"} and limits["z_safe"] == 0.15
     assert set(record["timings"]) >= {"global_plan_s", "local_plan_s", "psp_s"}
     assert (out / "plan.png").read_bytes()[:4] == b"\x89PNG"
 

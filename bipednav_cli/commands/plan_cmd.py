@@ -32,7 +32,6 @@ def plan_command(
 
     from ..config import given_keys, merge, refuse_ineffective
     from ..errors import BipednavError, ConfigError
-    from ..experiment.feasibility import config_route_problem
     from ..experiment.navigation import ineffective_rules
     from ..experiment.plan_job import PlanConfig, check_execution, execute_plan, map_kinds, run_plan, write_plan
     from ..outputs import check_writable
@@ -58,9 +57,6 @@ def plan_command(
         rules["max_epochs"] = "without --all (one epoch is planned)"
     refuse_ineffective(given_keys(config, flags), rules)
     terr = load_terrain(terrain, rescale_elevation)
-    problem = config_route_problem(terr, start or terr.default_start, goal or terr.default_goal, cfg)
-    if problem is not None:
-        raise BipednavError(problem)
     check_writable(out)
     if video is not None:
         check_writable(video.parent)

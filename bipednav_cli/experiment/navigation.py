@@ -129,15 +129,18 @@ class NavigationConfig:
         """This config with the limits in force written out (what a record shows)."""
         lim = self.safety_limits()
         return dataclasses.replace(self, limits=LimitsConfig(z_safe=lim.z_safe, d_safe=lim.d_safe,
-                                                             dtheta_safe=lim.dtheta_safe))
+                                                             dtheta_safe=lim.dtheta_safe, dz_safe=lim.dz_safe))
 
 
 def ineffective_rules(config: NavigationConfig) -> dict[str, str]:
-    """Keys that would change nothing under `config` (for `config.refuse_ineffective`): the d_safe
-    margin once d_safe is set outright."""
+    """Keys that would change nothing under `config` (for `config.refuse_ineffective`): what only
+    derives d_safe or dz_safe once that limit is set outright."""
     rules: dict[str, str] = {}
     if config.limits.d_safe is not None:
         rules["locomotion.d_safe_margin_fraction"] = "when limits.d_safe is set (the margin only derives d_safe)"
+    if config.limits.dz_safe is not None:
+        rules["locomotion.dz_safe_margin_fraction"] = "when limits.dz_safe is set (the margin only derives dz_safe)"
+        rules["locomotion.leg_length_range_m"] = "when limits.dz_safe is set (the leg only derives dz_safe)"
     return rules
 
 
