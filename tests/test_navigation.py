@@ -302,6 +302,8 @@ def test_global_on_mean_map_only_when_the_risk_aware_map_has_no_route():
     assert recoveries.global_on_mean_map(ok, 1.0, risky, mean, plan_on)[2] == "risk-aware"
     assert recoveries.global_on_mean_map(blocked, 1.0, mean, mean, plan_on) == (blocked, 1.0, "mean")
     assert len(calls) == 1
+    unknown_goal = _Plan(PlannerStatus.INVALID_GOAL)
+    assert recoveries.global_on_mean_map(unknown_goal, 1.0, risky, mean, plan_on)[2] == "mean" and len(calls) == 2
 
 
 def test_the_start_is_known_ground():
@@ -310,3 +312,21 @@ def test_the_start_is_known_ground():
     z = np.full((50, 50), 0.05)
     feet = stance_footholds(_terrain(z), np.array([0.0, 0.0, 0.0]), 0.135)
     np.testing.assert_allclose(feet, [[0.0, 0.135, 0.05], [0.0, -0.135, 0.05]], atol=1e-12)
+
+
+def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypatch):
+    cfg = NavigationConfig()
+    navigator = _navigator(cfg, (3.0, 0.0))
+    calls = []
+
+    def idle_epoch(index, robot, world, budget=None):
+        calls.append(index)
+        return navigation.EpochPlan(index, np.array([3.0, 0.0]), _Plan(PlannerStatus.EXACT), 1.0, None, None, None,
+                                    None, None, None, None, {"global_plan_s": 0.0, "local_plan_s": 0.0,
+                                                             "psp_s": 0.0, "sim_s": 0.0})
+
+    monkeypatch.setattr(navigator, "epoch", idle_epoch)
+    world = MapInForce.true_map(_flat(), 0.015, 0.135)
+    nav = navigate(navigator, RobotState.at_start(np.array([-3.0, 0.0, 0.0]), cfg.locomotion), world)
+    assert len(calls) == navigation.MAX_IDLE_EPOCHS
+    assert not nav.reached_goal and nav.category == "cornered" and "no walkable plan" in nav.reason

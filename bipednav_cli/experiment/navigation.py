@@ -10,8 +10,10 @@ Each planning epoch, from the robot's state (`RobotState`) and the map in force 
    the centre-line map when the robot's own footprint is marked untraversable;
 5. the phase-space plan (PIPM) from the robot's apex velocity and stance foot;
 6. the walk, by a `Walker` (a simulator on the true terrain, or the plan itself): at most the
-   epoch's step budget, never onto a step the phase-space plan found infeasible, and no further
-   than the last pose from which the next global plan can leave (`recoveries.steps_to_leave`).
+   epoch's step budget, never onto a step the phase-space plan found infeasible (a plan whose
+   first step is infeasible walks nothing and the next epoch plans again, at most
+   `MAX_IDLE_EPOCHS` times in a row), and no further than the last pose from which the next
+   global plan can leave (`recoveries.steps_to_leave`).
 A `Learner` (the episode's sensing and retraining) sets the step budget, hears each walk and may
 replace the map in force; without one (`plan --all`) the prior map serves every epoch.
 
@@ -39,6 +41,10 @@ from ..terrain import Terrain
 from . import recoveries
 from .mapping import SamplingConfig
 from .maps import FootprintMap, GridMap
+
+MAX_IDLE_EPOCHS = 5
+"""Epochs in a row whose local plan's first step the phase-space plan rejects before the robot is
+cornered: each retry draws a new local plan from the same pose."""
 
 SAFETY_NET_S = 120.0
 """The planners' wall-clock budgets: a safety net only, so that their iteration budgets bind and
@@ -360,8 +366,8 @@ class Navigator:
         if infeasible is not None:
             # The plan itself says that step has no safe foot switch: walk up to it, never onto it.
             if infeasible == 0:
-                return ended(f"phase-space plan: step 0 is infeasible ({sp.reason[0]})", "cornered",
-                             waypoint, target, lplan, local_map)
+                return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, None,
+                                 None, timings, None, global_map)
             n_walk = infeasible
         if budget is not None:
             n_walk = min(n_walk, budget)
@@ -454,6 +460,7 @@ def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, lear
     cfg = navigator.config
     epochs: list[EpochPlan] = []
     reached, reason, category = False, "", None
+    idle = 0
     for index in range(cfg.max_epochs):
         row: dict[str, Any] = {"epoch": index, "steps": robot.steps}
         if learner is not None:
@@ -468,6 +475,10 @@ def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, lear
         if learner is not None:
             learner.observe(ep, row)
         reached, reason, category = verdict(ep, robot, cfg.goal_radius_m, navigator.max_steps)
+        idle = idle + 1 if ep.walk is None and not reason else 0
+        if idle >= MAX_IDLE_EPOCHS:
+            reason, category = (f"no walkable plan in {idle} epochs in a row: the first step of each local plan had "
+                                "no safe foot switch"), "cornered"
         if learner is not None:
             replaced = learner.finish(row, bool(reason))
             world = replaced if replaced is not None else world

@@ -101,9 +101,12 @@ def plan_global_with_recoveries(plan: GlobalPlanner, config: GlobalPlannerConfig
 def global_on_mean_map(gplan: GlobalPlan, factor: float, risky: object, mean: object,
                        plan_on: Callable[[object], tuple[GlobalPlan, float]]) -> tuple[GlobalPlan, float, str]:
     """`gplan` (made on `risky` with widening `factor`) unless it is INFEASIBLE for want of a
-    route and `risky` is not the mean map itself; then `plan_on(mean)`. Returns (plan, factor,
+    route, or its goal is INVALID on `risky` (a goal the GP knows little about), and `risky` is not
+    the mean map itself; then `plan_on(mean)`. Returns (plan, factor,
     "risk-aware" or "mean")."""
-    if risky is mean or gplan.status is not PlannerStatus.INFEASIBLE or stalled(gplan):
+    blocked = gplan.status is PlannerStatus.INVALID_GOAL or (gplan.status is PlannerStatus.INFEASIBLE
+                                                              and not stalled(gplan))
+    if risky is mean or not blocked:
         return gplan, factor, "risk-aware" if risky is not mean else "mean"
     again, again_factor = plan_on(mean)
     return again, again_factor, "mean"
