@@ -9,7 +9,7 @@ import pytest
 from PIL import Image
 
 from bipednav_cli.errors import RegistryError, TerrainError
-from bipednav_cli.terrain import Terrain, load_terrain
+from bipednav_cli.terrain import Terrain
 from bipednav_cli.terrain.resample import box_resample, box_weights, linear_weights, resample
 from terrain_helpers import one_line_error
 
