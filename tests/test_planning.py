@@ -241,6 +241,9 @@ def test_local_same_seed_same_candidates_other_seed_other_trees():
         np.testing.assert_array_equal(x.smoothed.path, y.smoothed.path)
     np.testing.assert_array_equal(a.scores, b.scores)
     assert a.chosen_index == b.chosen_index
+    trees_a = [x.result.tree.vertices for x in a.candidates]
+    trees_c = [x.result.tree.vertices for x in c.candidates]
+    assert any(ta.shape != tc.shape or not np.array_equal(ta, tc) for ta, tc in zip(trees_a, trees_c))
 
 
 # ----- the step-safety limits are an argument ---------------------------------------------------
