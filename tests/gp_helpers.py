@@ -105,3 +105,27 @@ def f64(value) -> jax.Array:
     """A strongly typed float64 array. Mixing weakly typed leaves (jnp.asarray(0.1)) with the
     strongly typed ones `fit` returns would make jit compile the same function twice."""
     return jnp.asarray(value, jnp.float64)
+
+
+SENSOR_NOISE_STD_M = 0.015
+"""The paper's observation noise (3 % of the 0.5 m elevation range)."""
+
+
+def _bump_layout() -> tuple[np.ndarray, np.ndarray]:
+    """Centres (16, 2) m and heights (16,) m of `bumpy_terrain_m`: a 4 x 4 lattice 5 m apart,
+    each centre moved by up to 1 m, heights 0.1 to 0.2 m (a local, seeded Generator)."""
+    gen = np.random.default_rng(7)
+    g = np.arange(2.5, 20.0, 5.0)
+    centres = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2) + gen.uniform(-1.0, 1.0, (16, 2))
+    return centres, gen.uniform(0.1, 0.2, 16)
+
+
+def bumpy_terrain_m(X_m: np.ndarray) -> np.ndarray:
+    """Sixteen Gaussian bumps (std 0.7 m, 0.1 to 0.2 m high) spread over the whole 20 m x 20 m
+    extent on a gentle slope, z = 0.01 x + sum_k h_k exp(-|p - c_k|^2 / (2 (0.7 m)^2)), in
+    metres (like the embedded `hills`). The bumps reach the corners, where a neural-network
+    kernel whose sigmoid units bend only near the map's centre cannot follow them."""
+    X_m = np.asarray(X_m, np.float64)
+    centres, heights = _bump_layout()
+    d2 = np.sum((X_m[:, None, :] - centres[None, :, :]) ** 2, axis=-1)
+    return 0.01 * X_m[:, 0] + np.exp(-d2 / (2 * 0.7**2)) @ heights

@@ -169,7 +169,7 @@ def test_constrain_unconstrain_round_trip(name, seed, scale, noise):
     shifted = jax.tree_util.tree_map(lambda v: v - 50.0, raw)
     back = constrain(shifted)
     assert float(back.noise_variance) > 0
-    for field in type(back.kernel).positive:
+    for field in type(back.kernel).positive + type(back.kernel).log_positive:
         assert np.all(np.asarray(getattr(back.kernel, field)) > 0)
 
 

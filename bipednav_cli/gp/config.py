@@ -19,7 +19,13 @@ class GPConfig:
     lr_mlp: float = 0.001
     init_lengthscale: float = 0.1
     init_noise_variance: float = 1.0
-    nn_bias: float = 1.0
+    nugget_start: bool = True
+    """The first fit also runs from a second start whose noise variance is the prior data's nugget
+    (`initial.nugget_variance`) and keeps the fit with the lower objective (`TerrainGP.fit`)."""
+    nn_bias: float | None = None
+    """Initial bias of the NN kernel; None: `kernels.nn_initial_bias(init_lengthscale)` = 200 at
+    the default lengthscale, so its sigmoid units bend out to the edge of the map (a bias of 1
+    kept them within 0.7 m of its centre, and the fit could not grow it in time)."""
     ak_lengthscales: tuple[float, float] = (0.1, 0.5)
     ak_num_lengthscales: int = 10
     sparse: bool = False
@@ -43,9 +49,11 @@ class GPConfig:
             raise ValueError("max_fit_points must be at least 1 (or None)")
         if self.iterations_retrain < 0:
             raise ValueError("iterations_retrain must be non-negative")
-        for name in ("lr_hyper", "lr_mlp", "init_lengthscale", "init_noise_variance", "nn_bias"):
+        for name in ("lr_hyper", "lr_mlp", "init_lengthscale", "init_noise_variance"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive")
+        if self.nn_bias is not None and not self.nn_bias > 0:
+            raise ValueError("nn_bias must be positive (or None)")
         lo, hi = self.ak_lengthscales
         if not 0 < lo <= hi:
             raise ValueError("ak_lengthscales must be (low, high) with 0 < low <= high")

@@ -1,8 +1,9 @@
 """Fitting: maximise the marginal likelihood (exact) or the collapsed bound (SGPR) with Adam.
 
 The whole optimisation is one compiled `lax.scan`; positive hyperparameters are optimised as
-softplus^-1 of their value (`transforms.py`). The Attentive Kernel's MLP weights take their own
-learning rate (its authors: 0.01 for amplitude and noise, 0.001 for the network).
+softplus^-1 or log of their value, as their kernel lists them (`transforms.py`). The Attentive
+Kernel's MLP weights take their own learning rate (its authors: 0.01 for amplitude and noise,
+0.001 for the network).
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 Every kernel implements `embed(x)` (per-point features, the identity unless the kernel has
 input-dependent parts) and `evaluate(e1, e2)` (the covariance of two embedded points). The one
 helper `gram(kernel, X1, X2)` vmaps that formula into a matrix, so a new kernel is a formula, not
-a matrix routine. Positive hyperparameters are listed in `positive`; `fit` optimises them through
-a softplus (see `transforms.py`).
+a matrix routine. Positive hyperparameters are listed in `positive` (optimised through a softplus)
+or `log_positive` (optimised as logarithms); see `transforms.py`.
 
 Inputs are the scaled coordinates of `scaling.InputScaler` (world metres divided by the half-span
 of the terrain), outputs standardised; `regressor.py` converts hyperparameters back to metres.
@@ -29,6 +29,7 @@ class Kernel:
     """Base class: `evaluate(embed(x1), embed(x2))` is k(x1, x2)."""
 
     positive: ClassVar[tuple[str, ...]] = ()
+    log_positive: ClassVar[tuple[str, ...]] = ()
 
     def embed(self, x: jax.Array) -> Any:
         """Per-point features that `evaluate` consumes; the identity by default."""
@@ -104,13 +105,23 @@ class NeuralNetwork(Kernel):
     This numerator form is Williams' augmented-input kernel (x~ = (1, x), covariance
     diag(sigma0^2, S)) with bias = 2 sigma0^2, hence positive semi-definite for bias >= 0. The
     argument stays below 1 on the diagonal, so k(x, x) < signal_variance * pi / 2.
+
+    It is the covariance of an infinite net of sigmoid units erf(u + w^T x), u ~ N(0, sigma0^2),
+    w ~ N(0, 2 S): a unit bends where u + w^T x = 0, about sqrt(bias / 2) * lengthscale from
+    the origin. Beyond that reach the prior is nearly constant along rays from the origin (fitted
+    on `hills` with bias 5.5, lengthscale 0.12: correlation 0.998 between points 1 m apart 8 m
+    out, 0.85 at the centre), and bumps there can only be explained as noise. Fitted terrains
+    want the reach far beyond the map (bias 1e2 to 1e4, or the limit bias -> infinity with
+    lengthscale * sqrt(bias) fixed), so all four hyperparameters are `log_positive`: Adam moves
+    them by factors, where through a softplus the bias and amplitude could grow by only about
+    iterations * learning rate.
     """
 
     lengthscale_x: jax.Array
     lengthscale_y: jax.Array
     bias: jax.Array
     signal_variance: jax.Array
-    positive: ClassVar[tuple[str, ...]] = ("lengthscale_x", "lengthscale_y", "bias", "signal_variance")
+    log_positive: ClassVar[tuple[str, ...]] = ("lengthscale_x", "lengthscale_y", "bias", "signal_variance")
 
     def embed(self, x):
         return x / jnp.stack([self.lengthscale_x, self.lengthscale_y])
@@ -300,8 +311,16 @@ def _make_rbf(key, *, lengthscale=0.1, signal_variance=1.0, **_):
     return RBF(jnp.asarray(lengthscale, jnp.float64), jnp.asarray(signal_variance, jnp.float64))
 
 
-def _make_nn(key, *, lengthscale=0.1, bias=1.0, signal_variance=1.0, **_):
+def nn_initial_bias(lengthscale: float, reach: float = 1.0) -> float:
+    """bias = 2 (reach / lengthscale)^2: the bias whose sigmoid units bend out to `reach` from
+    the origin, sqrt(bias / 2) * lengthscale = reach (see `NeuralNetwork`). With the scaled
+    inputs, reach 1 is the half-span of the map."""
+    return 2.0 * (reach / lengthscale) ** 2
+
+
+def _make_nn(key, *, lengthscale=0.1, bias=None, signal_variance=1.0, **_):
     f = lambda v: jnp.asarray(v, jnp.float64)
+    bias = nn_initial_bias(lengthscale) if bias is None else bias
     return NeuralNetwork(f(lengthscale), f(lengthscale), f(bias), f(signal_variance))
 
 

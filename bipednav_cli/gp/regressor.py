@@ -8,6 +8,7 @@ between retrains, and separate fit / predict / compile timings.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any, Callable, NamedTuple
 
@@ -20,6 +21,7 @@ from ..seeding import jax_key, rng
 from .config import GPConfig
 from .exact import ExactPosterior, condition, extend_factor, predict, weights_from_factor
 from .fit import fit
+from .initial import nugget_variance
 from .kernels import Attentive, NeuralNetwork, RBF, gram, make_kernel
 from .local import Clusters, cluster_queries, predict_local
 from .model import GPModel, Prediction, TrainData, bucket_size, pad_data
@@ -131,19 +133,25 @@ class TerrainGP:
 
     # ------------------------------------------------------------------ fitting
     def fit(self, X_m: np.ndarray, z_m: np.ndarray, iterations: int | None = None) -> None:
-        """First fit on prior data: scalers from it, then `iterations_initial` Adam steps."""
+        """First fit on prior data: scalers from it, then `iterations_initial` Adam steps from the
+        initial model and (`nugget_start`) from it with the noise variance set to the data's
+        nugget (`initial.nugget_variance`); the fit with the lower objective is kept."""
         X_m, z_m = _check_xy(X_m, z_m)
         if len(z_m) < 1:
             raise ValueError("the GP needs at least one observation")
         self.output_scaler = OutputScaler.fit(z_m)
         self._X = self.input_scaler(X_m)
         self._y = self.output_scaler(z_m)
-        self._train(self.config.iterations_initial if iterations is None else iterations)
+        starts = [self.model]
+        if self.config.nugget_start:
+            nugget = jnp.asarray(nugget_variance(self._X, self._y), jnp.float64)
+            starts.append(dataclasses.replace(self.model, noise_variance=nugget))
+        self._train(self.config.iterations_initial if iterations is None else iterations, starts)
 
     def retrain(self, iterations: int | None = None) -> None:
         """Warm-started refit on all data so far (`iterations_retrain` steps by default)."""
         self._require_fitted()
-        self._train(self.config.iterations_retrain if iterations is None else iterations)
+        self._train(self.config.iterations_retrain if iterations is None else iterations, [self.model])
 
     def add_and_retrain(self, X_m: np.ndarray, z_m: np.ndarray, iterations: int | None = None) -> None:
         """`add` then `retrain` in one: the new observations join the data and the warm-started
@@ -155,16 +163,24 @@ class TerrainGP:
             self._y = np.concatenate([self._y, self.output_scaler(z_m)])
         self.retrain(iterations)
 
-    def _train(self, iterations: int) -> None:
+    def _train(self, iterations: int, starts: list[GPModel]) -> None:
+        """`iterations` Adam steps from each model in `starts` on the same data; the fit whose
+        last objective is lowest becomes the model."""
         data = self._padded()
         Z = self._choose_inducing() if self.config.sparse else None
         t0 = time.perf_counter()
         c0 = self._compiled.seconds
         if iterations > 0:
-            result = self._compiled(fit, self.model, self._fit_data(data), Z, iterations=iterations,
-                                    lr_hyper=self.config.lr_hyper, lr_mlp=self.config.lr_mlp)
-            self.model = result.model
-            self.losses.extend(np.asarray(result.losses).tolist())
+            fit_data = self._fit_data(data)
+            results = [self._compiled(fit, start, fit_data, Z, iterations=iterations,
+                                      lr_hyper=self.config.lr_hyper, lr_mlp=self.config.lr_mlp)
+                       for start in starts]
+            # The likelihood of sparse terrain samples has an optimum that calls the bumps noise
+            # beside the one that fits them, and which start reaches which depends on kernel and
+            # data; the objective told them apart in every case measured (bench_maps, tests).
+            best = min(results, key=lambda r: float(r.losses[-1]))
+            self.model = best.model
+            self.losses.extend(np.asarray(best.losses).tolist())
         self._data = data
         self._condition()
         jax.block_until_ready(self._post)
