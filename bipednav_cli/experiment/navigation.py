@@ -54,7 +54,7 @@ INITIAL_ITERATIONS = 150
 LR_HYPER = 0.03
 """The first fit of a navigation map: 150 Adam steps at a learning rate of 0.03 reach the maps of
 the research code's 450 at 0.01 (`bipednav map` on hills: rmse 0.0302 / 0.0304 m for RBF,
-0.0824 / 0.0822 for NN, 0.0302 / 0.0304 for AK; on N37W112 AK 0.0272 / 0.0277) in a third of the
+0.0320 / 0.0318 for NN, 0.0302 / 0.0304 for AK; on N37W112 AK 0.0272 / 0.0277) in a third of the
 time."""
 
 FIT_POINTS = 600
