@@ -75,7 +75,7 @@ def _records(folder: Path) -> dict[str, dict]:
 def test_tiny_sweep_writes_one_row_and_one_record_per_run(baseline):
     rows = pd.read_csv(baseline / "runs.csv")
     assert list(rows["run_id"]) == ["rbf__hills__seed0", "rbf__hills__seed1"]
-    assert list(rows.columns) == list(records.RUN_COLUMNS) == ["run_id", "protocol", *records.SUMMARY_COLUMNS]
+    assert list(rows.columns) == list(records.RUN_COLUMNS) == ["run_id", "protocol", "varied", *records.SUMMARY_COLUMNS]
     assert set(rows["kernel"]) == {"rbf"} and set(rows["terrain"]) == {"hills"} and list(rows["seed"]) == [0, 1]
     assert set(rows["retrain_every_steps"]) == {10} and (rows["steps"] <= 20).all()
     for run_id in rows["run_id"]:
@@ -155,7 +155,7 @@ def test_a_run_that_raises_is_recorded_and_the_sweep_goes_on(monkeypatch, tmp_pa
     record = json.loads((out / "runs" / "rbf__hills__seed1" / "run.json").read_text())
     assert record["error"]["type"] == "RuntimeError" and "Traceback" in record["error"]["traceback"]
     code, report, _ = run_cli(["report", str(out)], capsys)
-    assert code == 0 and "0/2 (0 %, 2 raised)" in report
+    assert code == 0 and "0/2 (0 % [0, 66], 2 raised)" in report
 
 
 def _fake_job(job: sweep_worker.RunJob) -> RunOutput:
