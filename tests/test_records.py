@@ -20,7 +20,7 @@ from bipednav_cli.records import (
 
 
 def _row(**changes):
-    row = {"run_id": "ak__hills__seed1", "protocol": "paper", "kernel": "ak", "terrain": "hills", "seed": 1,
+    row = {"run_id": "ak__hills__seed1", "protocol": "paper", "varied": "traversability.kappa=1", "kernel": "ak", "terrain": "hills", "seed": 1,
            "backend": "pipm", "reached_goal": True, "outcome": "reached", "reason": "reached", "steps": 638, "total_time_s": 0.1 + 0.2,
            "retrain_every_steps": 20, "path_error_m2": 2.0357e-4, "path_error_mean_abs_m": 1 / 3,
            "path_std_m": 0.0258, "env_error_sum_m": 52.6, "env_error_mean_m": 52.6 / 2500,
