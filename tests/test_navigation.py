@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from bipednav_cli.config import merge
-from bipednav_cli.experiment import navigation, recoveries
+from bipednav_cli.experiment import navigation, recoveries, verdicts
 from bipednav_cli.experiment.maps import FootprintMap, GridMap
-from bipednav_cli.experiment.navigation import MapInForce, NavigationConfig, Navigator, RobotState, navigate
+from bipednav_cli.experiment.navigation import NavigationConfig, Navigator, RobotState, navigate
+from bipednav_cli.experiment.world import MapInForce
 from bipednav_cli.experiment.plan_job import run_plan
 from bipednav_cli.experiment.walkers import PlanWalker
 from bipednav_cli.locomotion import LocomotionConfig, derive_limits, default_limits
@@ -132,18 +133,18 @@ def test_at_local_target_tells_the_goal_from_a_dead_end():
 def test_verdict_order():
     robot = RobotState(np.array([2.9, 0.0, 0.0]), 0.4, "left", 30)
     ep = navigation.EpochPlan(0, np.array([3.0, 0.0]), None, 1.0, None, None, None, None, None, None, None, {})
-    assert navigation.verdict(ep, robot, 0.3) == (True, "reached the goal in 30 steps", "reached")
+    assert verdicts.verdict(ep, robot, 0.3) == (True, "reached the goal in 30 steps", "reached")
     far = dataclasses.replace(robot, pose=np.array([0.0, 0.0, 0.0]))
-    assert navigation.verdict(ep, far, 0.3) == (False, "", None)
-    assert navigation.verdict(ep, far, 0.3, max_steps=30)[1:] == ("step budget of 30 steps ran out", "budget_spent")
+    assert verdicts.verdict(ep, far, 0.3) == (False, "", None)
+    assert verdicts.verdict(ep, far, 0.3, max_steps=30)[1:] == ("step budget of 30 steps ran out", "budget_spent")
     at_goal = ep._replace(failure=recoveries.AT_GOAL)
-    assert navigation.verdict(at_goal, far, 0.3)[0] is True
+    assert verdicts.verdict(at_goal, far, 0.3)[0] is True
     failed = ep._replace(failure="fell: no foot switch", category="unsafe_fell")
-    assert navigation.verdict(failed, robot, 0.3) == (False, "fell: no foot switch", "unsafe_fell")
+    assert verdicts.verdict(failed, robot, 0.3) == (False, "fell: no foot switch", "unsafe_fell")
 
 
 def test_status_categories():
-    cat = navigation.status_category
+    cat = verdicts.status_category
     assert cat(PlannerStatus.TIMEOUT, first=False) == cat(PlannerStatus.APPROXIMATE, first=True) == "planner_timeout"
     assert cat(PlannerStatus.INVALID_START, first=True) == cat(PlannerStatus.INVALID_GOAL, first=True) \
         == "invalid_start_goal"
@@ -238,7 +239,7 @@ def _belief_with_a_doubtful_band():
 
 
 def test_kappa_makes_ground_with_a_doubtful_upper_bound_untraversable():
-    from bipednav_cli.experiment.navigation import TraversabilityConfig
+    from bipednav_cli.experiment.world import TraversabilityConfig
 
     terrain, mean, var = _belief_with_a_doubtful_band()
     point = np.array([0.0, 0.0])
@@ -260,7 +261,7 @@ def test_kappa_makes_ground_with_a_doubtful_upper_bound_untraversable():
 
 
 def test_clearance_keeps_the_path_away_from_untraversable_ground():
-    from bipednav_cli.experiment.navigation import TraversabilityConfig
+    from bipednav_cli.experiment.world import TraversabilityConfig
 
     z = np.zeros((50, 50))
     z[np.ix_(np.abs(X - 0.0) < 0.3, np.abs(X - 0.0) < 0.3)] = 0.4  # one tall node at the origin
@@ -276,7 +277,7 @@ def test_clearance_keeps_the_path_away_from_untraversable_ground():
 def test_a_foothold_stood_on_is_never_made_an_obstacle():
     terrain, mean, var = _belief_with_a_doubtful_band()
     foothold = np.array([[0.1, 0.2, 0.02]])
-    from bipednav_cli.experiment.navigation import TraversabilityConfig
+    from bipednav_cli.experiment.world import TraversabilityConfig
 
     world = MapInForce.from_prediction(terrain, mean + 0.1, var, 0.135, TraversabilityConfig(kappa=2.0),
                                        known_safe=foothold)

@@ -55,6 +55,7 @@ def plan_command(
         rules.update({"gp.": "with --map true (no GP is fitted)", "sampling.samples": "with --map true (no prior samples)"})
     if not all_targets:
         rules["max_epochs"] = "without --all (one epoch is planned)"
+    rules["max_retraces"] = "for plan (its answer is one forward plan; retracing is the episode's recovery)"
     refuse_ineffective(given_keys(config, flags), rules)
     terr = load_terrain(terrain, rescale_elevation)
     check_writable(out)

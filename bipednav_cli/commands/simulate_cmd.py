@@ -31,9 +31,8 @@ def simulate_command(
 
     from ..config import given_keys, merge, refuse_ineffective
     from ..errors import BipednavError
-    from ..experiment.episode import EpisodeConfig, run_episode, write_episode
+    from ..experiment.episode import EpisodeConfig, ineffective_rules, run_episode, write_episode
     from ..experiment.feasibility import config_route_problem
-    from ..experiment.navigation import ineffective_rules
     from ..gp.kernels import KERNELS
     from ..outputs import check_writable
     from ..sim import check_backend_options

@@ -45,10 +45,12 @@ from ..provenance import provenance
 from ..records import EPOCHS_CSV, RUN_JSON, RUN_PNG
 from ..seeding import rng
 from ..sensing import RangeSensor, SensorConfig
-from ..sim import check_backend_options, make_simulator
+from ..sim import SIMULATORS, capable_backends, check_backend_options, make_simulator
 from ..terrain import Terrain
 from .mapping import prior_samples
-from .navigation import EpochPlan, MapInForce, NavigationConfig, Navigator, RobotState, navigate
+from . import navigation
+from .navigation import EpochPlan, NavigationConfig, Navigator, RobotState, navigate
+from .world import MapInForce
 from .walkers import SimulatorWalker
 
 
@@ -75,11 +77,20 @@ class EpisodeConfig(NavigationConfig):
             raise ConfigError("max_steps must be at least 1")
 
 
+def ineffective_rules(config: EpisodeConfig) -> dict[str, str]:
+    """`navigation.ineffective_rules`, and `max_retraces` with a backend that cannot walk backward."""
+    rules = navigation.ineffective_rules(config)
+    if not SIMULATORS.get(config.backend).walks_backward:
+        rules["max_retraces"] = (f"with backend {config.backend} (it cannot walk backward; "
+                                 f"only {' and '.join(capable_backends('walks_backward'))} can)")
+    return rules
+
+
 EPOCH_COLUMNS = (
     "epoch", "steps", "n_train", "retrained", "fit_time_s", "predict_time_s", "global_plan_s",
     "local_plan_s", "psp_s", "sim_s", "env_error_sum_m", "env_error_mean_m", "env_std_m",
     "path_error_m2", "path_error_mean_abs_m", "path_std_m", "steps_walked", "global_status",
-    "global_cone_factor", "global_map", "local_status", "local_map",
+    "global_cone_factor", "global_map", "local_status", "local_map", "recovery",
 )
 """Columns of epochs.csv, one row per planning epoch. The map of the epoch is the one measured;
 `retrained` says it was fitted for this epoch (the first fit for epoch 0), and `fit_time_s` /
@@ -269,7 +280,8 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
     gp.fit(X0, y0)
     world = predict_map(terrain, gp, config, stance_footholds(terrain, start_a, loc.lateral_foot_offset_m))
     learner = EpisodeLearner(terrain, config, sensor, gp, world, X0, start_a)
-    walker = SimulatorWalker(simulator, terrain, limits, seed, loc)
+    walker = SimulatorWalker(simulator, terrain, limits, seed, loc,
+                             walks_backward=SIMULATORS.get(config.backend).walks_backward)
     navigator = Navigator(config, goal_a, walker, global_rng=rng(seed, "global_rrt"),
                           local_rng=rng(seed, "local_rrt"), model_error=predictor, max_steps=config.max_steps)
     hear = None if on_epoch is None else (lambda ep, row: on_epoch(learner.rows[-1]))

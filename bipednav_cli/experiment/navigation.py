@@ -14,18 +14,20 @@ Each planning epoch, from the robot's state (`RobotState`) and the map in force 
    first step is infeasible walks nothing and the next epoch plans again, at most
    `MAX_IDLE_EPOCHS` times in a row), and no further than the last pose from which the next
    global plan can leave (`recoveries.steps_to_leave`).
+An epoch that finds the robot cornered (no way ahead within its heading limits on the map in
+force) walks it back over its own trail instead, when the walker can walk backward and
+`max_retraces` allows (`Navigator.retrace`, `recoveries.retrace_target`).
 A `Learner` (the episode's sensing and retraining) sets the step budget, hears each walk and may
 replace the map in force; without one (`plan --all`) the prior map serves every epoch.
 
 The loop ends when the robot is within `goal_radius_m` of the goal (as the map allows the feet),
 stands at the goal's foot-room point, a stage fails, the robot falls or steps on untraversable
-ground, or a step or epoch budget runs out (`verdict`).
+ground, or a step or epoch budget runs out (`verdicts.verdict`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from typing import Any, Callable, NamedTuple, Protocol
 
@@ -37,10 +39,10 @@ from ..locomotion import LimitsConfig, LocomotionConfig, SafetyLimits, StepPlan,
 from ..locomotion.features import ModelErrorPredictor
 from ..planning import GlobalPlan, GlobalPlannerConfig, LocalPlan, LocalPlannerConfig, PlannerStatus, plan_global, plan_local
 from ..sim import Execution
-from ..terrain import Terrain
 from . import recoveries
 from .mapping import SamplingConfig
-from .maps import FootprintMap, GridMap
+from .verdicts import status_category, verdict
+from .world import MapInForce, TraversabilityConfig
 
 MAX_IDLE_EPOCHS = 5
 """Epochs in a row whose local plan's first step the phase-space plan rejects before the robot is
@@ -77,26 +79,6 @@ def _local_defaults() -> LocalPlannerConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class TraversabilityConfig:
-    """Which ground the planners treat as traversable on the map in force.
-
-    A point is traversable when mu + kappa sigma <= z_safe (mu, sigma the GP's mean and
-    predictive std; kappa = 0 is the paper's mean-only rule), and the CoM path keeps
-    `clearance_m` from any point that is not (the feet keep it beyond the lateral foot offset)."""
-
-    kappa: float = 0.0
-    """Standard deviations of the GP added to its mean before the z_safe test."""
-    clearance_m: float = 0.0
-    """Distance the CoM path (and the feet, beyond their offset) keeps from untraversable ground."""
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.kappa) and self.kappa >= 0):
-            raise ConfigError(f"traversability.kappa must be non-negative, got {self.kappa!r}")
-        if not (math.isfinite(self.clearance_m) and self.clearance_m >= 0):
-            raise ConfigError(f"traversability.clearance_m must be non-negative, got {self.clearance_m!r}")
-
-
-@dataclasses.dataclass(frozen=True)
 class NavigationConfig:
     """What the navigation loop plans with: the limits, the locomotion model, both planners, the
     prior samples and the terrain GP, and the loop's own budgets. `plan` runs on exactly this;
@@ -117,12 +99,17 @@ class NavigationConfig:
     goal_radius_m: float = 0.3
     """The goal is reached when the robot's waypoint is this near it (the global planner's goal
     radius: nearer than that, LDA-G-RRT* has no waypoint left to give)."""
+    max_retraces: int = 5
+    """How many times a cornered robot may walk back over its trail in one run
+    (`recoveries.retrace_target`); 0 ends the run cornered, as the paper's loop does."""
 
     def __post_init__(self) -> None:
         if not self.goal_radius_m > 0:
             raise ConfigError("goal_radius_m must be positive")
         if self.max_epochs < 1:
             raise ConfigError("max_epochs must be at least 1")
+        if self.max_retraces < 0:
+            raise ConfigError("max_retraces must be non-negative")
         if self.target_shift_max_m < 0:
             raise ConfigError("target_shift_max_m must be non-negative")
         self.safety_limits()  # limits that cannot be derived are refused now, not mid-run
@@ -162,85 +149,26 @@ class RobotState:
     """The stance foot at that apex, 'left' or 'right'."""
     steps: int = 0
     """Steps walked so far."""
+    trail: np.ndarray | None = None
+    """(m, 3) the apex poses walked through, oldest first, `pose` last: ground the robot has
+    stood on (`recoveries.retrace_target`). None: `pose` alone."""
+
+    def __post_init__(self) -> None:
+        self.pose = np.asarray(self.pose, np.float64)
+        if self.trail is None:
+            self.trail = self.pose[None, :].copy()
+
+    def walked_to(self, poses: np.ndarray, velocity_m_s: float, stance: str) -> "RobotState":
+        """The robot after walking one step to each of `poses` ((n, 3), n >= 1), the last its new pose."""
+        poses = np.asarray(poses, np.float64).reshape(-1, 3)
+        return RobotState(poses[-1].copy(), velocity_m_s, stance, self.steps + len(poses),
+                          np.vstack([self.trail, poses]))
 
     @classmethod
     def at_start(cls, start: np.ndarray, locomotion: LocomotionConfig) -> "RobotState":
         """Standing at `start` with the nominal apex velocity on the first stance foot."""
         return cls(np.asarray(start, np.float64).copy(), locomotion.nominal_apex_velocity_m_s,
                    locomotion.first_stance_foot)
-
-
-class MapInForce:
-    """The map the planners see this epoch, from heights and variances at the grid nodes.
-
-    - `belief`: the GP's mean and std (`GridMap`): the heights the phase-space plan follows and
-      the std of the information term;
-    - `grid`: what the planners test against z_safe, mu + kappa sigma (`TraversabilityConfig`),
-      never above the height a foot measured at the nodes around a foothold the robot has
-      stood on (`known_safe`), and dilated by the clearance (the highest height within
-      `clearance_m`, `FootprintMap`);
-    - `foot`: the same within the lateral foot offset plus the clearance, for the local planner,
-      whose waypoints have a foot on either side;
-    - `mean_grid`: the GP mean dilated by the clearance, for a global plan that finds no route
-      on `grid` (`recoveries.global_on_mean_map`).
-    With kappa 0, no clearance and no foothold, `grid` is `belief` itself."""
-
-    def __init__(self, terrain: Terrain, mean: np.ndarray, var: np.ndarray, belief: GridMap,
-                 foot_offset_m: float, traversability: TraversabilityConfig = TraversabilityConfig(),
-                 known_safe: np.ndarray | None = None) -> None:
-        self.terrain = terrain
-        self.mean, self.var = np.asarray(mean), np.asarray(var)
-        self.belief = belief
-        upper = belief
-        known = np.empty((0, 3)) if known_safe is None else np.asarray(known_safe, np.float64).reshape(-1, 3)
-        if traversability.kappa > 0 or len(known):
-            heights = self.mean + traversability.kappa * np.sqrt(np.maximum(self.var, 0.0))
-            heights = clamp_to_footholds(terrain, heights, known)
-            upper = GridMap.from_prediction(terrain, heights, self.var)
-        clearance = traversability.clearance_m
-        self.grid = FootprintMap(upper, clearance) if clearance > 0 else upper
-        self.foot = FootprintMap(upper, foot_offset_m + clearance)
-        if upper is belief:
-            self.mean_grid = self.grid
-        else:
-            self.mean_grid = FootprintMap(belief, clearance) if clearance > 0 else belief
-
-    @classmethod
-    def from_prediction(cls, terrain: Terrain, mean: np.ndarray, var: np.ndarray, foot_offset_m: float,
-                        traversability: TraversabilityConfig = TraversabilityConfig(),
-                        known_safe: np.ndarray | None = None) -> "MapInForce":
-        """A GP's predictions at `terrain.grid_points()` as the map."""
-        mean, var = np.asarray(mean), np.asarray(var)
-        return cls(terrain, mean, var, GridMap.from_prediction(terrain, mean, var), foot_offset_m, traversability,
-                   known_safe)
-
-    @classmethod
-    def true_map(cls, terrain: Terrain, sigma_m: float, foot_offset_m: float,
-                 traversability: TraversabilityConfig = TraversabilityConfig()) -> "MapInForce":
-        """The terrain itself, with the sensor noise as its constant std."""
-        mean = terrain.grid_heights()
-        return cls(terrain, mean, np.full_like(mean, float(sigma_m) ** 2), GridMap.true_map(terrain, sigma_m),
-                   foot_offset_m, traversability)
-
-
-def clamp_to_footholds(terrain: Terrain, heights: np.ndarray, footholds: np.ndarray) -> np.ndarray:
-    """`heights` (flat, at `terrain.grid_points()`) with the four nodes around each foothold
-    (x, y, z) lowered to at most z: the foot stood there, so a refit never makes that ground an
-    obstacle. Bilinear lookups between those nodes then give at most the measured height."""
-    if not len(footholds):
-        return heights
-    out = np.array(heights, dtype=np.float64).reshape(terrain.shape)
-    x0, x1, y0, y1 = terrain.extent_m
-    ny, nx = terrain.shape
-    fx = (footholds[:, 0] - x0) / (x1 - x0) * (nx - 1)
-    fy = (footholds[:, 1] - y0) / (y1 - y0) * (ny - 1)
-    inside = (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1) & np.isfinite(footholds[:, 2])
-    for ix, iy, z in zip(fx[inside], fy[inside], footholds[inside, 2]):
-        cols = sorted({int(np.floor(ix)), min(int(np.floor(ix)) + 1, nx - 1)})
-        rows = sorted({int(np.floor(iy)), min(int(np.floor(iy)) + 1, ny - 1)})
-        block = out[np.ix_(rows, cols)]
-        out[np.ix_(rows, cols)] = np.minimum(block, z)
-    return out.reshape(-1)
 
 
 class Walk(NamedTuple):
@@ -260,6 +188,9 @@ class Walk(NamedTuple):
 
 class Walker(Protocol):
     """Walks the first `n_steps` steps of an epoch's phase-space plan."""
+
+    walks_backward: bool
+    """Whether it can walk the retrace recovery's backward walk (`recoveries.backward_path`)."""
 
     def walk(self, path: np.ndarray, step_plan: StepPlan, n_steps: int, epoch: int, robot: RobotState) -> Walk:
         """Walk steps 0 .. n_steps - 1 of `step_plan`, made through the apex waypoints `path`."""
@@ -293,6 +224,9 @@ class EpochPlan(NamedTuple):
     """The failure's category (a key of `records.OUTCOMES`), or None."""
     global_map: str = "mean"
     """The map LDA-G-RRT* planned on: 'risk-aware' (mu + kappa sigma) or 'mean'."""
+    recovery: str | None = None
+    """'retrace' when the robot, cornered, walked back over its trail this epoch (`global_plan`
+    and the statuses are then the cornered plan's, `target` the pose walked back to)."""
 
 
 class Navigator:
@@ -308,6 +242,7 @@ class Navigator:
         self.global_rng, self.local_rng = global_rng, local_rng
         self.model_error = model_error
         self.max_steps = max_steps
+        self.retraces = 0
 
     def epoch(self, index: int, robot: RobotState, world: MapInForce, budget: int | None = None) -> EpochPlan:
         """Plan and walk one epoch (see the module docstring); `budget` caps the steps walked."""
@@ -329,8 +264,11 @@ class Navigator:
         timings["global_plan_s"] = time.perf_counter() - t0
 
         def ended(failure: str, category: str, waypoint=None, target=None, lplan=None, local_map=None) -> EpochPlan:
-            return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, None, None,
-                             failure, timings, category, global_map)
+            cornered = EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, None, None,
+                                 failure, timings, category, global_map)
+            if category != "cornered":
+                return cornered
+            return self.retrace(cornered, robot, world) or cornered
 
         if gplan.status is not PlannerStatus.EXACT:
             return ended(gplan.failure_message(), status_category(gplan.status, first=index == 0))
@@ -381,40 +319,73 @@ class Navigator:
                          walk.failure, timings, walk.category, global_map)
 
 
-def status_category(status: PlannerStatus, *, first: bool) -> str:
-    """The run's outcome category when a planner ends with `status` (not EXACT): a budget spent
-    is a planner timeout; an invalid start or goal on the first plan is the user's; later, or an
-    INFEASIBLE plan, the map in force leaves the robot no way ahead (cornered)."""
-    if status in (PlannerStatus.TIMEOUT, PlannerStatus.APPROXIMATE):
-        return "planner_timeout"
-    if first and status in (PlannerStatus.INVALID_START, PlannerStatus.INVALID_GOAL):
-        return "invalid_start_goal"
-    return "cornered"
+    def retrace(self, cornered: EpochPlan, robot: RobotState, world: MapInForce) -> EpochPlan | None:
+        """The cornered epoch turned into a walk back over the robot's trail, or None (no retrace
+        left, a walker that cannot walk backward, no pose to leave from, or a backward plan whose
+        first step is infeasible). The pose walked back to is `recoveries.retrace_target`'s: one
+        from which LDA-G-RRT* finds a route (EXACT, stopping at its first) with a reachable local
+        waypoint, and LDA-L-RRT*,
+        on 1 / `recoveries.RETRACE_CHECK_DIVISOR` of its iterations, an EXACT plan to it (a global
+        path may turn round where the feet cannot). The robot stops, walks `recoveries.backward_path` (set off at the nominal
+        apex velocity, its stance foot's name swapped) and, back there, faces the way it faced
+        then and sets off again at the nominal velocity."""
+        cfg, lim, loc = self.config, self.limits, self.config.locomotion
+        if self.retraces >= cfg.max_retraces or not self.walker.walks_backward or len(robot.trail) < 2:
+            return None
+        t0 = time.perf_counter()
 
+        last = len(robot.trail) - 1
+        route = dataclasses.replace(cfg.global_planner, search=dataclasses.replace(cfg.global_planner.search,
+                                                                                  stop_on_goal=True))
+        check = dataclasses.replace(cfg.local_planner, search=dataclasses.replace(
+            cfg.local_planner.search, iterations=max(1, cfg.local_planner.search.iterations
+                                                     // recoveries.RETRACE_CHECK_DIVISOR)))
 
-class Verdict(NamedTuple):
-    """How the run stands after an epoch."""
+        def leave_from(pose: np.ndarray) -> GlobalPlan | None:
+            if not recoveries.can_leave(world.grid, pose, cfg.global_planner.d_step, lim):
+                return None
+            gplan = plan_global(world.grid, pose, cornered.goal_seen, route, lim, rng=self.global_rng)
+            waypoint = None if gplan.status is not PlannerStatus.EXACT else \
+                gplan.reachable_local_waypoint(pose, lim.d_safe, lim.dtheta_safe)
+            target = None if waypoint is None else world.foot.nearest_clear(waypoint, lim.z_safe,
+                                                                            cfg.target_shift_max_m)
+            if target is None:
+                return None
+            k = int(np.flatnonzero(np.all(robot.trail == pose, axis=1))[-1])
+            stance = robot.stance if (last - k) % 2 == 0 else recoveries.other_foot(robot.stance)
+            lplan = plan_local(world.foot, pose, target, check, lim, rng=self.local_rng,
+                               uncertainty=world.belief, model_error=self.model_error, first_foot=stance)
+            return gplan if lplan.status is PlannerStatus.EXACT and lplan.chosen_index is not None else None
 
-    reached: bool
-    reason: str
-    """Why the run ends; '' while it goes on."""
-    category: str | None
-    """A key of `records.OUTCOMES` once the run ends, else None."""
-
-
-def verdict(epoch: EpochPlan, robot: RobotState, goal_radius_m: float, max_steps: int | None = None) -> Verdict:
-    """How the run stands after `epoch`, the robot now `robot`: at the goal's foot-room point or
-    within `goal_radius_m` of the goal as the map allows the feet (reached), any failure (with
-    its category), or the step budget spent."""
-    if epoch.failure == recoveries.AT_GOAL:
-        return Verdict(True, f"reached the goal's nearest point with room for the feet in {robot.steps} steps", "reached")
-    if epoch.failure is not None:
-        return Verdict(False, epoch.failure, epoch.category or "other")
-    if np.hypot(*(robot.pose[:2] - epoch.goal_seen)) <= goal_radius_m:
-        return Verdict(True, f"reached the goal in {robot.steps} steps", "reached")
-    if max_steps is not None and robot.steps >= max_steps:
-        return Verdict(False, f"step budget of {max_steps} steps ran out", "budget_spent")
-    return Verdict(False, "", None)
+        found = recoveries.retrace_target(robot.trail, leave_from)
+        timings = {**cornered.timings, "global_plan_s": cornered.timings["global_plan_s"] + time.perf_counter() - t0}
+        if found is None:
+            return None
+        k, _ = found
+        path = recoveries.backward_path(robot.trail, k)
+        t0 = time.perf_counter()
+        sp = plan_steps(path, lambda xs, ys: world.belief.height(np.stack([xs, ys], axis=-1)), loc, limits=lim,
+                        initial_apex_velocity_m_s=loc.nominal_apex_velocity_m_s,
+                        first_stance=recoveries.other_foot(robot.stance))
+        timings["psp_s"] += time.perf_counter() - t0
+        n_walk = len(path) - 1 if sp.first_infeasible is None else sp.first_infeasible
+        if self.max_steps is not None:
+            n_walk = min(n_walk, self.max_steps - robot.steps)
+        if n_walk < 1:
+            return None
+        self.retraces += 1
+        behind = RobotState(path[0], loc.nominal_apex_velocity_m_s, recoveries.other_foot(robot.stance), robot.steps)
+        walk = self.walker.walk(path, sp, n_walk, cornered.index, behind)
+        if walk.execution is not None:
+            timings["sim_s"] += walk.execution.wall_s
+        if walk.robot is not None:
+            back = walk.robot
+            pose = recoveries.turned(back.pose)
+            trail = np.vstack([robot.trail[:len(robot.trail) - 1 - walk.walked], pose])
+            walk = walk._replace(robot=RobotState(pose, loc.nominal_apex_velocity_m_s,
+                                                  recoveries.other_foot(back.stance), back.steps, trail))
+        return cornered._replace(target=robot.trail[k, :2], step_plan=sp, walk=walk, failure=walk.failure,
+                                 timings=timings, category=walk.category, recovery="retrace")
 
 
 class Learner(Protocol):
@@ -496,5 +467,5 @@ def epoch_fields(ep: EpochPlan) -> dict[str, Any]:
     map and the steps walked."""
     return {**ep.timings, "global_status": ep.global_plan.status.name, "global_cone_factor": ep.cone_factor,
             "local_status": None if ep.local_plan is None else ep.local_plan.status.name,
-            "local_map": ep.local_map, "global_map": ep.global_map,
+            "local_map": ep.local_map, "global_map": ep.global_map, "recovery": ep.recovery,
             "steps_walked": 0 if ep.walk is None else ep.walk.walked}

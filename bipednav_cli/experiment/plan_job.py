@@ -39,7 +39,8 @@ from ..seeding import rng
 from ..sim import Execution, check_backend_options, make_simulator
 from ..terrain import Terrain
 from .mapping import prior_samples
-from .navigation import MapInForce, NavigationConfig, Navigator, RobotState, navigate
+from .navigation import NavigationConfig, Navigator, RobotState, navigate
+from .world import MapInForce
 from .walkers import PlanWalker
 
 MAP_KINDS = ("true",)

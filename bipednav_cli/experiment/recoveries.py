@@ -16,7 +16,13 @@
 - `steps_to_leave`: a walk is cut at the last pose from which the next global plan can leave
   (`can_leave`), so the robot never stops facing an obstacle nearer than d_step;
 - `at_local_target`: a robot already standing at its local target either stands at the goal's
-  own foot-room point (the run reached the goal) or has no waypoint ahead (a failure).
+  own foot-room point (the run reached the goal) or has no waypoint ahead (a failure);
+- `retrace_target` and `backward_path`: a cornered robot (the map in force leaves it no way
+  ahead within its heading limits) walks backward over its own trail, apex poses it has stood
+  on and whose footholds are known safe, to the latest pose of `RETRACE_BACK_STEPS` from which
+  the global planner can leave, and plans again from there. The backward walk keeps every
+  locomotion limit: it is the forward walk's steps in reverse order (the same lengths, turns
+  and height changes), walked facing the way the robot came from behind.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from typing import Callable
 import numpy as np
 
 from ..locomotion import SafetyLimits
+from ..locomotion.features import wrap_angle
 from ..planning import GlobalPlan, GlobalPlannerConfig, LocalPlan, PlannerStatus
 from .maps import FootprintMap, GridMap
 
@@ -47,6 +54,14 @@ LEAVE_STEP_M = 0.05
 
 AT_GOAL = "at the goal"
 """`at_local_target`'s answer when the robot already stands at the goal's foot-room point."""
+
+RETRACE_BACK_STEPS = (4, 8, 16, 32, 64, 128, 256)
+"""How many steps back along its trail a cornered robot looks for a pose to leave from, in turn
+(and the trail's first pose, the start, when the trail is shorter than the next of these)."""
+
+RETRACE_CHECK_DIVISOR = 4
+"""The local plan that tests a pose to retrace to runs on this fraction of the local planner's
+iterations: a plan that reaches its target stops there early, and one that cannot spends them all."""
 
 GlobalPlanner = Callable[[GlobalPlannerConfig, SafetyLimits], GlobalPlan]
 """LDA-G-RRT* from the robot to the goal on the map in force, given a config and the limits."""
@@ -155,3 +170,37 @@ def at_local_target(pose: np.ndarray, waypoint: np.ndarray, target: np.ndarray, 
     if np.hypot(*(waypoint - goal)) <= goal_radius_m:
         return AT_GOAL
     return f"the robot stands at local target ({target[0]:.2f}, {target[1]:.2f}) with no other waypoint ahead"
+
+
+def retrace_target(trail: np.ndarray, leave_from: Callable[[np.ndarray], GlobalPlan | None]
+                   ) -> tuple[int, GlobalPlan] | None:
+    """The latest pose of `trail` ((m, 3) apex poses x, y, theta, oldest first, the robot's own
+    last) b steps back, b in `RETRACE_BACK_STEPS` (then the first pose), from which
+    `leave_from(pose)` gives a global plan: (its index in `trail`, that plan), or None."""
+    last = len(trail) - 1
+    backs = [b for b in RETRACE_BACK_STEPS if b < last] + ([last] if last > 0 else [])
+    for back in backs:
+        gplan = leave_from(trail[last - back])
+        if gplan is not None:
+            return last - back, gplan
+    return None
+
+
+def turned(pose: np.ndarray) -> np.ndarray:
+    """(x, y, wrap(theta + pi)): the pose seen from behind."""
+    x, y, theta = pose
+    return np.array([x, y, float(wrap_angle(theta + np.pi))])
+
+
+def other_foot(stance: str) -> str:
+    """'right' for 'left' and 'left' for 'right'."""
+    return "right" if stance == "left" else "left"
+
+
+def backward_path(trail: np.ndarray, k: int) -> np.ndarray:
+    """The apex waypoints of a backward walk from the trail's last pose to pose `k`:
+    trail[m-1], trail[m-2], ..., trail[k], each `turned`. A PIPM walk is the same seen from
+    behind (the frame turned by pi maps the left foot's side to the right's), so the planners'
+    forward step planning walks it with the feet's names swapped (`other_foot`)."""
+    return np.array([turned(p) for p in np.asarray(trail, np.float64)[k:][::-1]])
+

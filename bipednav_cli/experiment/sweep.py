@@ -49,8 +49,7 @@ class Sweep:
 
     def __init__(self, spec: SweepSpec) -> None:
         from ..gp.kernels import KERNELS
-        from .episode import EpisodeConfig
-        from .navigation import ineffective_rules
+        from .episode import EpisodeConfig, ineffective_rules
 
         if spec.seeds < 1:
             raise ConfigError("--seeds must be at least 1")

@@ -11,8 +11,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from ..locomotion import LocomotionConfig, SafetyLimits, StepPlan
@@ -29,11 +27,13 @@ def epoch_seed(seed: int, epoch: int) -> int:
 
 class SimulatorWalker:
     """Walks each epoch's plan with `simulator` on `terrain` under `limits`, the epoch's seed
-    drawn from the run seed's simulator stream (`epoch_seed`)."""
+    drawn from the run seed's simulator stream (`epoch_seed`); `walks_backward` is the backend's
+    capability (`sim.SimulatorSpec.walks_backward`)."""
 
     def __init__(self, simulator: Simulator, terrain: Terrain, limits: SafetyLimits, seed: int,
-                 locomotion: LocomotionConfig) -> None:
+                 locomotion: LocomotionConfig, *, walks_backward: bool = False) -> None:
         self.simulator = simulator
+        self.walks_backward = walks_backward
         self.terrain = terrain
         self.limits = limits
         self.seed = int(seed)
@@ -52,22 +52,24 @@ class SimulatorWalker:
             return Walk(len(walked), None, ("fell: " if fell else "untraversable: ") + last.reason, ex,
                         "unsafe_fell" if fell else "unsafe_untraversable")
         wp = plan_waypoints(step_plan)
-        k = last.index + 1
-        pose = np.array([wp[k, 0] + last.deviation_world_m[0], wp[k, 1] + last.deviation_world_m[1], wp[k, 2]])
+        k = np.array([s.index + 1 for s in walked])
+        poses = np.column_stack([wp[k, :2] + np.array([s.deviation_world_m for s in walked]), wp[k, 2]])
         velocity = float(np.clip(last.achieved_apex_velocity_m_s, *self.locomotion.apex_velocity_range_m_s))
-        after = RobotState(pose, velocity, step_plan.foot[k], robot.steps + len(walked))
-        return Walk(len(walked), after, None, ex)
+        return Walk(len(walked), robot.walked_to(poses, velocity, step_plan.foot[k[-1]]), None, ex)
 
 
 class PlanWalker:
     """The plan walked as planned (see the module docstring)."""
+
+    walks_backward = False
+    """`plan --all` answers with one forward plan from start to goal, so a cornered plan ends
+    there: the retrace recovery is the episode's."""
 
     def walk(self, path: np.ndarray, step_plan: StepPlan, n_steps: int, epoch: int, robot: RobotState) -> Walk:
         """The robot at waypoint `n_steps` of `path`, or a failure at the plan's first infeasible step."""
         k = step_plan.first_infeasible
         if k is not None and k < n_steps:
             return Walk(k, None, f"phase-space plan: step {k} is infeasible ({step_plan.reason[k]})", None, "other")
-        after = dataclasses.replace(robot, pose=np.asarray(path[n_steps], np.float64).copy(),
-                                    velocity_m_s=float(step_plan.apex_velocity_m_s[n_steps]),
-                                    stance=step_plan.foot[n_steps], steps=robot.steps + n_steps)
+        after = robot.walked_to(path[1:n_steps + 1], float(step_plan.apex_velocity_m_s[n_steps]),
+                                step_plan.foot[n_steps])
         return Walk(n_steps, after, None, None)

@@ -19,7 +19,7 @@ from ..registry import Registry
 from .pipm_backend import PipmConfig, PipmSimulator
 from .protocol import Simulator
 
-Capability = Literal["records_video", "uses_model_error"]
+Capability = Literal["records_video", "uses_model_error", "walks_backward"]
 """The boolean fields of `SimulatorSpec` that `capable_backends` can select on."""
 
 
@@ -36,6 +36,10 @@ class SimulatorSpec:
     """The backend takes a `video` option (a .gif or .mp4 path) and records its walks."""
     uses_model_error: bool
     """The model-error GP perturbs the backend's walk (otherwise its deviations are its own)."""
+    walks_backward: bool
+    """The backend walks a plan backward from the robot's own apex: a plan whose headings are the
+    robot's turned by pi (and its feet's names swapped) is the same walk, seen from behind. The
+    navigation loop's retrace recovery needs it."""
     description: str
     """One line for help texts and listings."""
 
@@ -53,10 +57,10 @@ def _make_mujoco(model_error=None, **options) -> Any:
 
 SIMULATORS: Registry[SimulatorSpec] = Registry("simulator backend")
 SIMULATORS.register("pipm", SimulatorSpec(
-    "pipm", _make_pipm, records_video=False, uses_model_error=True,
+    "pipm", _make_pipm, records_video=False, uses_model_error=True, walks_backward=True,
     description="reduced order: the PIPM walks the plan, perturbed by the model-error GP"))
 SIMULATORS.register("mujoco", SimulatorSpec(
-    "mujoco", _make_mujoco, records_video=True, uses_model_error=False,
+    "mujoco", _make_mujoco, records_video=True, uses_model_error=False, walks_backward=False,
     description="full order: a prismatic-leg biped in MuJoCo tracks the plan"))
 
 

@@ -1,0 +1,177 @@
+"""The dead-end recovery: a cornered robot walks back over its own trail, within the locomotion
+limits, to a pose from which the global planner can leave, and goes on from there."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from bipednav_cli.experiment import recoveries
+from bipednav_cli.experiment.navigation import NavigationConfig, Navigator, RobotState, navigate
+from bipednav_cli.experiment.walkers import PlanWalker, SimulatorWalker
+from bipednav_cli.experiment.world import MapInForce
+from bipednav_cli.locomotion import plan_steps
+from bipednav_cli.locomotion.features import ZeroModelError
+from bipednav_cli.planning import PlannerStatus
+from bipednav_cli.seeding import rng
+from bipednav_cli.sim import SIMULATORS, make_simulator
+from bipednav_cli.terrain import Terrain
+
+X = np.linspace(-10, 10, 50)
+STEP_M = 0.2
+
+
+def _pocket() -> Terrain:
+    """Flat ground with a cul-de-sac opening west: walls 0.4 m high north and south of y = 0
+    (|y| in [1.2, 2.2]) for x in [-1.5, 2.2], closed at x in [1.0, 2.2]; the goal north-west."""
+    z = np.zeros((50, 50))
+    xx, yy = np.meshgrid(X, X)
+    side = (np.abs(yy) >= 1.2) & (np.abs(yy) <= 2.2) & (xx >= -1.5) & (xx <= 2.2)
+    end = (xx >= 1.0) & (xx <= 2.2) & (np.abs(yy) <= 2.2)
+    z[side | end] = 0.4
+    return Terrain("pocket", z, default_start=(-7.0, 0.0, 0.0), default_goal=(-4.5, 4.0))
+
+
+def _trail() -> np.ndarray:
+    """The robot walked east along y = 0 from x = -7 into the pocket, to x = 0."""
+    xs = np.arange(-7.0, 0.0 + 1e-9, STEP_M)
+    return np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
+
+
+def _cornered_robot(config: NavigationConfig) -> RobotState:
+    trail = _trail()
+    return RobotState(trail[-1], config.locomotion.nominal_apex_velocity_m_s, "left", len(trail) - 1, trail)
+
+
+def _navigator(config: NavigationConfig, terrain: Terrain, walker=None, seed: int = 0) -> Navigator:
+    if walker is None:
+        walker = SimulatorWalker(make_simulator("pipm", ZeroModelError()), terrain, config.safety_limits(), seed,
+                                 config.locomotion, walks_backward=True)
+    return Navigator(config, np.asarray(terrain.default_goal, float), walker, global_rng=rng(seed, "global_rrt"),
+                     local_rng=rng(seed, "local_rrt"), model_error=ZeroModelError(), max_steps=600)
+
+
+@pytest.fixture(scope="module")
+def pocket() -> Terrain:
+    return _pocket()
+
+
+@pytest.fixture(scope="module")
+def retraced(pocket):
+    """The cornered robot's epoch in the pocket, with the recovery: (config, robot, epoch)."""
+    cfg = NavigationConfig()
+    robot = _cornered_robot(cfg)
+    return cfg, robot, _navigator(cfg, pocket).epoch(0, robot, _world(pocket, cfg))
+
+
+def _world(terrain: Terrain, config: NavigationConfig) -> MapInForce:
+    return MapInForce.true_map(terrain, 0.015, config.locomotion.lateral_foot_offset_m)
+
+
+def test_turned_and_other_foot():
+    np.testing.assert_allclose(recoveries.turned(np.array([1.0, 2.0, 0.3])), [1.0, 2.0, 0.3 - np.pi])
+    np.testing.assert_allclose(recoveries.turned(recoveries.turned(np.array([0.0, 0.0, 3.0]))), [0.0, 0.0, 3.0])
+    assert recoveries.other_foot("left") == "right" and recoveries.other_foot("right") == "left"
+
+
+def test_backward_path_reverses_the_trail_and_turns_each_pose():
+    trail = np.array([[0.0, 0.0, 0.0], [0.2, 0.0, 0.05], [0.4, 0.01, 0.1], [0.6, 0.03, 0.1]])
+    path = recoveries.backward_path(trail, 1)
+    assert path.shape == (3, 3)
+    np.testing.assert_allclose(path[:, :2], trail[1:, :2][::-1])
+    np.testing.assert_allclose(np.cos(path[:, 2]), -np.cos(trail[1:, 2][::-1]))
+
+
+def test_retrace_target_looks_back_further_in_turn_and_ends_at_the_start():
+    trail = np.column_stack([np.arange(40.0), np.zeros(40), np.zeros(40)])
+    asked: list[float] = []
+
+    def leave_from(pose):
+        asked.append(float(pose[0]))
+        return "plan" if pose[0] <= 10 else None
+
+    assert recoveries.retrace_target(trail, leave_from) == (7, "plan")
+    assert asked == [35.0, 31.0, 23.0, 7.0]
+    asked.clear()
+    assert recoveries.retrace_target(trail, lambda pose: asked.append(float(pose[0]))) is None
+    assert asked == [35.0, 31.0, 23.0, 7.0, 0.0]
+    assert recoveries.retrace_target(trail[:1], lambda pose: "plan") is None
+
+
+def test_the_cornered_robot_is_cornered_without_the_recovery(pocket):
+    cfg = dataclasses.replace(NavigationConfig(), max_retraces=0)
+    ep = _navigator(cfg, pocket).epoch(0, _cornered_robot(cfg), _world(pocket, cfg))
+    assert ep.category == "cornered" and ep.walk is None and ep.recovery is None
+
+
+def test_a_cornered_robot_walks_back_over_its_trail_within_the_limits(pocket, retraced):
+    cfg, robot, ep = retraced
+    lim = cfg.safety_limits()
+    assert ep.recovery == "retrace" and ep.failure is None and ep.walk is not None and ep.walk.walked >= 4
+    after = ep.walk.robot
+    back = ep.walk.walked
+    # back where it stood `back` steps ago, facing the way it faced then, its trail cut there
+    np.testing.assert_allclose(after.pose[:2], robot.trail[-1 - back, :2], atol=0.05)
+    assert abs(np.cos(after.pose[2] - robot.trail[-1 - back, 2]) - 1.0) < 1e-6
+    assert len(after.trail) == len(robot.trail) - back and after.steps == robot.steps + back
+    np.testing.assert_allclose(after.trail[:-1], robot.trail[:len(after.trail) - 1])
+    assert after.velocity_m_s == cfg.locomotion.nominal_apex_velocity_m_s
+    # the backward walk keeps the locomotion limits and never leaves ground below z_safe
+    sp = ep.step_plan
+    assert sp.first_infeasible is None
+    assert np.all(sp.step_length_m[:back] <= cfg.locomotion.max_step_length_m + 1e-9)
+    assert np.all(np.abs(sp.heading_change_rad[:back]) <= lim.dtheta_safe + 1e-9)
+    assert all(s.ok for s in ep.walk.execution.steps)
+    assert np.all(pocket.height(np.array([s.foothold_m[:2] for s in ep.walk.execution.steps])) <= lim.z_safe)
+
+
+def test_the_recovery_turns_the_cornered_robot_round_to_the_goal(pocket, retraced):
+    cfg, _, ep = retraced
+    nav = navigate(_navigator(cfg, pocket, seed=1), ep.walk.robot, _world(pocket, cfg))
+    assert nav.reached_goal, nav.reason
+    assert nav.epochs[0].global_plan.status is PlannerStatus.EXACT and nav.epochs[0].walk.walked > 0
+    assert nav.robot.pose[1] > 3.0
+
+
+def test_no_retrace_for_a_walker_that_cannot_walk_backward_nor_beyond_the_budget(pocket):
+    cfg = dataclasses.replace(NavigationConfig(), max_retraces=1)
+    world = _world(pocket, cfg)
+    assert not PlanWalker.walks_backward
+    assert _navigator(cfg, pocket, PlanWalker()).epoch(0, _cornered_robot(cfg), world).recovery is None
+    nav = _navigator(cfg, pocket)
+    nav.retraces = 1
+    ep = nav.epoch(0, _cornered_robot(cfg), world)
+    assert ep.recovery is None and ep.category == "cornered"
+
+
+@pytest.mark.parametrize("backend", list(SIMULATORS))
+def test_the_backends_say_whether_they_walk_backward(backend):
+    assert SIMULATORS.get(backend).walks_backward is (backend == "pipm")
+
+
+def test_a_backward_plan_is_the_forward_plan_seen_from_behind():
+    """On flat ground the backward walk over a straight trail has the forward walk's steps, in
+    reverse order, its feet on the same sides of the path."""
+    cfg = NavigationConfig()
+    trail = _trail()[-12:]
+    flat = lambda xs, ys: np.zeros_like(xs)  # noqa: E731
+    fwd = plan_steps(trail, flat, cfg.locomotion, limits=cfg.safety_limits(), first_stance="left")
+    bwd = plan_steps(recoveries.backward_path(trail, 0), flat, cfg.locomotion, limits=cfg.safety_limits(),
+                     first_stance=recoveries.other_foot(fwd.foot[-1]))
+    assert fwd.first_infeasible is None and bwd.first_infeasible is None
+    np.testing.assert_allclose(bwd.step_length_m, fwd.step_length_m[::-1], atol=1e-9)
+    # the world-frame side of each foot: the left foot (y > 0 facing east) is the backward walk's right
+    fwd_side = {f: np.sign(y) for f, y in zip(fwd.foot, fwd.footsteps[:, 1]) if abs(y) > 1e-6}
+    bwd_side = {f: np.sign(y) for f, y in zip(bwd.foot, bwd.footsteps[:, 1]) if abs(y) > 1e-6}
+    assert fwd_side["left"] == bwd_side["right"] == 1.0 and fwd_side["right"] == bwd_side["left"] == -1.0
+
+
+def test_max_retraces_is_refused_where_it_would_change_nothing():
+    from bipednav_cli.experiment.episode import EpisodeConfig, ineffective_rules
+
+    assert "max_retraces" in ineffective_rules(EpisodeConfig(backend="mujoco"))
+    assert "max_retraces" not in ineffective_rules(EpisodeConfig(backend="pipm"))
+    with pytest.raises(Exception, match="max_retraces"):
+        NavigationConfig(max_retraces=-1)
