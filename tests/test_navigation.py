@@ -149,6 +149,9 @@ def test_status_categories():
     assert cat(PlannerStatus.INVALID_START, first=True) == cat(PlannerStatus.INVALID_GOAL, first=True) \
         == "invalid_start_goal"
     assert cat(PlannerStatus.INVALID_START, first=False) == cat(PlannerStatus.INFEASIBLE, first=True) == "cornered"
+    # a local plan that got no nearer its target in its whole budget: no way there for the feet
+    assert cat(PlannerStatus.TIMEOUT, first=False, local=True) == "cornered"
+    assert cat(PlannerStatus.APPROXIMATE, first=False, local=True) == "planner_timeout"
 
 
 def _navigator(config: NavigationConfig, goal, seed: int = 0) -> Navigator:
@@ -316,18 +319,17 @@ def test_the_start_is_known_ground():
 
 
 def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypatch):
-    cfg = NavigationConfig()
+    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=300"])
     navigator = _navigator(cfg, (3.0, 0.0))
     calls = []
 
-    def idle_epoch(index, robot, world, budget=None):
-        calls.append(index)
-        return navigation.EpochPlan(index, np.array([3.0, 0.0]), _Plan(PlannerStatus.EXACT), 1.0, None, None, None,
-                                    None, None, None, None, {"global_plan_s": 0.0, "local_plan_s": 0.0,
-                                                             "psp_s": 0.0, "sim_s": 0.0})
+    def no_first_step(*args, **kwargs):
+        calls.append(1)
+        return type("Unwalkable", (), {"first_infeasible": 0})()
 
-    monkeypatch.setattr(navigator, "epoch", idle_epoch)
+    monkeypatch.setattr(navigation, "plan_steps", no_first_step)
     world = MapInForce.true_map(_flat(), 0.015, 0.135)
     nav = navigate(navigator, RobotState.at_start(np.array([-3.0, 0.0, 0.0]), cfg.locomotion), world)
-    assert len(calls) == navigation.MAX_IDLE_EPOCHS
+    assert len(calls) == len(nav.epochs) == navigation.MAX_IDLE_EPOCHS
+    assert all(ep.walk is None for ep in nav.epochs) and nav.robot.steps == 0
     assert not nav.reached_goal and nav.category == "cornered" and "no walkable plan" in nav.reason

@@ -243,6 +243,8 @@ class Navigator:
         self.model_error = model_error
         self.max_steps = max_steps
         self.retraces = 0
+        self.idle = 0
+        """Epochs in a row whose local plan's first step had no safe foot switch."""
 
     def epoch(self, index: int, robot: RobotState, world: MapInForce, budget: int | None = None) -> EpochPlan:
         """Plan and walk one epoch (see the module docstring); `budget` caps the steps walked."""
@@ -294,7 +296,7 @@ class Navigator:
         if lplan.chosen_index is None or lplan.status not in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE) \
                 or len(lplan.path) < 2:
             return ended(f"local plan to ({target[0]:.2f}, {target[1]:.2f}) ended {lplan.status.name}",
-                         status_category(lplan.status, first=False), waypoint, target, lplan, local_map)
+                         status_category(lplan.status, first=False, local=True), waypoint, target, lplan, local_map)
         t0 = time.perf_counter()
         sp = plan_steps(lplan.path, lambda xs, ys: world.belief.height(np.stack([xs, ys], axis=-1)), cfg.locomotion,
                         limits=lim, initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance)
@@ -304,9 +306,14 @@ class Navigator:
         if infeasible is not None:
             # The plan itself says that step has no safe foot switch: walk up to it, never onto it.
             if infeasible == 0:
+                self.idle += 1
+                if self.idle >= MAX_IDLE_EPOCHS:
+                    return ended(f"no walkable plan in {self.idle} epochs in a row: the first step of each local "
+                                 "plan had no safe foot switch", "cornered", waypoint, target, lplan, local_map)
                 return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, None,
                                  None, timings, None, global_map)
             n_walk = infeasible
+        self.idle = 0
         if budget is not None:
             n_walk = min(n_walk, budget)
         if self.max_steps is not None:
@@ -374,6 +381,7 @@ class Navigator:
         if n_walk < 1:
             return None
         self.retraces += 1
+        self.idle = 0
         behind = RobotState(path[0], loc.nominal_apex_velocity_m_s, recoveries.other_foot(robot.stance), robot.steps)
         walk = self.walker.walk(path, sp, n_walk, cornered.index, behind)
         if walk.execution is not None:
@@ -431,7 +439,6 @@ def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, lear
     cfg = navigator.config
     epochs: list[EpochPlan] = []
     reached, reason, category = False, "", None
-    idle = 0
     for index in range(cfg.max_epochs):
         row: dict[str, Any] = {"epoch": index, "steps": robot.steps}
         if learner is not None:
@@ -446,10 +453,6 @@ def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, lear
         if learner is not None:
             learner.observe(ep, row)
         reached, reason, category = verdict(ep, robot, cfg.goal_radius_m, navigator.max_steps)
-        idle = idle + 1 if ep.walk is None and not reason else 0
-        if idle >= MAX_IDLE_EPOCHS:
-            reason, category = (f"no walkable plan in {idle} epochs in a row: the first step of each local plan had "
-                                "no safe foot switch"), "cornered"
         if learner is not None:
             replaced = learner.finish(row, bool(reason))
             world = replaced if replaced is not None else world

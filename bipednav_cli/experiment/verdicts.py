@@ -14,10 +14,14 @@ if TYPE_CHECKING:
     from .navigation import EpochPlan, RobotState
 
 
-def status_category(status: PlannerStatus, *, first: bool) -> str:
+def status_category(status: PlannerStatus, *, first: bool, local: bool = False) -> str:
     """The run's outcome category when a planner ends with `status` (not EXACT): a budget spent
-    is a planner timeout; an invalid start or goal on the first plan is the user's; later, or an
-    INFEASIBLE plan, the map in force leaves the robot no way ahead (cornered)."""
+    is a planner timeout, except a local plan that got no nearer its target in its whole budget
+    (TIMEOUT): the ground ahead leaves the feet no way there (cornered); an invalid start or goal
+    on the first plan is the user's; later, or an INFEASIBLE plan, the map in force leaves the
+    robot no way ahead (cornered)."""
+    if local and status is PlannerStatus.TIMEOUT:
+        return "cornered"
     if status in (PlannerStatus.TIMEOUT, PlannerStatus.APPROXIMATE):
         return "planner_timeout"
     if first and status in (PlannerStatus.INVALID_START, PlannerStatus.INVALID_GOAL):

@@ -175,6 +175,8 @@ def edges_walkable(
     b = np.atleast_2d(np.asarray(b, dtype=np.float64))
     if a.shape[0] == 0:
         return np.ones(0, dtype=bool)
+    if a.shape[0] == 1 and rule._point_lookup:
+        return np.array([_edge_walkable_at(rule, *a[0].tolist(), *b[0].tolist(), d_safe, resolution_m)])
     delta = b - a
     length = np.hypot(delta[:, 0], delta[:, 1])
     theta = np.arctan2(delta[:, 1], delta[:, 0])
@@ -192,3 +194,22 @@ def edges_walkable(
 
     first, second = states(begin).reshape(-1, 3), states(end).reshape(-1, 3)
     return rule.edges_ok(first, second).reshape(a.shape[0], k + 1).all(axis=1)
+
+
+def _edge_walkable_at(rule: FootholdRule, ax: float, ay: float, bx: float, by: float, d_safe: float,
+                      resolution_m: float) -> bool:
+    """`edges_walkable` of one segment in Python floats through the map's one-point lookups (the
+    same stations; the tree grows one edge at a time, where array set-up would cost more than
+    the lookups), stopping at the first step that breaks the rule."""
+    dx, dy = bx - ax, by - ay
+    length = math.hypot(dx, dy)
+    theta = math.atan2(dy, dx)
+    k = max(1, math.ceil(length / resolution_m))
+    reach = min(d_safe / length, 1.0) if length > 0.0 else 1.0
+    for j in range(k + 1):
+        begin = min(j / k, 1.0 - reach)
+        end = begin + reach
+        if not rule.edge_ok_at((ax + begin * dx, ay + begin * dy, theta), (ax + end * dx, ay + end * dy, theta)):
+            return False
+    return True
+
