@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 BIPEDNAV_TERRAIN_PATH ?= $(if $(wildcard ../shared/terrains),$(abspath ../shared/terrains),)
 export BIPEDNAV_TERRAIN_PATH
 
-.PHONY: setup test bench clean
+.PHONY: setup test test-slow bench clean
 
 setup:
 	$(PYTHON) -m venv $(VENV)
@@ -14,6 +14,9 @@ setup:
 
 test:
 	$(BIN)/python -m pytest -q
+
+test-slow:
+	$(BIN)/python -m pytest -q -m slow
 
 bench:
 	$(BIN)/python benchmarks/bench_gp.py
