@@ -53,7 +53,8 @@ def _strip_timings(record: dict) -> dict:
     return out
 
 
-@pytest.mark.parametrize("kernel", ["rbf", "nn", "ak"])
+@pytest.mark.parametrize("kernel", ["rbf", pytest.param("nn", marks=pytest.mark.slow),
+                                    pytest.param("ak", marks=pytest.mark.slow)])
 def test_each_kernel_reaches_the_goal(kernel, rolling, rbf_run):
     res = rbf_run if kernel == "rbf" else run_episode(rolling, _config(kernel), 0, start=START, goal=GOAL)
     assert res.reached_goal, res.reason
