@@ -88,16 +88,16 @@ def test_retrace_target_looks_back_further_in_turn_and_ends_at_the_start():
     trail = np.column_stack([np.arange(40.0), np.zeros(40), np.zeros(40)])
     asked: list[float] = []
 
-    def leave_from(pose):
-        asked.append(float(pose[0]))
-        return "plan" if pose[0] <= 10 else None
+    def leave_from(k):
+        asked.append(float(trail[k, 0]))
+        return "plan" if trail[k, 0] <= 10 else None
 
     assert recoveries.retrace_target(trail, leave_from) == (7, "plan")
     assert asked == [35.0, 31.0, 23.0, 7.0]
     asked.clear()
-    assert recoveries.retrace_target(trail, lambda pose: asked.append(float(pose[0]))) is None
+    assert recoveries.retrace_target(trail, lambda k: asked.append(float(trail[k, 0]))) is None
     assert asked == [35.0, 31.0, 23.0, 7.0, 0.0]
-    assert recoveries.retrace_target(trail[:1], lambda pose: "plan") is None
+    assert recoveries.retrace_target(trail[:1], lambda k: "plan") is None
 
 
 def test_the_cornered_robot_is_cornered_without_the_recovery(pocket):

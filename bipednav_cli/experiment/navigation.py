@@ -243,8 +243,7 @@ class Navigator:
         self.model_error = model_error
         self.max_steps = max_steps
         self.retraces = 0
-        self.idle = 0
-        """Epochs in a row whose local plan's first step had no safe foot switch."""
+        self.idle = 0  # epochs in a row whose local plan's first step had no safe foot switch
 
     def epoch(self, index: int, robot: RobotState, world: MapInForce, budget: int | None = None) -> EpochPlan:
         """Plan and walk one epoch (see the module docstring); `budget` caps the steps walked."""
@@ -331,11 +330,11 @@ class Navigator:
         left, a walker that cannot walk backward, no pose to leave from, or a backward plan whose
         first step is infeasible). The pose walked back to is `recoveries.retrace_target`'s: one
         from which LDA-G-RRT* finds a route (EXACT, stopping at its first) with a reachable local
-        waypoint, and LDA-L-RRT*,
-        on 1 / `recoveries.RETRACE_CHECK_DIVISOR` of its iterations, an EXACT plan to it (a global
-        path may turn round where the feet cannot). The robot stops, walks `recoveries.backward_path` (set off at the nominal
-        apex velocity, its stance foot's name swapped) and, back there, faces the way it faced
-        then and sets off again at the nominal velocity."""
+        waypoint, and LDA-L-RRT*, on 1 / `recoveries.RETRACE_CHECK_DIVISOR` of its iterations, an
+        EXACT plan to it (a global path may turn round where the feet cannot). The robot stops,
+        walks `recoveries.backward_path` (set off at the nominal apex velocity, its stance foot's
+        name swapped) and, back there, faces the way it faced then and sets off again at the
+        nominal velocity."""
         cfg, lim, loc = self.config, self.limits, self.config.locomotion
         if self.retraces >= cfg.max_retraces or not self.walker.walks_backward or len(robot.trail) < 2:
             return None
@@ -348,7 +347,8 @@ class Navigator:
             cfg.local_planner.search, iterations=max(1, cfg.local_planner.search.iterations
                                                      // recoveries.RETRACE_CHECK_DIVISOR)))
 
-        def leave_from(pose: np.ndarray) -> GlobalPlan | None:
+        def leave_from(k: int) -> GlobalPlan | None:
+            pose = robot.trail[k]
             if not recoveries.can_leave(world.grid, pose, cfg.global_planner.d_step, lim):
                 return None
             gplan = plan_global(world.grid, pose, cornered.goal_seen, route, lim, rng=self.global_rng)
@@ -358,7 +358,6 @@ class Navigator:
                                                                             cfg.target_shift_max_m)
             if target is None:
                 return None
-            k = int(np.flatnonzero(np.all(robot.trail == pose, axis=1))[-1])
             stance = robot.stance if (last - k) % 2 == 0 else recoveries.other_foot(robot.stance)
             lplan = plan_local(world.foot, pose, target, check, lim, rng=self.local_rng,
                                uncertainty=world.belief, model_error=self.model_error, first_foot=stance)

@@ -172,15 +172,15 @@ def at_local_target(pose: np.ndarray, waypoint: np.ndarray, target: np.ndarray, 
     return f"the robot stands at local target ({target[0]:.2f}, {target[1]:.2f}) with no other waypoint ahead"
 
 
-def retrace_target(trail: np.ndarray, leave_from: Callable[[np.ndarray], GlobalPlan | None]
+def retrace_target(trail: np.ndarray, leave_from: Callable[[int], GlobalPlan | None]
                    ) -> tuple[int, GlobalPlan] | None:
     """The latest pose of `trail` ((m, 3) apex poses x, y, theta, oldest first, the robot's own
     last) b steps back, b in `RETRACE_BACK_STEPS` (then the first pose), from which
-    `leave_from(pose)` gives a global plan: (its index in `trail`, that plan), or None."""
+    `leave_from(k)`, k the pose's index in `trail`, gives a global plan: (k, that plan), or None."""
     last = len(trail) - 1
     backs = [b for b in RETRACE_BACK_STEPS if b < last] + ([last] if last > 0 else [])
     for back in backs:
-        gplan = leave_from(trail[last - back])
+        gplan = leave_from(last - back)
         if gplan is not None:
             return last - back, gplan
     return None
