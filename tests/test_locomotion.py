@@ -370,6 +370,23 @@ def test_a_step_onto_a_foothold_beyond_dz_safe_is_infeasible(rise_m, feasible):
     assert free.feasible
 
 
+def test_a_plan_on_a_height_map_moves_a_foot_within_its_range_to_keep_to_dz_safe():
+    # a side slope whose nominal footholds (F either side of the path) differ by 1.05 dz_safe:
+    # each foot may land nearer the path, where the change is within dz_safe
+    slope = 1.05 * LIMITS.dz_safe / (2 * CFG.lateral_foot_offset_m)
+    height = lambda x, y: 0.02 + slope * np.asarray(y)  # noqa: E731
+    path = straight(12, LIMITS.d_safe)
+    plan = plan_steps(path, height, limits=LIMITS)
+    assert plan.feasible
+    rise = np.abs(np.diff(plan.footsteps[:, 2]))
+    assert rise.max() <= LIMITS.dz_safe
+    lo, hi = CFG.lateral_foot_offset_range_m
+    assert np.all(np.abs(plan.footsteps[1:, 1]) >= lo - 1e-9)
+    # the same heights handed over as numbers at the nominal feet cannot be moved
+    nominal = height(path[:, 0], np.where(np.arange(len(path)) % 2 == 0, 1.0, -1.0) * CFG.lateral_foot_offset_m)
+    assert plan_steps(path, nominal, limits=LIMITS).status[0] is StepStatus.HEIGHT_CHANGE_TOO_LARGE
+
+
 # --- sequence planning ----------------------------------------------------------------------
 
 

@@ -88,6 +88,15 @@ def _foothold_heights(heights: HeightSource, xy: np.ndarray) -> np.ndarray:
     return z
 
 
+def _footing_ok(heights: Callable[[np.ndarray, np.ndarray], ArrayLike], stance_xy: np.ndarray,
+                next_xy: np.ndarray, limits: SafetyLimits) -> np.ndarray:
+    """Which candidate next feet (k, 2) land at most z_safe high and within dz_safe of the stance
+    foot: z(f) <= z_safe and |z(f) - z(stance)| <= dz_safe, heights read from `heights`."""
+    z = _foothold_heights(heights, np.vstack([stance_xy[None, :], next_xy]))
+    with np.errstate(invalid="ignore"):
+        return (z[1:] <= limits.z_safe) & (np.abs(z[1:] - z[0]) <= limits.dz_safe)
+
+
 def plan_steps(
     waypoints: ArrayLike,
     heights: HeightSource,
@@ -113,7 +122,11 @@ def plan_steps(
        zero-velocity foot of `lateral_placement`;
     4. the candidate of least `apex_velocity_cost` is taken among those whose next foot lies in
        the lateral placement range, both from the path (l) and from the current stance frame's
-       path (l cos(dtheta) + d sin(dtheta) toward the foot's side); failing that, among the
+       path (l cos(dtheta) + d sin(dtheta) toward the foot's side) and, where `heights` is a
+       callable and some such candidate's foot f has z(f) <= z_safe and
+       |z(f) - z(stance foot)| <= dz_safe, among those (each candidate puts the foot somewhere
+       else in the range, so the plan keeps to the height limits where the nominal footholds
+       the planners checked do and a shifted one would not); failing the range, among the
        sagittally feasible ones, flagged LATERAL_RANGE.
 
     On a path walked at constant speed and step length, step 3 gives the zero-velocity feet of
@@ -201,6 +214,11 @@ def plan_steps(
             lateral_ok = (offset >= lo) & (offset <= hi) & (placement >= lo) & (placement <= hi)
         cost = apex_velocity_cost(cand, offset, cfg)
         good = sag.feasible & lateral_ok
+        if callable(heights) and good.any():
+            footing = good & _footing_ok(heights, xy[k] + y_foot[k] * lat_axis[k],
+                                         xy[k + 1] + np.broadcast_to(foot_next, cand.shape)[:, None] * lat_axis[k + 1], lim)
+            if footing.any():
+                good = footing
         problems: list[tuple[StepStatus, str]] = []
         if good.any():
             pick = int(np.flatnonzero(good)[np.argmin(cost[good])])
