@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -130,7 +131,13 @@ def test_height_at_equals_the_vectorised_lookup():
     inside = t.contains(pts)
     for (x, y), h, c in zip(pts.tolist(), heights, inside):
         assert t.height_at(x, y) == h  # bit for bit, not approximately
+        assert t.point_height(x, y) == h
         assert t.contains_at(x, y) == c
+    # the bound lookup function stays behind when the terrain is pickled (for a worker), and
+    # the copy builds its own
+    copy = pickle.loads(pickle.dumps(t))
+    assert "point_height" not in copy.__dict__
+    assert copy.height_at(0.3, 1.7) == t.height_at(0.3, 1.7)
 
 def test_unknown_lookup_lists_the_valid_ones():
     with pytest.raises(RegistryError, match="bilinear, nearest"):

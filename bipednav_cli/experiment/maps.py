@@ -33,7 +33,12 @@ class GridMap:
 
     def height_at(self, x: float, y: float) -> float:
         """`height` at the one point (x, y), in Python floats (`Terrain.height_at`)."""
-        return self.mean.height_at(x, y)
+        return self.mean.point_height(x, y)
+
+    @property
+    def point_height(self):
+        """`height_at` as a plain function z(x, y) (`Terrain.point_height`)."""
+        return self.mean.point_height
 
     def contains_at(self, x: float, y: float) -> bool:
         """`contains` for the one point (x, y)."""

@@ -47,6 +47,7 @@ find its targets but no steps to them. The local planner still checks its own fo
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 
@@ -81,6 +82,7 @@ class FootholdRule:
         self.offset_m = float(limits.lateral_foot_offset_m)
         self.radius_m = float(limits.foothold_radius_m)
         self._point_lookup = has_point_lookup(self.height_map)
+        self._z_at = getattr(self.height_map, "point_height", None) or getattr(self.height_map, "height_at", None)
         self._cache: dict[tuple[float, float, float], tuple[float, float, float, float]] = {}
 
     def _probe_points(self, states: np.ndarray) -> np.ndarray:
@@ -115,18 +117,30 @@ class FootholdRule:
 
     def _ground_by_points(self, x: float, y: float, theta: float) -> tuple[float, float, float, float]:
         """`ground` of one waypoint through the map's one-point lookups."""
-        c, s = math.cos(theta), math.sin(theta)
-        at, f, r = self.height_map.height_at, self.offset_m, self.radius_m
-        out = []
-        for sign in (1.0, -1.0):
-            fx, fy = x - sign * f * s, y + sign * f * c
-            z = [at(fx + r * (u * c - v * s), fy + r * (u * s + v * c)) for u, v in _PROBES.tolist()]
-            # Python's max and min skip a NaN depending on its place, so it is caught here
-            if any(math.isnan(v) for v in z):
-                out += [math.nan, math.nan]
-            else:
-                out += [z[0], max(z) - min(z)]
-        return tuple(out)
+        return self.ground_along(math.cos(theta), math.sin(theta))(x, y)
+
+    def ground_along(self, c: float, s: float) -> Callable[[float, float], tuple[float, float, float, float]]:
+        """`ground` of waypoints (x, y) heading (cos theta, sin theta) = (c, s), as a function of
+        (x, y) in Python floats with the probe offsets of that heading bound once (the stations
+        of one global edge share a heading). Uncached."""
+        at, f, r = self._z_at, self.offset_m, self.radius_m
+        feet = [(sign * f * s, sign * f * c) for sign in (1.0, -1.0)]
+        probes = [(r * (u * c - v * s), r * (u * s + v * c)) for u, v in _PROBES.tolist()]
+        isnan = math.isnan
+
+        def ground(x: float, y: float) -> tuple[float, float, float, float]:
+            out = []
+            for qs, qc in feet:
+                fx, fy = x - qs, y + qc
+                z = [at(fx + px, fy + py) for px, py in probes]
+                # Python's max and min skip a NaN depending on its place, so it is caught here
+                if isnan(z[0]) or isnan(z[1]) or isnan(z[2]) or isnan(z[3]) or isnan(z[4]):
+                    out += [math.nan, math.nan]
+                else:
+                    out += [z[0], max(z) - min(z)]
+            return tuple(out)
+
+        return ground
 
     def edge_ok_at(self, a: tuple[float, float, float], b: tuple[float, float, float]) -> bool:
         """The rule for one edge a -> b of (x, y, theta) waypoints, in Python floats (False
@@ -206,10 +220,15 @@ def _edge_walkable_at(rule: FootholdRule, ax: float, ay: float, bx: float, by: f
     theta = math.atan2(dy, dx)
     k = max(1, math.ceil(length / resolution_m))
     reach = min(d_safe / length, 1.0) if length > 0.0 else 1.0
+    ground = rule.ground_along(math.cos(theta), math.sin(theta))
+    dz = rule.dz_safe
     for j in range(k + 1):
         begin = min(j / k, 1.0 - reach)
         end = begin + reach
-        if not rule.edge_ok_at((ax + begin * dx, ay + begin * dy, theta), (ax + end * dx, ay + end * dy, theta)):
+        az_p, ar_p, az_m, ar_m = ground(ax + begin * dx, ay + begin * dy)
+        if not (ar_p <= dz and ar_m <= dz):
+            return False
+        bz_p, br_p, bz_m, br_m = ground(ax + end * dx, ay + end * dy)
+        if not (br_p <= dz and br_m <= dz and abs(az_p - bz_m) <= dz and abs(az_m - bz_p) <= dz):
             return False
     return True
-

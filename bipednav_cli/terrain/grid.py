@@ -153,34 +153,53 @@ class Terrain:
         return lookup(self.elevation_m, u, v)
 
     def height_at(self, x: float, y: float) -> float:
-        """Bilinear `height` at the one point (x, y), in Python floats.
+        """Bilinear `height` at the one point (x, y), in Python floats (`point_height`)."""
+        return self.point_height(x, y)
+
+    @functools.cached_property
+    def point_height(self) -> Callable[[float, float], float]:
+        """Bilinear `height` at one point as a plain function z(x, y) of Python floats.
 
         The same formulas in the same order of operations as the vectorised lookup, so the same
-        IEEE result, without NumPy's per-call overhead (planners ask about one point at a time).
-        """
-        x_min, width, u_max, i_max, y_min, height, v_max, j_max, rows = self._point_lookup
-        u = min(max((x - x_min) / width * u_max, 0.0), u_max)
-        v = min(max((y - y_min) / height * v_max, 0.0), v_max)
-        i = min(math.floor(u), i_max)
-        j = min(math.floor(v), j_max)
-        s = u - i
-        t = v - j
-        z0, z1 = rows[j], rows[j + 1]
-        return (1 - s) * (1 - t) * z0[i] + s * (1 - t) * z0[i + 1] + (1 - s) * t * z1[i] + s * t * z1[i + 1]
+        IEEE result, without NumPy's per-call overhead (planners ask about one point at a time;
+        the function's constants are bound once, which makes it about twice as fast as a method
+        that reads them from the instance). Not pickled: rebuilt on first use."""
+        ny, nx = self.shape
+        x_min, x_max, y_min, y_max = self.extent_m
+        width, height = x_max - x_min, y_max - y_min
+        u_max, v_max = float(nx - 1), float(ny - 1)
+        i_max, j_max = nx - 2, ny - 2
+        rows = self.elevation_m.tolist()
+        floor = math.floor
+
+        def z_at(x: float, y: float) -> float:
+            u = (x - x_min) / width * u_max
+            u = 0.0 if u < 0.0 else (u_max if u > u_max else u)
+            v = (y - y_min) / height * v_max
+            v = 0.0 if v < 0.0 else (v_max if v > v_max else v)
+            i = floor(u)
+            if i > i_max:
+                i = i_max
+            j = floor(v)
+            if j > j_max:
+                j = j_max
+            s = u - i
+            t = v - j
+            z0, z1 = rows[j], rows[j + 1]
+            return (1 - s) * (1 - t) * z0[i] + s * (1 - t) * z0[i + 1] + (1 - s) * t * z1[i] + s * t * z1[i + 1]
+
+        return z_at
+
+    def __getstate__(self) -> dict:
+        """The fields, without the `point_height` function (a closure does not pickle)."""
+        state = dict(self.__dict__)
+        state.pop("point_height", None)
+        return state
 
     def contains_at(self, x: float, y: float) -> bool:
         """`contains` for the one point (x, y), in Python floats."""
         x_min, x_max, y_min, y_max = self.extent_m
         return x_min <= x <= x_max and y_min <= y <= y_max
-
-    @functools.cached_property
-    def _point_lookup(self) -> tuple:
-        """What `height_at` needs, as Python numbers: (x_min, x_max - x_min, nx - 1, nx - 2, the
-        same for y, the elevation rows as lists)."""
-        ny, nx = self.shape
-        x_min, x_max, y_min, y_max = self.extent_m
-        return (x_min, x_max - x_min, float(nx - 1), nx - 2, y_min, y_max - y_min, float(ny - 1),
-                ny - 2, self.elevation_m.tolist())
 
     def contains(self, xy: np.ndarray) -> np.ndarray:
         """Bool array of shape (...): x_min <= x <= x_max and y_min <= y <= y_max, for xy (..., 2)."""
