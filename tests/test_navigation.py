@@ -16,7 +16,7 @@ from bipednav_cli.experiment.navigation import NavigationConfig, Navigator, Robo
 from bipednav_cli.experiment.world import MapInForce
 from bipednav_cli.experiment.plan_job import run_plan
 from bipednav_cli.experiment.walkers import PlanWalker
-from bipednav_cli.locomotion import LocomotionConfig, derive_limits, default_limits
+from bipednav_cli.locomotion import LocomotionConfig, StepStatus, derive_limits, default_limits
 from bipednav_cli.locomotion.features import ZeroModelError
 from bipednav_cli.planning import GlobalPlannerConfig, PlannerStatus
 from bipednav_cli.seeding import rng
@@ -325,7 +325,8 @@ def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypa
 
     def no_first_step(*args, **kwargs):
         calls.append(1)
-        return type("Unwalkable", (), {"first_infeasible": 0})()
+        return type("Unwalkable", (), {"first_infeasible": 0, "status": (StepStatus.NO_SWITCH,),
+                                       "reason": ("no switch for every admissible v2",)})()
 
     monkeypatch.setattr(navigation, "plan_steps", no_first_step)
     world = MapInForce.true_map(_flat(), 0.015, 0.135)
@@ -333,3 +334,4 @@ def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypa
     assert len(calls) == len(nav.epochs) == navigation.MAX_IDLE_EPOCHS
     assert all(ep.walk is None for ep in nav.epochs) and nav.robot.steps == 0
     assert not nav.reached_goal and nav.category == "cornered" and "no walkable plan" in nav.reason
+    assert "the last no_switch (no switch for every admissible v2)" in nav.reason

@@ -243,7 +243,7 @@ class Navigator:
         self.model_error = model_error
         self.max_steps = max_steps
         self.retraces = 0
-        self.idle = 0  # epochs in a row whose local plan's first step had no safe foot switch
+        self.idle = 0  # epochs in a row whose local plan's first step the phase-space plan rejected
 
     def epoch(self, index: int, robot: RobotState, world: MapInForce, budget: int | None = None) -> EpochPlan:
         """Plan and walk one epoch (see the module docstring); `budget` caps the steps walked."""
@@ -308,7 +308,8 @@ class Navigator:
                 self.idle += 1
                 if self.idle >= MAX_IDLE_EPOCHS:
                     return ended(f"no walkable plan in {self.idle} epochs in a row: the first step of each local "
-                                 "plan had no safe foot switch", "cornered", waypoint, target, lplan, local_map)
+                                 f"plan was infeasible, the last {sp.status[0].name.lower()} ({sp.reason[0]})",
+                                 "cornered", waypoint, target, lplan, local_map)
                 return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, None,
                                  None, timings, None, global_map)
             n_walk = infeasible
