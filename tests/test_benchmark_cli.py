@@ -217,12 +217,14 @@ def _fake_job_counted(ran: list[str]):
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed")
 @pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")  # Ray's start-up fork+exec, not a fork of JAX
 def test_ray_executor_gives_the_records_of_the_local_one(baseline, tmp_path, capsys):
+    # one run is enough to compare (a Ray worker starts, imports and compiles afresh)
     out = tmp_path / "ray"
-    code, stdout, err = run_cli(BASE + ["--executor", "ray", "--jobs", "1", "--out", str(out)] + SETS, capsys)
+    one_seed = BASE[:BASE.index("--seeds")] + ["--seeds", "1"]
+    code, stdout, err = run_cli(one_seed + ["--executor", "ray", "--jobs", "1", "--out", str(out)] + SETS, capsys)
     assert code == 0, err
-    assert "2 runs (2 run now, 0 resumed)" in stdout
-    pd.testing.assert_frame_equal(_rows(out), _rows(baseline))
-    assert _records(out) == _records(baseline)
+    assert "1 runs (1 run now, 0 resumed)" in stdout
+    pd.testing.assert_frame_equal(_rows(out), _rows(baseline).iloc[:1])
+    assert _records(out) == {"rbf__hills__seed0": _records(baseline)["rbf__hills__seed0"]}
 
 
 # ---------------------------------------------------------------------------------------------

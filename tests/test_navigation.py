@@ -287,6 +287,9 @@ def test_a_foothold_stood_on_is_never_made_an_obstacle():
     assert float(world.grid.height(foothold[:, :2])[0]) <= 0.02 + 1e-12
     assert float(world.grid.height(np.array([-0.3, -3.0]))) > 0.15  # elsewhere the band stays doubtful
     np.testing.assert_allclose(world.belief.height(foothold[:, :2]), 0.2)  # the belief is not rewritten
+    # the phase-space plan follows the foothold's measured height, as the planners' dz_safe rule does
+    assert world.foothold_height(foothold[:, 0], foothold[:, 1])[0] <= 0.02 + 1e-12
+    assert world.feet is world.foot.base and world.feet is world.grid
 
 
 def test_global_on_mean_map_only_when_the_risk_aware_map_has_no_route():
@@ -324,7 +327,7 @@ def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypa
     calls = []
 
     def no_first_step(*args, **kwargs):
-        calls.append(1)
+        calls.append(args[1])
         return type("Unwalkable", (), {"first_infeasible": 0, "status": (StepStatus.NO_SWITCH,),
                                        "reason": ("no switch for every admissible v2",)})()
 
@@ -332,6 +335,8 @@ def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypa
     world = MapInForce.true_map(_flat(), 0.015, 0.135)
     nav = navigate(navigator, RobotState.at_start(np.array([-3.0, 0.0, 0.0]), cfg.locomotion), world)
     assert len(calls) == len(nav.epochs) == navigation.MAX_IDLE_EPOCHS
+    # the phase-space plan reads footholds where the planners' dz_safe rule does
+    assert all(heights == world.foothold_height for heights in calls)
     assert all(ep.walk is None for ep in nav.epochs) and nav.robot.steps == 0
     assert not nav.reached_goal and nav.category == "cornered" and "no walkable plan" in nav.reason
     assert "the last no_switch (no switch for every admissible v2)" in nav.reason

@@ -46,7 +46,10 @@ class MapInForce:
     - `foot`: the same within the lateral foot offset plus the clearance, for the local planner,
       whose waypoints have a foot on either side;
     - `mean_grid`: the GP mean dilated by the clearance, for a global plan that finds no route
-      on `grid` (`recoveries.global_on_mean_map`).
+      on `grid` (`recoveries.global_on_mean_map`);
+    - `feet`: `grid` before dilation, the heights the planners read footholds on for dz_safe
+      (`planning.footholds`), and so the heights the phase-space plan checks and follows
+      (`foothold_height`): a step the planners found within dz_safe is judged on the same map.
     With kappa 0, no clearance and no foothold, `grid` is `belief` itself."""
 
     def __init__(self, terrain: Terrain, mean: np.ndarray, var: np.ndarray, belief: GridMap,
@@ -61,6 +64,7 @@ class MapInForce:
             heights = self.mean + traversability.kappa * np.sqrt(np.maximum(self.var, 0.0))
             heights = clamp_to_footholds(terrain, heights, known)
             upper = GridMap.from_prediction(terrain, heights, self.var)
+        self.feet = upper
         clearance = traversability.clearance_m
         self.grid = FootprintMap(upper, clearance) if clearance > 0 else upper
         self.foot = FootprintMap(upper, foot_offset_m + clearance)
@@ -68,6 +72,10 @@ class MapInForce:
             self.mean_grid = self.grid
         else:
             self.mean_grid = FootprintMap(belief, clearance) if clearance > 0 else belief
+
+    def foothold_height(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """z(x, y) on `feet`, the phase-space plan's height source."""
+        return self.feet.height(np.stack([xs, ys], axis=-1))
 
     @classmethod
     def from_prediction(cls, terrain: Terrain, mean: np.ndarray, var: np.ndarray, foot_offset_m: float,
