@@ -318,7 +318,8 @@ def test_a_killed_sweep_leaves_no_worker_and_resumes(baseline, tmp_path, capsys)
     assert not left, f"still running after the sweep was killed: {[_cmdline(p) for p in left]}"
     assert (out / records.MANIFEST).is_file()
 
-    code, stdout, err = run_cli(BASE + ["--jobs", "2", "--resume", "--out", str(out)] + SETS, capsys)
+    # resumed in this process (the interrupted-sweep test resumes on a pool)
+    code, stdout, err = run_cli(BASE + ["--jobs", "1", "--resume", "--out", str(out)] + SETS, capsys)
     assert code == 0, err
     assert "2 runs (" in stdout
     pd.testing.assert_frame_equal(_rows(out), _rows(baseline))

@@ -100,8 +100,10 @@ def test_observed_cells_are_scored_as_predicted_never_as_observed(rbf_run, rolli
 def test_same_seed_same_run(rbf_run, rolling):
     again = run_episode(rolling, _config("rbf"), 0, start=START, goal=GOAL)
     assert _strip_timings(episode_record(again)) == _strip_timings(episode_record(rbf_run))
-    other = run_episode(rolling, _config("rbf"), 1, start=START, goal=GOAL)
-    assert _strip_timings(episode_record(other)) != _strip_timings(episode_record(rbf_run))
+    # another seed draws other prior samples, so its first map already differs (a short run shows it)
+    other = run_episode(rolling, _config("rbf", "max_steps=5"), 1, start=START, goal=GOAL)
+    first, base = (_strip_timings(episode_record(r))["epochs"][0] for r in (other, rbf_run))
+    assert first["env_error_sum_m"] != base["env_error_sum_m"] and first["n_train"] == base["n_train"]
 
 
 def test_walking_onto_an_unseen_wall_is_recorded_not_raised():

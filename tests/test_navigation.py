@@ -161,7 +161,7 @@ def _navigator(config: NavigationConfig, goal, seed: int = 0) -> Navigator:
 
 def test_the_loop_walks_each_local_plan_from_where_the_last_ended():
     terrain = _flat()
-    cfg = NavigationConfig()
+    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=1000"])  # flat: EXACT early
     world = MapInForce.true_map(terrain, 0.015, cfg.locomotion.lateral_foot_offset_m)
     start = np.array([-4.0, 0.0, 0.0])
     nav = navigate(_navigator(cfg, (4.0, 0.0)), RobotState.at_start(start, cfg.locomotion), world)
@@ -177,7 +177,9 @@ def test_the_loop_walks_each_local_plan_from_where_the_last_ended():
 def test_plan_all_reaches_the_goal_on_ridge():
     from bipednav_cli.terrain import load_named
 
-    res = run_plan(load_named("ridge"), NavigationConfig(), 0, all_targets=True)
+    # half the global iterations: each global plan still reaches the goal (and costs half)
+    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=2000"])
+    res = run_plan(load_named("ridge"), cfg, 0, all_targets=True)
     assert res.ok, res.message
     assert len(res.local_plans) == len(res.replans) + 1 >= 2
     assert res.step_plan.feasible and np.all(res.step_plan.footsteps[:, 2] <= 0.15)
