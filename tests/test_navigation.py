@@ -328,7 +328,7 @@ def test_the_start_is_known_ground():
 
 
 def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypatch):
-    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=300"])
+    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=1000"])
     navigator = _navigator(cfg, (3.0, 0.0))
     calls = []
 
