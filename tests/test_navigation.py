@@ -282,20 +282,13 @@ def test_clearance_keeps_the_path_away_from_untraversable_ground():
 def test_a_foothold_stood_on_is_never_made_an_obstacle():
     terrain, mean, var = _belief_with_a_doubtful_band()
     foothold = np.array([[0.1, 0.2, 0.02]])
-    aside = np.array([[-3.0, 2.0, 0.02]])  # off the band: believed 0.10 m, below z_safe
     from bipednav_cli.experiment.world import TraversabilityConfig
 
     world = MapInForce.from_prediction(terrain, mean + 0.1, var, 0.135, TraversabilityConfig(kappa=2.0),
-                                       known_safe=np.vstack([foothold, aside]), z_safe=0.15)
-    assert float(world.grid.height(foothold[:, :2])[0]) <= 0.15  # the band's upper bound is 0.30 m there
+                                       known_safe=foothold)
+    assert float(world.grid.height(foothold[:, :2])[0]) <= 0.02 + 1e-12
     assert float(world.grid.height(np.array([-0.3, -3.0]))) > 0.15  # elsewhere the band stays doubtful
-    # ground believed below z_safe keeps its height: the nodes are a cell apart, and flattening
-    # them to the foot's height would hide the height changes round the foothold
-    assert float(world.grid.height(aside[:, :2])[0]) == pytest.approx(0.1 + 2.0 * 1e-3)  # mu + kappa sigma
     np.testing.assert_allclose(world.belief.height(foothold[:, :2]), 0.2)  # the belief is not rewritten
-    assert world.foothold_height(foothold[:, 0], foothold[:, 1])[0] == pytest.approx(0.2)  # the plan's heights
-    with pytest.raises(ValueError, match="z_safe"):
-        MapInForce.from_prediction(terrain, mean, var, 0.135, known_safe=foothold)
 
 
 def test_global_on_mean_map_only_when_the_risk_aware_map_has_no_route():
@@ -333,7 +326,7 @@ def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypa
     calls = []
 
     def no_first_step(*args, **kwargs):
-        calls.append(args[1])
+        calls.append(1)
         return type("Unwalkable", (), {"first_infeasible": 0, "status": (StepStatus.NO_SWITCH,),
                                        "reason": ("no switch for every admissible v2",)})()
 
@@ -341,8 +334,6 @@ def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypa
     world = MapInForce.true_map(_flat(), 0.015, 0.135)
     nav = navigate(navigator, RobotState.at_start(np.array([-3.0, 0.0, 0.0]), cfg.locomotion), world)
     assert len(calls) == len(nav.epochs) == navigation.MAX_IDLE_EPOCHS
-    # the phase-space plan reads its heights on the GP mean
-    assert all(heights == world.foothold_height for heights in calls)
     assert all(ep.walk is None for ep in nav.epochs) and nav.robot.steps == 0
     assert not nav.reached_goal and nav.category == "cornered" and "no walkable plan" in nav.reason
     assert "the last no_switch (no switch for every admissible v2)" in nav.reason

@@ -250,7 +250,7 @@ def predict_map(terrain: Terrain, gp: TerrainGP, config: NavigationConfig,
     `known_safe` (`MapInForce`)."""
     pred = gp.predict(terrain.grid_points())
     return MapInForce.from_prediction(terrain, pred.mean, pred.var, config.locomotion.lateral_foot_offset_m,
-                                      config.traversability, known_safe, config.safety_limits().z_safe)
+                                      config.traversability, known_safe)
 
 
 def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,

@@ -297,7 +297,7 @@ class Navigator:
             return ended(f"local plan to ({target[0]:.2f}, {target[1]:.2f}) ended {lplan.status.name}",
                          status_category(lplan.status, first=False, local=True), waypoint, target, lplan, local_map)
         t0 = time.perf_counter()
-        sp = plan_steps(lplan.path, world.foothold_height, cfg.locomotion,
+        sp = plan_steps(lplan.path, lambda xs, ys: world.belief.height(np.stack([xs, ys], axis=-1)), cfg.locomotion,
                         limits=lim, initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance)
         timings["psp_s"] = time.perf_counter() - t0
         n_walk = len(lplan.path) - 1
@@ -371,7 +371,7 @@ class Navigator:
         k, _ = found
         path = recoveries.backward_path(robot.trail, k)
         t0 = time.perf_counter()
-        sp = plan_steps(path, world.foothold_height, loc, limits=lim,
+        sp = plan_steps(path, lambda xs, ys: world.belief.height(np.stack([xs, ys], axis=-1)), loc, limits=lim,
                         initial_apex_velocity_m_s=loc.nominal_apex_velocity_m_s,
                         first_stance=recoveries.other_foot(robot.stance))
         timings["psp_s"] += time.perf_counter() - t0

@@ -38,10 +38,10 @@ class MapInForce:
     """The map the planners see this epoch, from heights and variances at the grid nodes.
 
     - `belief`: the GP's mean and std (`GridMap`): the heights the phase-space plan follows and
-      checks (`foothold_height`) and the std of the information term;
+      the std of the information term;
     - `grid`: what the planners test against z_safe, mu + kappa sigma (`TraversabilityConfig`),
-      never above z_safe at the nodes around a foothold the robot has stood on (`known_safe`,
-      `clamp_to_footholds`), and dilated by the clearance (the highest height within
+      never above the height a foot measured at the nodes around a foothold the robot has
+      stood on (`known_safe`), and dilated by the clearance (the highest height within
       `clearance_m`, `FootprintMap`);
     - `foot`: the same within the lateral foot offset plus the clearance, for the local planner,
       whose waypoints have a foot on either side;
@@ -51,7 +51,7 @@ class MapInForce:
 
     def __init__(self, terrain: Terrain, mean: np.ndarray, var: np.ndarray, belief: GridMap,
                  foot_offset_m: float, traversability: TraversabilityConfig = TraversabilityConfig(),
-                 known_safe: np.ndarray | None = None, z_safe: float | None = None) -> None:
+                 known_safe: np.ndarray | None = None) -> None:
         self.terrain = terrain
         self.mean, self.var = np.asarray(mean), np.asarray(var)
         self.belief = belief
@@ -59,9 +59,7 @@ class MapInForce:
         known = np.empty((0, 3)) if known_safe is None else np.asarray(known_safe, np.float64).reshape(-1, 3)
         if traversability.kappa > 0 or len(known):
             heights = self.mean + traversability.kappa * np.sqrt(np.maximum(self.var, 0.0))
-            if len(known) and z_safe is None:
-                raise ValueError("known_safe footholds need the z_safe they are kept to")
-            heights = clamp_to_footholds(terrain, heights, known, z_safe)
+            heights = clamp_to_footholds(terrain, heights, known)
             upper = GridMap.from_prediction(terrain, heights, self.var)
         clearance = traversability.clearance_m
         self.grid = FootprintMap(upper, clearance) if clearance > 0 else upper
@@ -71,19 +69,14 @@ class MapInForce:
         else:
             self.mean_grid = FootprintMap(belief, clearance) if clearance > 0 else belief
 
-    def foothold_height(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-        """z(x, y) on `belief`, the GP mean: the phase-space plan's height source (the mean, not
-        `grid`: a foothold near one stood on is judged on what the GP believes of it)."""
-        return self.belief.height(np.stack([xs, ys], axis=-1))
-
     @classmethod
     def from_prediction(cls, terrain: Terrain, mean: np.ndarray, var: np.ndarray, foot_offset_m: float,
                         traversability: TraversabilityConfig = TraversabilityConfig(),
-                        known_safe: np.ndarray | None = None, z_safe: float | None = None) -> "MapInForce":
+                        known_safe: np.ndarray | None = None) -> "MapInForce":
         """A GP's predictions at `terrain.grid_points()` as the map."""
         mean, var = np.asarray(mean), np.asarray(var)
         return cls(terrain, mean, var, GridMap.from_prediction(terrain, mean, var), foot_offset_m, traversability,
-                   known_safe, z_safe)
+                   known_safe)
 
     @classmethod
     def true_map(cls, terrain: Terrain, sigma_m: float, foot_offset_m: float,
@@ -94,13 +87,10 @@ class MapInForce:
                    foot_offset_m, traversability)
 
 
-def clamp_to_footholds(terrain: Terrain, heights: np.ndarray, footholds: np.ndarray, z_safe: float) -> np.ndarray:
+def clamp_to_footholds(terrain: Terrain, heights: np.ndarray, footholds: np.ndarray) -> np.ndarray:
     """`heights` (flat, at `terrain.grid_points()`) with the four nodes around each foothold
-    (x, y, z) lowered to at most z_safe: h'_n = min(h_n, z_safe). The foot stood there, so a
-    refit never makes that ground an obstacle; bilinear lookups between those nodes then give
-    at most z_safe. Nodes at or below z_safe keep their heights: the nodes are a cell (0.4 m on
-    a 50 x 50 grid of 20 m) apart, so lowering them to the measured height would flatten the
-    ground round every foothold and hide the height changes the dz_safe rule looks for."""
+    (x, y, z) lowered to at most z: the foot stood there, so a refit never makes that ground an
+    obstacle. Bilinear lookups between those nodes then give at most the measured height."""
     if not len(footholds):
         return heights
     out = np.array(heights, dtype=np.float64).reshape(terrain.shape)
@@ -109,9 +99,9 @@ def clamp_to_footholds(terrain: Terrain, heights: np.ndarray, footholds: np.ndar
     fx = (footholds[:, 0] - x0) / (x1 - x0) * (nx - 1)
     fy = (footholds[:, 1] - y0) / (y1 - y0) * (ny - 1)
     inside = (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1) & np.isfinite(footholds[:, 2])
-    for ix, iy in zip(fx[inside], fy[inside]):
+    for ix, iy, z in zip(fx[inside], fy[inside], footholds[inside, 2]):
         cols = sorted({int(np.floor(ix)), min(int(np.floor(ix)) + 1, nx - 1)})
         rows = sorted({int(np.floor(iy)), min(int(np.floor(iy)) + 1, ny - 1)})
         block = out[np.ix_(rows, cols)]
-        out[np.ix_(rows, cols)] = np.minimum(block, z_safe)
+        out[np.ix_(rows, cols)] = np.minimum(block, z)
     return out.reshape(-1)
