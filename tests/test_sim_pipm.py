@@ -245,3 +245,18 @@ def test_a_foot_outside_the_placement_range_is_walked_not_a_fall():
     ex = make_simulator("pipm").execute(flagged, terrain, seed=0, limits=LIMITS)
     assert ex.completed and not ex.fell
 
+
+def test_a_step_beyond_dz_safe_is_a_fall_that_says_so():
+    import dataclasses
+
+    from bipednav_cli.locomotion import StepStatus
+
+    wp = _straight(8)
+    plan = plan_steps(wp, np.zeros(len(wp)), limits=LIMITS)
+    status, reason = list(plan.status), list(plan.reason)
+    status[2], reason[2] = StepStatus.HEIGHT_CHANGE_TOO_LARGE, "foothold 3 is 0.066 m above foothold 2"
+    flagged = dataclasses.replace(plan, status=tuple(status), reason=tuple(reason))
+    ex = make_simulator("pipm").execute(flagged, _flat(), seed=0, limits=LIMITS)
+    assert ex.fell and len(ex.steps) == 3
+    assert "step 2 cannot be walked as planned (height_change_too_large: foothold 3 is 0.066 m" in ex.reason
+    assert "foot switch" not in ex.reason

@@ -16,7 +16,8 @@ quantity (the deviation of one step started from the steady gait). The true terr
 the shifted foot sets the achieved apex height z_foot + h_apex.
 
 The walk stops at the first step that
-- is not dynamically feasible in the plan (no foot switch: the pendulum falls),
+- is not walkable in the plan (no foot switch: the pendulum falls; or a foothold more than
+  dz_safe above or below the last: the leg cannot reach it, a fall too),
 - lands where the true terrain differs from the planned foothold height by more than
   `PipmConfig.height_tolerance_m` (the leg cannot absorb it: a fall), or
 - lands on untraversable ground (true height above z_safe) or off the map.
@@ -41,9 +42,9 @@ from .protocol import Execution, StepOutcome
 
 _WALKABLE = (StepStatus.FEASIBLE, StepStatus.FOOTHOLD_TOO_HIGH, StepStatus.STEP_TOO_LONG,
              StepStatus.LATERAL_RANGE)
-"""Plan steps with a foot switch (the others have none: the pendulum falls); a foothold above
-z_safe is judged on the true terrain, and a long step or a foot outside the placement range is
-walked as planned."""
+"""Plan steps walked as planned (the others have no foot switch, or a height change beyond
+dz_safe: the robot falls); a foothold above z_safe is judged on the true terrain, and a long
+step or a foot outside the placement range is walked as planned."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,7 +109,7 @@ class PipmSimulator:
             fell, untraversable, reason = False, False, ""
             status = plan.status[k]
             if status not in _WALKABLE or not np.isfinite(duration[k]):
-                fell, reason = True, f"step {k} has no foot switch in the plan ({plan.reason[k]})"
+                fell, reason = True, f"step {k} cannot be walked as planned ({status.name.lower()}: {plan.reason[k]})"
             elif not on_map[k]:
                 untraversable, reason = True, f"step {k} lands off the map"
             elif z_true[k] > limits.z_safe:
