@@ -1,6 +1,6 @@
 """End to end on the shipped terrains: one episode (`bipednav simulate`'s Algorithm 1, default
 settings, pipm backend) per terrain reaches the goal at a seed measured to reach it, and a task
-with no safe route is refused before any work. Each episode takes one to three minutes on two
+with no safe route is refused before any work. Each episode takes one to eleven minutes on two
 cores, so they are marked `slow` and run with `make test-slow`."""
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ from bipednav_cli.experiment.feasibility import config_route_problem
 from bipednav_cli.runtime import enable_float64
 from bipednav_cli.terrain import load_named
 
-REACHES = [("ridge", "rbf", 0), ("rolling", "rbf", 0), ("N37W112", "nn", 0)]
+REACHES = [("ridge", "rbf", 0), ("rolling", "rbf", 0), ("N37W112", "nn", 0), ("hills", "rbf", 0)]
 """(terrain, kernel, seed) that reached the goal in `bipednav benchmark --kernel all --terrain all
---seeds 1` (see the README's study)."""
+--seeds 1` (hills: `--terrain hills --seeds 1`, 299 steps; see the README's study)."""
 
 
 @pytest.mark.slow
