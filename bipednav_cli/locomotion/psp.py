@@ -215,8 +215,8 @@ def plan_steps(
         cost = apex_velocity_cost(cand, offset, cfg)
         good = sag.feasible & lateral_ok
         if callable(heights) and good.any():
-            footing = good & _footing_ok(heights, xy[k] + y_foot[k] * lat_axis[k],
-                                         xy[k + 1] + np.broadcast_to(foot_next, cand.shape)[:, None] * lat_axis[k + 1], lim)
+            next_feet = xy[k + 1] + np.broadcast_to(foot_next, cand.shape)[:, None] * lat_axis[k + 1]
+            footing = good & _footing_ok(heights, xy[k] + y_foot[k] * lat_axis[k], next_feet, lim)
             if footing.any():
                 good = footing
         problems: list[tuple[StepStatus, str]] = []
