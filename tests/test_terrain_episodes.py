@@ -1,7 +1,7 @@
 """End to end on the shipped terrains: one episode (`bipednav simulate`'s Algorithm 1, default
 settings, pipm backend) per terrain reaches the goal at a seed measured to reach it, and a task
-with no safe route is refused before any work. Each episode takes one and a half to seven minutes on two
-cores, so they are marked `slow` and run with `make test-slow`."""
+with no safe route is refused before any work. Each episode takes one and a half to seven
+minutes on two cores, so they are marked `slow` and run with `make test-slow`."""
 
 from __future__ import annotations
 
