@@ -174,6 +174,25 @@ def test_the_loop_walks_each_local_plan_from_where_the_last_ended():
     assert nav.robot.pose[0] > 2.5  # most of the way along
 
 
+@pytest.mark.parametrize("keep", [True, False])
+def test_the_loop_keeps_a_route_that_still_holds_and_plans_afresh_without_keep_route(keep):
+    terrain = _flat()
+    # (planning afresh, two epochs show it: each global plan on this map costs seconds)
+    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=1000", f"keep_route={keep}",
+                                           f"max_epochs={1000 if keep else 2}"])
+    world = MapInForce.true_map(terrain, 0.015, cfg.locomotion.lateral_foot_offset_m)
+    nav = navigate(_navigator(cfg, (4.0, 0.0)), RobotState.at_start(np.array([-4.0, 0.0, 0.0]), cfg.locomotion),
+                   world)
+    kept = [ep.global_plan.result.terminated_by == "kept" for ep in nav.epochs]
+    assert len(kept) >= 2 and not kept[0]
+    assert all(kept[1:]) if keep else not any(kept)
+    for before, after in zip(nav.epochs, nav.epochs[1:]):
+        if keep:  # the rest of the first route, joined to the robot where it stands
+            np.testing.assert_array_equal(after.global_plan.path[-3:], nav.epochs[0].global_plan.path[-3:])
+            np.testing.assert_allclose(after.global_plan.path[0], after.global_plan.start[:2])
+    assert navigation.epoch_fields(nav.epochs[-1])["global_kept"] is (keep and len(kept) > 1)
+
+
 def test_plan_all_reaches_the_goal_on_ridge():
     from bipednav_cli.terrain import load_named
 

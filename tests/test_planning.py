@@ -24,6 +24,7 @@ from planning_helpers import (
     assert_local_path,
     assert_smoothed,
     block_terrain,
+    grid_terrain,
     ring_terrain,
     with_search,
 )
@@ -37,12 +38,14 @@ from bipednav_cli.planning import (
     LocalPlannerConfig,
     PlannerStatus,
     SearchConfig,
+    follow_route,
     lateral_offsets,
     plan_global,
     plan_lda_l_rrt,
     plan_local,
 )
 from bipednav_cli.planning.geometry import wrap_angle
+from bipednav_cli.planning.local_rrt import local_sampling_bounds
 from bipednav_cli.terrain import Terrain, load_named
 
 
@@ -69,6 +72,45 @@ def test_global_plan_goes_around_a_block_and_keeps_the_barriers():
     assert plan.status is PlannerStatus.EXACT
     assert_global_plan(plan, start, goal, GLOBAL, LIMITS, terrain)
     assert np.abs(plan.path[:, 1]).max() > 0.75
+
+
+def _straight_route(terrain):
+    """A global path along y = 0 from (-4, 0) to (4, 0) on `terrain`, made by the planner's rules."""
+    route = np.column_stack([np.arange(-4.0, 4.0 + 1e-9, 0.3), np.zeros(27)])
+    route[-1] = (4.0, 0.0)
+    return route
+
+
+def test_follow_route_keeps_an_earlier_path_that_still_keeps_the_rules():
+    flat = grid_terrain("flat", lambda x, y: np.zeros_like(x))
+    route, goal = _straight_route(flat), np.array([4.0, 0.0])
+    start = np.array([-1.05, 0.03, 0.0])
+    plan = follow_route(flat, start, goal, route, GLOBAL, LIMITS)
+    assert plan.status is PlannerStatus.EXACT and plan.result.terminated_by == "kept"
+    assert plan.result.iterations == 0
+    assert_global_plan(plan, start, goal, GLOBAL, LIMITS, flat)
+    # joined to the first route vertex ahead of the robot inside the barriers' cone (the one 5 cm
+    # ahead bears 31 degrees off), the rest unchanged
+    np.testing.assert_array_equal(plan.path[1:], route[route[:, 0] > -1.0 + 1e-9])
+    assert plan.result.best_cost == pytest.approx(np.hypot(*np.diff(plan.path, axis=0).T).sum())
+    # a robot 20 degrees off the route's bearing joins through straight steps ahead, in the barriers
+    turned = np.array([-1.05, 0.03, math.radians(20.0)])
+    joined = follow_route(flat, turned, goal, route, GLOBAL, LIMITS)
+    assert_global_plan(joined, turned, goal, GLOBAL, LIMITS, flat)
+    ahead = turned[:2] + GLOBAL.d_step * np.array([math.cos(turned[2]), math.sin(turned[2])])
+    np.testing.assert_allclose(joined.path[1], ahead, atol=1e-12)
+
+
+def test_follow_route_refuses_what_the_planner_would_not_return():
+    flat = grid_terrain("flat", lambda x, y: np.zeros_like(x))
+    route, goal = _straight_route(flat), np.array([4.0, 0.0])
+    start = np.array([-1.05, 0.03, 0.0])
+    # the map in force now has a block across the route
+    assert follow_route(block_terrain(), start, goal, route, GLOBAL, LIMITS) is None
+    # a route made for another goal, a robot facing away from the route
+    assert follow_route(flat, start, np.array([4.0, 2.0]), route, GLOBAL, LIMITS) is None
+    assert follow_route(flat, np.array([-1.05, 0.03, math.pi]), goal, route, GLOBAL, LIMITS) is None
+    assert follow_route(flat, start, goal, route[:1], GLOBAL, LIMITS) is None
 
 
 def test_global_start_heading_confines_the_first_edges():
@@ -136,13 +178,56 @@ def test_local_tree_edges_keep_step_length_and_heading_after_rewiring():
 def test_local_fallback_turns_left_by_dtheta_safe():
     # the only random points are behind the start, so no vertex can step toward them: every
     # vertex comes from the fallback, theta'' = theta_near + dtheta_safe
+    # (the paper's rule alone: a bounded turn would turn the start toward them first)
     terrain = block_terrain()
     cfg = dataclasses.replace(with_search(LOCAL, iterations=5, goal_bias=0.0, rewire=False),
-                              sampling_bounds_m=(-5.0, -4.9, -0.05, 0.05))
+                              sampling_bounds_m=(-5.0, -4.9, -0.05, 0.05), bounded_turn=False)
     result = plan_lda_l_rrt(terrain, (-3.0, 0.0, 0.0), (3.0, 0.0), cfg, LIMITS, rng=0)
     tree = result.tree
     np.testing.assert_allclose(np.diff(tree.vertices[:, 2]), LIMITS.dtheta_safe, atol=1e-12)
     np.testing.assert_array_equal(tree.parents, np.arange(-1, len(tree.parents) - 1))
+
+
+def test_local_bounded_turn_steers_toward_a_point_behind_on_the_right():
+    # random points behind and to the right of the start, nearer the start than any new vertex:
+    # the paper's rule can only turn left (its fallback); the bounded turn first turns the start
+    # right by dtheta_safe, a step of d_safe, and proposes that state once only
+    terrain = block_terrain()
+    cfg = dataclasses.replace(with_search(LOCAL, iterations=4, goal_bias=0.0, rewire=False),
+                              sampling_bounds_m=(-3.3, -3.2, -0.8, -0.7))
+    tree = plan_lda_l_rrt(terrain, (-3.0, 0.0, 0.0), (3.0, 0.0), cfg, LIMITS, rng=0).tree
+    turns = wrap_angle(tree.vertices[1:, 2] - tree.vertices[tree.parents[1:], 2])
+    assert tree.parents[1] == 0 and turns[0] == pytest.approx(-LIMITS.dtheta_safe, abs=1e-12)
+    np.testing.assert_allclose(tree.vertices[1, :2], [-3.0 + LIMITS.d_safe * math.cos(LIMITS.dtheta_safe),
+                                                      -LIMITS.d_safe * math.sin(LIMITS.dtheta_safe)], atol=1e-12)
+    assert len(tree.vertices) == 5 and np.all(turns[1:] > 0)  # then the paper's rule: its fallback
+    assert len(np.unique(np.round(tree.vertices, 9), axis=0)) == len(tree.vertices)
+    paper = plan_lda_l_rrt(terrain, (-3.0, 0.0, 0.0), (3.0, 0.0), dataclasses.replace(cfg, bounded_turn=False),
+                           LIMITS, rng=0).tree
+    assert np.all(np.diff(paper.vertices[:, 2]) > 0)  # left turns only
+
+
+def test_local_window_bounds_the_random_points():
+    hills = load_named("hills")
+    start, goal = np.array([-1.0, -2.0, 0.0]), np.array([1.0, -1.0])
+    assert local_sampling_bounds(hills, start, goal, LocalPlannerConfig(window_margin_m=1.5)) == (
+        -2.5, 2.5, -3.5, 0.5)
+    # cut to the map, whole map without a margin, explicit bounds first
+    corner = local_sampling_bounds(hills, np.array([-9.5, -9.5, 0.0]), np.array([-8.0, -9.0]),
+                                   LocalPlannerConfig(window_margin_m=2.0))
+    assert corner == (-10.0, -6.0, -10.0, -7.0)
+    assert local_sampling_bounds(hills, start, goal, LocalPlannerConfig(window_margin_m=None)) == hills.extent_m
+    given = (0.0, 1.0, 0.0, 1.0)
+    assert local_sampling_bounds(hills, start, goal, LocalPlannerConfig(sampling_bounds_m=given)) == given
+    cfg = dataclasses.replace(with_search(LOCAL, iterations=300, stop_on_goal=False), window_margin_m=0.5)
+    tree = plan_lda_l_rrt(hills, start, goal, cfg, LIMITS, rng=1).tree
+    box = local_sampling_bounds(hills, start, goal, cfg)
+    # every vertex steps toward a point of the window from a vertex, so none lies a step beyond it
+    x, y = tree.vertices[:, 0], tree.vertices[:, 1]
+    assert x.min() >= box[0] - LIMITS.d_safe and x.max() <= box[1] + LIMITS.d_safe
+    assert y.min() >= box[2] - LIMITS.d_safe and y.max() <= box[3] + LIMITS.d_safe
+    with pytest.raises(ValueError, match="window_margin_m"):
+        LocalPlannerConfig(window_margin_m=0.0)
 
 
 # ----- statuses -------------------------------------------------------------------------------

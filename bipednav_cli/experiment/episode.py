@@ -90,12 +90,12 @@ EPOCH_COLUMNS = (
     "epoch", "steps", "n_train", "retrained", "fit_time_s", "predict_time_s", "global_plan_s",
     "local_plan_s", "psp_s", "sim_s", "env_error_sum_m", "env_error_mean_m", "env_std_m",
     "path_error_m2", "path_error_mean_abs_m", "path_std_m", "steps_walked", "global_status",
-    "global_cone_factor", "global_map", "local_status", "local_map", "recovery",
+    "global_kept", "global_cone_factor", "global_map", "local_status", "local_map", "recovery",
 )
 """Columns of epochs.csv, one row per planning epoch. The map of the epoch is the one measured;
 `retrained` says it was fitted for this epoch (the first fit for epoch 0), and `fit_time_s` /
 `predict_time_s` are what that fit and its grid prediction cost, plus the epoch's own foothold
-predictions."""
+predictions. `global_kept` says the global plan is the last epoch's route, kept (`keep_route`)."""
 
 
 class EpisodeResult(NamedTuple):

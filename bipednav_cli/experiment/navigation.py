@@ -2,7 +2,9 @@
 
 Each planning epoch, from the robot's state (`RobotState`) and the map in force (`MapInForce`):
 1. the goal as the map allows the feet (`recoveries.goal_with_foot_room`);
-2. LDA-G-RRT* from the robot to it, with its recoveries (a bigger budget, wider barriers);
+2. LDA-G-RRT* from the robot to it, with its recoveries (a bigger budget, wider barriers), or
+   the last epoch's route, joined to the robot, where it keeps the planner's rules on the map in
+   force (`keep_route`);
 3. the first local waypoint the robot can reach without looping round
    (`GlobalPlan.reachable_local_waypoint`), moved to the nearest point with room for the feet; a
    robot already standing there ends the run (`recoveries.at_local_target`);
@@ -37,7 +39,8 @@ from ..errors import ConfigError
 from ..gp.config import GPConfig
 from ..locomotion import LimitsConfig, LocomotionConfig, SafetyLimits, StepPlan, plan_steps
 from ..locomotion.features import ModelErrorPredictor
-from ..planning import GlobalPlan, GlobalPlannerConfig, LocalPlan, LocalPlannerConfig, PlannerStatus, plan_global, plan_local
+from ..planning import (GlobalPlan, GlobalPlannerConfig, LocalPlan, LocalPlannerConfig, PlannerStatus, follow_route,
+                        plan_global, plan_local)
 from ..sim import Execution
 from . import recoveries
 from .mapping import SamplingConfig
@@ -102,6 +105,10 @@ class NavigationConfig:
     max_retraces: int = 5
     """How many times a cornered robot may walk back over its trail in one run
     (`recoveries.retrace_target`); 0 ends the run cornered, as the paper's loop does."""
+    keep_route: bool = True
+    """Keep the last epoch's global path, joined to the robot where it stands, while it keeps
+    every rule of LDA-G-RRT* on the map in force (`global_rrt.follow_route`); False: plan afresh
+    every epoch, as the paper's loop does."""
 
     def __post_init__(self) -> None:
         if not self.goal_radius_m > 0:
@@ -243,6 +250,7 @@ class Navigator:
         self.model_error = model_error
         self.max_steps = max_steps
         self.retraces = 0
+        self.route: np.ndarray | None = None  # the last EXACT global path, for `keep_route`
         self.idle = 0  # epochs in a row whose local plan's first step the phase-space plan rejected
 
     def epoch(self, index: int, robot: RobotState, world: MapInForce, budget: int | None = None) -> EpochPlan:
@@ -259,9 +267,16 @@ class Navigator:
 
             return recoveries.plan_global_with_recoveries(plan, cfg.global_planner, lim)
 
-        gplan, factor = global_plan_on(world.grid)
-        gplan, factor, global_map = recoveries.global_on_mean_map(gplan, factor, world.grid, world.mean_grid,
-                                                                 global_plan_on)
+        kept = None
+        if cfg.keep_route and self.route is not None:
+            kept = follow_route(world.grid, pose, goal_seen, self.route, cfg.global_planner, lim)
+        if kept is not None:
+            gplan, factor, global_map = kept, 1.0, "risk-aware" if world.grid is not world.mean_grid else "mean"
+        else:
+            gplan, factor = global_plan_on(world.grid)
+            gplan, factor, global_map = recoveries.global_on_mean_map(gplan, factor, world.grid, world.mean_grid,
+                                                                     global_plan_on)
+        self.route = gplan.path if gplan.status is PlannerStatus.EXACT and factor == 1.0 else None
         timings["global_plan_s"] = time.perf_counter() - t0
 
         def ended(failure: str, category: str, waypoint=None, target=None, lplan=None, local_map=None) -> EpochPlan:
@@ -306,6 +321,7 @@ class Navigator:
             # The plan itself says that step has no safe foot switch: walk up to it, never onto it.
             if infeasible == 0:
                 self.idle += 1
+                self.route = None  # the next try searches for another route as well
                 if self.idle >= MAX_IDLE_EPOCHS:
                     return ended(f"no walkable plan in {self.idle} epochs in a row: the first step of each local "
                                  f"plan was infeasible, the last {sp.status[0].name.lower()} ({sp.reason[0]})",
@@ -381,6 +397,7 @@ class Navigator:
         if n_walk < 1:
             return None
         self.retraces += 1
+        self.route = None
         self.idle = 0
         behind = RobotState(path[0], loc.nominal_apex_velocity_m_s, recoveries.other_foot(robot.stance), robot.steps)
         walk = self.walker.walk(path, sp, n_walk, cornered.index, behind)
@@ -468,7 +485,8 @@ def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, lear
 def epoch_fields(ep: EpochPlan) -> dict[str, Any]:
     """The loop's part of an epoch's record: timings, statuses, the barrier factor, the local
     map and the steps walked."""
-    return {**ep.timings, "global_status": ep.global_plan.status.name, "global_cone_factor": ep.cone_factor,
+    return {**ep.timings, "global_status": ep.global_plan.status.name,
+            "global_kept": ep.global_plan.result.terminated_by == "kept", "global_cone_factor": ep.cone_factor,
             "local_status": None if ep.local_plan is None else ep.local_plan.status.name,
             "local_map": ep.local_map, "global_map": ep.global_map, "recovery": ep.recovery,
             "steps_walked": 0 if ep.walk is None else ep.walk.walked}

@@ -23,6 +23,7 @@ from .global_rrt import (
     barrier_hull,
     crosses_barriers,
     extract_local_waypoints,
+    follow_route,
     plan_global,
     safety_barriers,
 )
@@ -107,6 +108,7 @@ __all__ = [
     "extract_local_waypoints",
     "heading_changes",
     "lateral_offsets",
+    "follow_route",
     "plan_global",
     "plan_lda_l_rrt",
     "plan_local",

@@ -24,6 +24,12 @@ itself, under rules 1, 2 and 4; rewiring re-parents near vertices through v' und
 the cost is path length. dtheta_safe and z_safe are those of the `SafetyLimits` the planner is
 given (callers widen the barriers with `dataclasses.replace(limits, dtheta_safe=...)`).
 
+Keeping a route (`follow_route`, our addition). The rest of an earlier path, joined to a new
+start (directly, or through one or two steps of d_step straight ahead, which clear the
+barriers for a route that bears off the heading), is a path LDA-G-RRT* could have
+returned when every vertex and edge of it keeps rules 1 to 4 on the new map; the navigation loop
+keeps it instead of searching again.
+
 Local waypoints. The plane is partitioned into the squares W_q of a regular grid of side
 `region_size_m` (`RegionGrid`); from v_0, the largest i with v_0, ..., v_i all in v_0's square
 gives the first local waypoint v_i; then from v_{i+1}, and so on; the last path vertex (the
@@ -34,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import numpy as np
 
@@ -52,6 +59,7 @@ from .search import (
     sampling_bounds,
     solve,
 )
+from .tree import Tree
 from .validity import HeightLimit, grid_reachability, point_traversable
 
 
@@ -309,6 +317,85 @@ class GlobalPlan:
         return points[int(np.argmax(ok)) if ok.any() else len(points) - 1].copy()
 
 
+ROUTE_JOINS = 4
+"""`follow_route` tries to join the new start to each of this many vertices after the earlier
+path's segment nearest to it."""
+
+
+def follow_route(
+    height_map: HeightMap,
+    start: tuple[float, float, float] | np.ndarray,
+    goal: tuple[float, float] | np.ndarray,
+    route: np.ndarray,
+    config: GlobalPlannerConfig,
+    limits: SafetyLimits,
+) -> GlobalPlan | None:
+    """The rest of an earlier LDA-G-RRT* path `route` (p, 2) from a new start (x_0, y_0, theta_0),
+    as an EXACT plan, or None when no join keeps the rules on `height_map`.
+
+    With s the segment of `route` nearest to (x_0, y_0), the candidates are, for j = s + 1, ...,
+    s + `ROUTE_JOINS`: (v_0, r_j, ..., r_p), (v_0, v_1, r_j, ..., r_p) and (v_0, v_1, v_2, r_j,
+    ..., r_p) with v_k = v_0 + k d_step (cos theta_0, sin theta_0); the first whose vertices keep mu_z <= z_safe
+    on the map and whose edges keep rules 1, 2 and 4 (`GlobalSteering`) is the plan. `route`
+    must end within the search's goal radius of `goal` (else None: it was made for another goal).
+    """
+    start = np.asarray(start, dtype=np.float64).copy()
+    start[2] = wrap_angle(start[2])
+    goal = np.asarray(goal, dtype=np.float64)[:2]
+    route = np.asarray(route, dtype=np.float64)[:, :2]
+    if route.shape[0] < 2 or float(np.hypot(*(route[-1] - goal))) > config.search.goal_radius_m:
+        return None
+    t0 = time.perf_counter()
+    rule = GlobalSteering(height_map, start, config, limits)
+    checker = HeightLimit(height_map, limits.z_safe)
+    a, b = route[:-1], route[1:]
+    ab = b - a
+    frac = np.clip(np.einsum("ij,ij->i", start[:2] - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+    nearest = int(np.argmin(np.hypot(*(a + frac[:, None] * ab - start[:2]).T)))
+    heading = np.array([math.cos(start[2]), math.sin(start[2])])
+    straight = start[:2] + config.d_step * np.arange(3)[:, None] * heading
+    checks = 0
+    for j in range(nearest + 1, min(nearest + 1 + ROUTE_JOINS, route.shape[0])):
+        for head in (straight[:1], straight[:2], straight):
+            path = np.vstack([head, route[j:]])
+            checks += path.shape[0]
+            if not np.all(checker.valid(path[1:])):
+                continue
+            from_start = np.zeros(path.shape[0] - 1, dtype=bool)
+            from_start[0] = True
+            checks += path.shape[0] - 1
+            if not np.all(rule.edges_allowed(path[:-1], path[1:], from_start)):
+                continue
+            if not np.all(rule.edges_clear(path[:-1], path[1:])):
+                continue
+            return _kept_plan(path, rule, config, start, goal, checks, time.perf_counter() - t0)
+    return None
+
+
+def _kept_plan(path: np.ndarray, rule: GlobalSteering, config: GlobalPlannerConfig, start: np.ndarray,
+               goal: np.ndarray, checks: int, wall_s: float) -> GlobalPlan:
+    """A kept route as a `GlobalPlan` (its tree the path itself, a chain)."""
+    costs = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    result = PlannerResult(status=PlannerStatus.EXACT, path=path, iterations=0, collision_checks=checks,
+                           time_to_first_solution_s=0.0, best_cost=float(costs[-1]), wall_s=wall_s,
+                           tree=Tree(path.copy(), np.arange(-1, path.shape[0] - 1), costs), terminated_by="kept")
+    regions = partition(rule.height_map, config)
+    return GlobalPlan(result=result, barriers=rule.barriers, hull=rule.hull, regions=regions,
+                      local_waypoint_indices=extract_local_waypoints(path, regions), start=start, goal=goal.copy())
+
+
+def partition(height_map: HeightMap, config: GlobalPlannerConfig) -> RegionGrid:
+    """The regions W_q of `config` on `height_map`: a corner at `region_origin_m`, else at the
+    map's (x_min, y_min), else at (0, 0)."""
+    if config.region_origin_m is not None:
+        origin = tuple(float(v) for v in config.region_origin_m)
+    elif isinstance(height_map, BoundedMap):
+        origin = (float(height_map.extent_m[0]), float(height_map.extent_m[2]))
+    else:
+        origin = (0.0, 0.0)
+    return RegionGrid(origin, config.region_size_m)
+
+
 def plan_global(
     height_map: HeightMap,
     start: tuple[float, float, float] | np.ndarray,
@@ -357,13 +444,7 @@ def plan_global(
                 )
             else:
                 result = dataclasses.replace(result, collision_checks=result.collision_checks + 2)
-    if config.region_origin_m is not None:
-        origin = tuple(float(v) for v in config.region_origin_m)
-    elif isinstance(height_map, BoundedMap):
-        origin = (float(height_map.extent_m[0]), float(height_map.extent_m[2]))
-    else:
-        origin = (0.0, 0.0)
-    regions = RegionGrid(origin, config.region_size_m)
+    regions = partition(height_map, config)
     return GlobalPlan(
         result=result,
         barriers=rule.barriers,

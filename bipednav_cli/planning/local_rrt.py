@@ -47,7 +47,16 @@ class LocalPlannerConfig:
     step_length_tol: float = 0.05
     """A rewired edge may be this much (relative) shorter than d_safe, never longer."""
     sampling_bounds_m: tuple[float, float, float, float] | None = None
-    """(x_min, x_max, y_min, y_max) of the random points; None: the map's extent_m."""
+    """(x_min, x_max, y_min, y_max) of the random points; None: `window_margin_m` decides."""
+    window_margin_m: float | None = 1.5
+    """Without `sampling_bounds_m`, the random points are drawn in the box spanned by the start
+    and the target, widened by this much (m) on every side and cut to the map (our addition:
+    the target is a local waypoint a few metres off, and points drawn over the whole map grow
+    the tree away from it); None: the map's extent_m, as in the paper."""
+    bounded_turn: bool = True
+    """Let the nearest vertex turn toward the random point by at most dtheta_safe before the
+    paper's search through the other vertices (`local_steering`, our addition); False: the
+    paper's rule alone."""
     check_edges: bool = False
     """Also require height <= z_safe along each edge (our addition; the paper checks vertices)."""
     segment_resolution_m: float | None = None
@@ -73,6 +82,8 @@ class LocalPlannerConfig:
         if self.alpha < 0 or self.beta < 0:
             raise ValueError("alpha and beta must be non-negative")
         ERROR_MEASURES.get(self.error_measure)
+        if self.window_margin_m is not None and not self.window_margin_m > 0:
+            raise ValueError("window_margin_m must be positive (or None)")
 
 
 def plan_lda_l_rrt(
@@ -100,11 +111,11 @@ def plan_lda_l_rrt(
     goal = np.asarray(goal, dtype=np.float64)[:2]
     rule = LocalSteering(height_map, limits, step_length_tol=config.step_length_tol,
                          check_edges=config.check_edges,
-                         segment_resolution_m=config.segment_resolution_m)
+                         segment_resolution_m=config.segment_resolution_m, bounded_turn=config.bounded_turn)
     problem = Problem(
         start=start,
         goal_xy=goal,
-        bounds_m=sampling_bounds(height_map, config.sampling_bounds_m),
+        bounds_m=local_sampling_bounds(height_map, start, goal, config),
         rule=rule,
         checker=HeightLimit(height_map, limits.z_safe),
         cost=PathLength(),
@@ -112,6 +123,24 @@ def plan_lda_l_rrt(
         reachable=grid_reachability(height_map, limits.z_safe),
     )
     return solve(problem, config.search, as_generator(rng, "local_rrt"))
+
+
+def local_sampling_bounds(height_map: HeightMap, start: np.ndarray, goal: np.ndarray,
+                          config: LocalPlannerConfig) -> tuple[float, float, float, float]:
+    """Where LDA-L-RRT* draws its random points: `config.sampling_bounds_m` if given; else, with
+    m = `config.window_margin_m`, the box [min(x_s, x_g) - m, max(x_s, x_g) + m] x
+    [min(y_s, y_g) - m, max(y_s, y_g) + m] cut to the map's extent (the whole extent when m is
+    None, or when the box misses the map)."""
+    whole = sampling_bounds(height_map, config.sampling_bounds_m)
+    if config.sampling_bounds_m is not None or config.window_margin_m is None:
+        return whole
+    m = config.window_margin_m
+    (xs, ys), (xg, yg) = np.asarray(start, np.float64)[:2], np.asarray(goal, np.float64)[:2]
+    box = (max(whole[0], min(xs, xg) - m), min(whole[1], max(xs, xg) + m),
+           max(whole[2], min(ys, yg) - m), min(whole[3], max(ys, yg) + m))
+    if not (box[0] < box[1] and box[2] < box[3]):
+        return whole
+    return tuple(float(v) for v in box)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

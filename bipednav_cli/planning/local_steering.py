@@ -32,6 +32,21 @@ rule governs choose-parent for a new vertex. The near set is that annulus; the c
 Without a tolerance (exactly d_safe) rewiring would almost never fire, as two random vertices
 are almost never exactly d_safe apart.
 
+Bounded turn (our addition, `bounded_turn`, on by default). Before the paper's search through
+the other vertices, a nearest vertex w_1 whose heading test fails steers toward p_rand as far
+as the limit allows:
+
+    theta' = theta_1 + clip(wrap(atan2(y_rand - y_1, x_rand - x_1) - theta_1), -dtheta_safe, dtheta_safe),
+    (x', y') = (x_1, y_1) + d_safe (cos theta', sin theta'),
+
+under the same height and foothold conditions (each vertex proposes each of its two turns at the
+limit once: they are the same state whatever p_rand asked for them). Under the paper's rule alone a random point
+behind or beside the tree's nearest vertex grows it from some other vertex that happens to face
+it, or by a left turn, so the tree turns right only by chance and a target that needs a turn is
+often not reached in the budget; a bounded turn is what a robot limited to dtheta_safe a step
+does when asked to face a point. The step is still d_safe long and turns by at most
+dtheta_safe, so every edge keeps the paper's limits.
+
 `LocalSteering` is that rule for the RRT* search (`search.solve`); `local_rrt.plan_lda_l_rrt`
 runs it.
 """
@@ -82,19 +97,26 @@ class LocalSteering:
         step_length_tol: float = 0.05,
         check_edges: bool = False,
         segment_resolution_m: float | None = None,
+        bounded_turn: bool = True,
     ) -> None:
         """The rule under `limits` (d_safe, dtheta_safe, z_safe) on `height_map`.
 
         A rewired edge may be `step_length_tol` (relative) shorter than d_safe, never longer;
         `check_edges` also requires mu_z <= z_safe along each edge, sampled every
         `segment_resolution_m` (None: `geometry.segment_resolution_m`'s default). A finite
-        `limits.dz_safe` limits every edge's foothold heights (`footholds.FootholdRule`).
+        `limits.dz_safe` limits every edge's foothold heights (`footholds.FootholdRule`);
+        `bounded_turn` lets the nearest vertex turn toward p_rand by at most dtheta_safe first
+        (see the module docstring; False: the paper's rule alone).
         """
         if not limits.dtheta_safe < math.pi:
             raise ValueError("dtheta_safe must be below pi")
         self.height_map = height_map
         self.limits = limits
         self.check_edges = bool(check_edges)
+        self.bounded_turn = bool(bounded_turn)
+        # (vertex, +-1) of the bounded turns already proposed: a turn at the limit from a vertex is
+        # one state whatever p_rand asked for it, so each is proposed once
+        self._turns_tried: set[tuple[int, int]] = set()
         self.footholds = FootholdRule(height_map, limits) if foothold_rule_active(limits) else None
         # an edge is tested (and counted) when its heights or its footholds are checked
         self._tests_edges = self.check_edges or self.footholds is not None
@@ -224,8 +246,18 @@ class LocalSteering:
         """(vertex, x_1, y_1, x', y', theta') of the paper's candidate from vertex w_1 = (x_1, y_1)."""
         return (vertex, x1, y1, x1 + self.d_safe * dx / dist, y1 + self.d_safe * dy / dist, theta)
 
+    def _turned(
+        self, vertex: int, x1: float, y1: float, theta1: float, turn: float
+    ) -> tuple[int, float, float, float, float, float]:
+        """(vertex, x_1, y_1, x', y', theta') of the bounded turn: theta' = theta_1 + clip(turn,
+        -dtheta_safe, dtheta_safe), one step of d_safe along it."""
+        limit = self.limits.dtheta_safe
+        theta = wrap_angle_at(theta1 + max(-limit, min(limit, turn)))
+        return (vertex, x1, y1, x1 + self.d_safe * math.cos(theta), y1 + self.d_safe * math.sin(theta), theta)
+
     def extend(self, ctx: SearchContext, target_xy: np.ndarray) -> Extension | None:
-        """The paper's candidate from the nearest vertex, the next-closest ..., then the fallback.
+        """The paper's candidate from the nearest vertex (or its bounded turn toward p_rand), the
+        next-closest ..., then the fallback.
 
         One vectorised pass over the tree gives every vertex's distance and direction to p_rand
         (and so the nearest vertex, `_nearest`). The nearest is tried in Python floats; then the
@@ -242,8 +274,16 @@ class LocalSteering:
         x1, y1, theta1 = tree.states[nearest].tolist()
         dx, dy = delta[nearest].tolist()
         dist, theta = float(dist_all[nearest]), float(theta_all[nearest])
-        if dist > 0 and abs(wrap_angle_at(theta - theta1)) <= self.dtheta:
-            found = self._first_valid_at(ctx, [self._candidate(nearest, x1, y1, dx, dy, dist, theta)])
+        if dist > 0:
+            turn = wrap_angle_at(theta - theta1)
+            if abs(turn) <= self.dtheta:
+                candidate = self._candidate(nearest, x1, y1, dx, dy, dist, theta)
+            elif self.bounded_turn and (nearest, 1 if turn > 0 else -1) not in self._turns_tried:
+                self._turns_tried.add((nearest, 1 if turn > 0 else -1))
+                candidate = self._turned(nearest, x1, y1, theta1, turn)
+            else:
+                candidate = None
+            found = None if candidate is None else self._first_valid_at(ctx, [candidate])
             if found is not None:
                 return found
 

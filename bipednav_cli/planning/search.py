@@ -92,7 +92,8 @@ class PlannerResult:
     terminated_by: str
     """Why the search stopped: "goal" (stop_on_goal), "iterations", "seconds", "stall" (no vertex
     added in stall_iterations iterations; INFEASIBLE unless the goal was already reached) or
-    "precheck" (INVALID_START, INVALID_GOAL, or INFEASIBLE by flood fill)."""
+    "precheck" (INVALID_START, INVALID_GOAL, or INFEASIBLE by flood fill); "kept" for an earlier
+    route kept without a search (`global_rrt.follow_route`)."""
 
 
 @dataclasses.dataclass(frozen=True)
