@@ -10,8 +10,8 @@ terrains:
     goal: [6.0, 6.0]
   N24W102:
     description: "SRTM N24W102 as the paper renders it: gradual, fewer abrupt changes"
-    start: [-5.0, -9.0]
-    heading_deg: 47  # towards the goal, atan2(3 + 9, 6 + 5) = 47.49 deg, rounded
+    start: [1.5, -7.5]  # the research code's (-5, -9) is cut off from the goal on our grid (terrains/README.md)
+    heading_deg: 67  # towards the goal, atan2(3 + 7.5, 6 - 1.5) = 66.8 deg, rounded
     goal: [6.0, 3.0]
   N37W112:
     description: "SRTM rendering shipped as N37W112 (the research code's N37W111.png): numerous standalone hills"

@@ -106,19 +106,19 @@ def test_bad_limits_are_config_errors(limits):
     assert "\n" not in str(excinfo.value) and "route check" in str(excinfo.value)
 
 
-@pytest.mark.parametrize("name", [*EMBEDDED_TERRAINS, "N17E102", "N37W112"])
+@pytest.mark.parametrize("name", [*EMBEDDED_TERRAINS, "N17E102", "N24W102", "N37W112"])
 def test_shipped_default_tasks_have_a_route(name):
     t = load_named(name)
     assert route_problem(t, t.default_start, t.default_goal, **LIMITS) is None
 
 
-def test_n24w102_default_task_is_cut_by_a_thin_crest():
+def test_n24w102_research_code_task_is_cut_by_a_thin_crest():
     # The research code's task (-5, -9) -> (6, 3) is cut off on our grid at z_safe 0.15 m, with or
     # without the footprint: the start's region touches the goal's only through nodes at 0.1516
-    # and 0.1535 m; it joins at z_safe 0.155 m. The manifest keeps the research code's values.
+    # and 0.1535 m; it joins at z_safe 0.155 m. The manifest keeps its goal, not its start.
     t = load_named("N24W102")
-    assert (t.default_start[:2], t.default_goal) == ((-5.0, -9.0), (6.0, 3.0))
-    start, goal = t.default_start, t.default_goal
+    assert t.default_goal == (6.0, 3.0) and t.default_start[:2] != (-5.0, -9.0)
+    start, goal = (-5.0, -9.0, 0.83), t.default_goal
     assert not route_exists(t, start, goal, z_safe=0.15, foot_offset_m=0.0)
     assert route_exists(t, start, goal, z_safe=0.155, foot_offset_m=0.135)
 

@@ -50,8 +50,9 @@ def test_the_shipped_manifest_names_every_shipped_terrain_once():
 def test_n24w102_starts_facing_its_goal():
     t = load_named("N24W102")
     (sx, sy, heading), (gx, gy) = t.default_start, t.default_goal
-    assert (sx, sy, gx, gy) == (-5.0, -9.0, 6.0, 3.0)  # the research code's
-    towards_goal = math.degrees(math.atan2(gy - sy, gx - sx))  # 47.49 deg
+    assert (gx, gy) == (6.0, 3.0)  # the research code's goal; its start is cut off on our grid
+    assert (sx, sy) == (1.5, -7.5)
+    towards_goal = math.degrees(math.atan2(gy - sy, gx - sx))  # 66.8 deg
     assert math.degrees(heading) == pytest.approx(round(towards_goal))
 
 

@@ -64,9 +64,23 @@ def test_list_shows_descriptions_tasks_and_routes(monkeypatch):
     assert hills[1] == "synthetic, seed 0: many standalone hills" and hills[2] == "(shipped) hills.npy"
     assert hills[6:] == ["(-5, -6) 45 deg -> (6, 6)", "yes"]
     assert table["N17E102"][6:] == ["(-5, -6) 45 deg -> (6, 6)", "yes"]
-    assert table["N24W102"][6:] == ["(-5, -9) 47 deg -> (6, 3)", "none !"]
+    assert table["N24W102"][6:] == ["(1.5, -7.5) 67 deg -> (6, 3)", "yes"]
+    assert not [line for line in result.output.splitlines() if line.startswith("! ")]
+
+
+def test_list_flags_a_task_without_a_route(monkeypatch, tmp_path):
+    z = np.zeros((50, 50))
+    z[:, 24:26] = 0.4  # a wall across the whole map, between the default start and goal
+    np.save(tmp_path / "walled.npy", z)
+    (tmp_path / "manifest.yaml").write_text(
+        "terrains:\n  walled:\n    description: a wall\n    start: [-5.0, 0.0]\n    heading_deg: 0\n"
+        "    goal: [5.0, 0.0]\n")
+    monkeypatch.setenv("BIPEDNAV_TERRAIN_PATH", str(tmp_path))
+    result = invoke("list")
+    assert result.exit_code == 0, result.output
+    assert rows(result.output)["walled"][6:] == ["(-5, 0) 0 deg -> (5, 0)", "none !"]
     notes = [line for line in result.output.splitlines() if line.startswith("! ")]
-    assert notes == ["! no safe route from start (-5, -9) to goal (6, 3) on terrain 'N24W102', even "
+    assert notes == ["! no safe route from start (-5, 0) to goal (5, 0) on terrain 'walled', even "
                      "with the map known: untraversable ground separates them (footprint height <= "
                      "z_safe 0.15 m, foot offset 0.135 m)"]
 
@@ -103,7 +117,8 @@ def test_show_prints_the_description_and_the_route(tmp_path):
     assert result.exit_code == 0, result.output
     lines = result.output.splitlines()
     assert lines[0] == "N24W102: SRTM N24W102 as the paper renders it: gradual, fewer abrupt changes"
-    assert lines[1].startswith("default start -> goal (-5, -9) 47 deg -> (6, 3): no safe route")
+    assert lines[1] == ("default start -> goal (1.5, -7.5) 67 deg -> (6, 3): joined on the true map with room "
+                        "for the feet")
     result = invoke("show", "hills", "--out", str(tmp_path / "hills.png"))
     assert result.output.splitlines()[1] == ("default start -> goal (-5, -6) 45 deg -> (6, 6): joined "
                                               "on the true map with room for the feet")
