@@ -11,6 +11,7 @@ import pytest
 from bipednav_cli.experiment import recoveries
 from bipednav_cli.experiment.navigation import NavigationConfig, Navigator, RobotState, navigate
 from bipednav_cli.experiment.walkers import PlanWalker, SimulatorWalker
+from bipednav_cli.experiment.maps import GridMap
 from bipednav_cli.experiment.world import MapInForce
 from bipednav_cli.locomotion import plan_steps
 from bipednav_cli.locomotion.features import ZeroModelError
@@ -175,3 +176,42 @@ def test_max_retraces_is_refused_where_it_would_change_nothing():
     assert "max_retraces" not in ineffective_rules(EpisodeConfig(backend="pipm"))
     with pytest.raises(Exception, match="max_retraces"):
         NavigationConfig(max_retraces=-1)
+
+
+def test_trail_heights_read_the_height_a_foot_measured_near_a_foothold():
+    flat = Terrain("flat", np.zeros((50, 50)))
+    belief = GridMap.from_prediction(flat, np.full(2500, 0.2), np.full(2500, 1e-4))  # a refit gone high
+    height = recoveries.trail_heights(belief, np.array([[0.0, 0.0, 0.05], [1.0, 0.0, np.nan]]), 0.05)
+    np.testing.assert_allclose(height(np.array([0.03, 0.3, 1.0]), np.array([0.0, 0.0, 0.0])), [0.05, 0.2, 0.2])
+    no_feet = recoveries.trail_heights(belief, np.zeros((0, 3)), 0.05)
+    np.testing.assert_allclose(no_feet(np.array([0.0]), np.array([0.0])), [0.2])
+
+
+def test_the_walk_back_steps_on_what_the_feet_measured_not_on_a_refit(pocket):
+    # The refitted mean puts the last 2.4 m of the trail at 0.3 m, above z_safe: a backward plan
+    # on the mean has no first step; the robot's own footholds say the ground there is flat.
+    cfg = NavigationConfig()
+    trail = _cornered_robot(cfg).trail
+    forward = plan_steps(trail, lambda xs, ys: pocket.height(np.stack([xs, ys], -1)), cfg.locomotion,
+                         limits=cfg.safety_limits(), first_stance="left")
+    feet = np.column_stack([forward.footsteps[1:, :2], pocket.height(forward.footsteps[1:, :2])])
+    robot = RobotState(trail[-1], cfg.locomotion.nominal_apex_velocity_m_s, forward.foot[-1], len(trail) - 1, trail)
+    xx, yy = np.meshgrid(X, X)
+    mean = np.where((xx >= -2.4) & (xx <= 0.6) & (np.abs(yy) <= 0.6), 0.3, pocket.grid_heights().reshape(50, 50))
+    world = MapInForce.from_prediction(pocket, mean.ravel(), np.full(2500, 1e-4), cfg.locomotion.lateral_foot_offset_m,
+                                       known_safe=feet)  # the planners' map keeps the trail, as an episode's does
+    blind = _navigator(cfg, pocket).epoch(0, robot, world)
+    assert blind.recovery is None and blind.category == "cornered"
+    ep = _navigator(cfg, pocket).epoch(0, dataclasses.replace(robot, footholds=feet), world)
+    assert ep.recovery == "retrace" and ep.walk.walked >= 12 and ep.walk.failure is None
+    assert len(ep.walk.robot.footholds) == len(feet) + ep.walk.walked  # the walk back's feet join them
+
+
+def test_a_walk_records_where_the_feet_landed(pocket):
+    cfg = NavigationConfig()
+    robot = RobotState.at_start(np.array([-7.0, 0.0, 0.0]), cfg.locomotion)
+    assert robot.footholds.shape == (0, 3)
+    after = robot.walked_to(np.array([[-6.8, 0.0, 0.0], [-6.6, 0.0, 0.0]]), 0.4, "left",
+                            np.array([[-6.8, 0.1, 0.0], [-6.6, -0.1, 0.01]]))
+    np.testing.assert_allclose(after.footholds, [[-6.8, 0.1, 0.0], [-6.6, -0.1, 0.01]])
+    assert len(after.walked_to(np.array([[-6.4, 0.0, 0.0]]), 0.4, "right").footholds) == 2

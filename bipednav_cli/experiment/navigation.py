@@ -159,17 +159,24 @@ class RobotState:
     trail: np.ndarray | None = None
     """(m, 3) the apex poses walked through, oldest first, `pose` last: ground the robot has
     stood on (`recoveries.retrace_target`). None: `pose` alone."""
+    footholds: np.ndarray | None = None
+    """(f, 3) where its feet landed, (x, y) and the height each foot measured there, oldest first
+    (the walk back over the trail steps on them again: `recoveries.trail_heights`). None: none."""
 
     def __post_init__(self) -> None:
         self.pose = np.asarray(self.pose, np.float64)
         if self.trail is None:
             self.trail = self.pose[None, :].copy()
+        self.footholds = np.zeros((0, 3)) if self.footholds is None else np.asarray(self.footholds, np.float64)
 
-    def walked_to(self, poses: np.ndarray, velocity_m_s: float, stance: str) -> "RobotState":
-        """The robot after walking one step to each of `poses` ((n, 3), n >= 1), the last its new pose."""
+    def walked_to(self, poses: np.ndarray, velocity_m_s: float, stance: str,
+                  footholds: np.ndarray | None = None) -> "RobotState":
+        """The robot after walking one step to each of `poses` ((n, 3), n >= 1), the last its new
+        pose, its feet landing at `footholds` ((n, 3) x, y, measured height; None: not known)."""
         poses = np.asarray(poses, np.float64).reshape(-1, 3)
+        feet = self.footholds if footholds is None else np.vstack([self.footholds, np.reshape(footholds, (-1, 3))])
         return RobotState(poses[-1].copy(), velocity_m_s, stance, self.steps + len(poses),
-                          np.vstack([self.trail, poses]))
+                          np.vstack([self.trail, poses]), feet)
 
     @classmethod
     def at_start(cls, start: np.ndarray, locomotion: LocomotionConfig) -> "RobotState":
@@ -387,8 +394,8 @@ class Navigator:
         k, _ = found
         path = recoveries.backward_path(robot.trail, k)
         t0 = time.perf_counter()
-        sp = plan_steps(path, lambda xs, ys: world.belief.height(np.stack([xs, ys], axis=-1)), loc, limits=lim,
-                        initial_apex_velocity_m_s=loc.nominal_apex_velocity_m_s,
+        sp = plan_steps(path, recoveries.trail_heights(world.belief, robot.footholds, lim.foothold_radius_m), loc,
+                        limits=lim, initial_apex_velocity_m_s=loc.nominal_apex_velocity_m_s,
                         first_stance=recoveries.other_foot(robot.stance))
         timings["psp_s"] += time.perf_counter() - t0
         n_walk = len(path) - 1 if sp.first_infeasible is None else sp.first_infeasible
@@ -399,7 +406,8 @@ class Navigator:
         self.retraces += 1
         self.route = None
         self.idle = 0
-        behind = RobotState(path[0], loc.nominal_apex_velocity_m_s, recoveries.other_foot(robot.stance), robot.steps)
+        behind = RobotState(path[0], loc.nominal_apex_velocity_m_s, recoveries.other_foot(robot.stance), robot.steps,
+                            footholds=robot.footholds)
         walk = self.walker.walk(path, sp, n_walk, cornered.index, behind)
         if walk.execution is not None:
             timings["sim_s"] += walk.execution.wall_s
@@ -408,7 +416,8 @@ class Navigator:
             pose = recoveries.turned(back.pose)
             trail = np.vstack([robot.trail[:len(robot.trail) - 1 - walk.walked], pose])
             walk = walk._replace(robot=RobotState(pose, loc.nominal_apex_velocity_m_s,
-                                                  recoveries.other_foot(back.stance), back.steps, trail))
+                                                  recoveries.other_foot(back.stance), back.steps, trail,
+                                                  back.footholds))
         return cornered._replace(target=robot.trail[k, :2], step_plan=sp, walk=walk, failure=walk.failure,
                                  timings=timings, category=walk.category, recovery="retrace")
 

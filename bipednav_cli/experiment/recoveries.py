@@ -22,7 +22,8 @@
   on and whose footholds are known safe, to the latest pose of `RETRACE_BACK_STEPS` from which
   the global planner can leave, and plans again from there. The backward walk keeps every
   locomotion limit: it is the forward walk's steps in reverse order (the same lengths, turns
-  and height changes), walked facing the way the robot came from behind.
+  and height changes), walked facing the way the robot came from behind; its phase-space plan
+  reads the heights its feet measured where they land near a foothold stood on (`trail_heights`).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import dataclasses
 from typing import Callable
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..locomotion import SafetyLimits
 from ..locomotion.features import wrap_angle
@@ -195,6 +197,27 @@ def turned(pose: np.ndarray) -> np.ndarray:
 def other_foot(stance: str) -> str:
     """'right' for 'left' and 'left' for 'right'."""
     return "right" if stance == "left" else "left"
+
+
+def trail_heights(belief: GridMap, footholds: np.ndarray, radius_m: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Heights (xs, ys) -> z for the phase-space plan of the walk back over the trail:
+    z = z_k of the nearest foothold k stood on (x_k, y_k, z_k measured by the foot) when
+    ||(x, y) - (x_k, y_k)|| <= radius_m, else the GP mean. A foot that lands again where it
+    landed before stands on ground it has measured, whatever a refit made of the mean there."""
+    footholds = np.asarray(footholds, np.float64).reshape(-1, 3)
+    known = footholds[np.isfinite(footholds[:, 2])]
+    index = cKDTree(known[:, :2]) if len(known) else None
+
+    def height(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        xy = np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], axis=-1)
+        z = np.asarray(belief.height(xy), np.float64).copy()
+        if index is not None:
+            dist, k = index.query(xy, distance_upper_bound=radius_m)
+            near = np.isfinite(dist)
+            z[near] = known[k[near], 2]
+        return z
+
+    return height
 
 
 def backward_path(trail: np.ndarray, k: int) -> np.ndarray:

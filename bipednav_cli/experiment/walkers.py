@@ -55,7 +55,8 @@ class SimulatorWalker:
         k = np.array([s.index + 1 for s in walked])
         poses = np.column_stack([wp[k, :2] + np.array([s.deviation_world_m for s in walked]), wp[k, 2]])
         velocity = float(np.clip(last.achieved_apex_velocity_m_s, *self.locomotion.apex_velocity_range_m_s))
-        return Walk(len(walked), robot.walked_to(poses, velocity, step_plan.foot[k[-1]]), None, ex)
+        feet = np.array([s.foothold_m for s in walked])
+        return Walk(len(walked), robot.walked_to(poses, velocity, step_plan.foot[k[-1]], feet), None, ex)
 
 
 class PlanWalker:
@@ -71,5 +72,5 @@ class PlanWalker:
         if k is not None and k < n_steps:
             return Walk(k, None, f"phase-space plan: step {k} is infeasible ({step_plan.reason[k]})", None, "other")
         after = robot.walked_to(path[1:n_steps + 1], float(step_plan.apex_velocity_m_s[n_steps]),
-                                step_plan.foot[n_steps])
+                                step_plan.foot[n_steps], step_plan.footsteps[1:n_steps + 1])
         return Walk(n_steps, after, None, None)
