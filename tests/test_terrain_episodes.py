@@ -33,7 +33,9 @@ def test_an_episode_reaches_the_goal_on_a_shipped_terrain(terrain, kernel, seed)
     assert result.footholds[:, 2].max() <= cfg.safety_limits().z_safe
 
 
-def test_a_shipped_task_with_no_safe_route_is_refused_before_any_work():
+def test_a_task_with_no_safe_route_is_refused_before_any_work():
+    # N24W102's research-code start, cut off from its goal on our grid (terrains/README.md)
     t = load_named("N24W102")
-    problem = config_route_problem(t, t.default_start, t.default_goal, EpisodeConfig())
+    problem = config_route_problem(t, (-5.0, -9.0, 0.83), t.default_goal, EpisodeConfig())
     assert problem is not None and "no safe route" in problem
+    assert config_route_problem(t, t.default_start, t.default_goal, EpisodeConfig()) is None
