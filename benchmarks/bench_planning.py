@@ -7,7 +7,8 @@ RRT* built on our core, and by OMPL's C++ RRT* (the PyPI wheel, `pip install omp
   ours is LDA-G-RRT* (`plan_global`, safety barriers from the start heading);
 * local: the start -> the point 3 m along the straight line toward the goal, step
   d_safe (`default_limits()`), goal radius 0.2 m, goal bias 0.1; ours is LDA-L-RRT*
-  (`plan_lda_l_rrt`, heading change <= dtheta_safe per step).
+  (`plan_lda_l_rrt`, heading change <= dtheta_safe per step, its bounded turn on, its sampling
+  window off).
 
 The plain RRT* ("RRT* (ours)") is a `SteeringRule` defined here: steer from the nearest vertex
 toward the random point by min(step, distance) (OMPL's `setRange` rule), vertex valid iff on the
@@ -318,8 +319,10 @@ def run_ours(planner: str, terrain, q: Query, limits, seed: int, *, iterations: 
                                   segment_resolution_m=q.resolution_m)
         res = plan_global(terrain, q.start, q.goal, cfg, limits, rng=rng).result
     else:
-        # the local query's step is limits.d_safe itself (`make_queries`)
-        cfg = LocalPlannerConfig(search=search, check_edges=True, segment_resolution_m=q.resolution_m)
+        # the local query's step is limits.d_safe itself (`make_queries`); random points over the
+        # whole extent, as the others draw them (the episode's default draws them in a window)
+        cfg = LocalPlannerConfig(search=search, check_edges=True, segment_resolution_m=q.resolution_m,
+                                 window_margin_m=None)
         res = plan_lda_l_rrt(terrain, q.start, q.goal, cfg, limits, rng=rng)
     return {
         "status": res.status.name,
