@@ -116,9 +116,13 @@ def test_walking_onto_an_unseen_wall_is_recorded_not_raised():
     cfg = _config("rbf", "sampling.samples=20", "sensor.samples_per_step=0")
     res = run_episode(wall, cfg, 0)
     assert not res.reached_goal
-    assert res.reason.startswith("untraversable:") and "z_safe" in res.reason
-    assert res.category == "unsafe_untraversable" and episode_record(res)["outcome"]["category"] == res.category
-    assert res.executed[-1]["untraversable"] and res.executed[-1]["terrain_height_m"] > 0.15
+    # the foot lands on the wall's flank, where the map saw flat ground: above z_safe, or more
+    # than 0.1 m above the planned foothold (a fall for the pipm backend), whichever comes first
+    unsafe = {"unsafe_untraversable": "untraversable:", "unsafe_fell": "fell:"}
+    assert res.category in unsafe and res.reason.startswith(unsafe[res.category])
+    assert episode_record(res)["outcome"]["category"] == res.category
+    last = res.executed[-1]
+    assert (last["untraversable"] or last["fell"]) and last["terrain_height_m"] > 0.1
 
 
 def test_simulate_cli_writes_the_records(tmp_path, capsys):

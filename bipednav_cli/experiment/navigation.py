@@ -106,9 +106,8 @@ class NavigationConfig:
     """How many times a cornered robot may walk back over its trail in one run
     (`recoveries.retrace_target`); 0 ends the run cornered, as the paper's loop does."""
     keep_route: bool = True
-    """Keep the last epoch's global path, joined to the robot where it stands, while it keeps
-    every rule of LDA-G-RRT* on the map in force (`global_rrt.follow_route`); False: plan afresh
-    every epoch, as the paper's loop does."""
+    """Keep the last epoch's global path while it keeps LDA-G-RRT*'s rules on the map in force
+    (`global_rrt.follow_route`); False: plan afresh every epoch, as the paper's loop does."""
 
     def __post_init__(self) -> None:
         if not self.goal_radius_m > 0:
