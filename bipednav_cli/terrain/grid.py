@@ -142,6 +142,7 @@ class Terrain:
         u = (x - x_min) / dx, v = (y - y_min) / dy, i = floor(u), j = floor(v), s = u - i, t = v - j:
           bilinear: z = (1-s)(1-t) z[j,i] + s(1-t) z[j,i+1] + (1-s)t z[j+1,i] + s t z[j+1,i+1];
           nearest:  z = z[floor(v + 1/2), floor(u + 1/2)] (ties go to the north-east node).
+        A point with a non-finite coordinate has height NaN.
         """
         try:
             lookup = _LOOKUPS[method]
@@ -150,7 +151,11 @@ class Terrain:
                 f"unknown height lookup {method!r}; valid: {', '.join(_LOOKUPS)}"
             ) from None
         u, v = self._fractional_index(xy)
-        return lookup(self.elevation_m, u, v)
+        unknown = ~(np.isfinite(u) & np.isfinite(v))
+        if not unknown.any():
+            return lookup(self.elevation_m, u, v)
+        z = lookup(self.elevation_m, np.where(unknown, 0.0, u), np.where(unknown, 0.0, v))
+        return np.where(unknown, np.nan, z)
 
     def height_at(self, x: float, y: float) -> float:
         """Bilinear `height` at the one point (x, y), in Python floats (`point_height`)."""
