@@ -122,12 +122,13 @@ def test_points_outside_are_clamped():
 
 
 @pytest.mark.parametrize("method", ["bilinear", "nearest"])
-def test_a_point_with_a_non_finite_coordinate_has_no_height(method):
+def test_a_point_with_a_nan_coordinate_has_no_height(method):
     t = Terrain("t", np.arange(63.0).reshape(7, 9), (-2.0, 3.0, -1.0, 4.0))
     pts = np.array([[0.5, 1.0], [np.nan, 1.0], [0.5, np.inf], [-np.inf, np.nan]])
     z = t.height(pts, method=method)
     assert z[0] == t.height(pts[:1], method=method)[0] and np.isfinite(z[0])
-    assert np.all(np.isnan(z[1:]))
+    assert np.isnan(z[1]) and np.isnan(z[3])
+    assert z[2] == t.height(np.array([[0.5, 4.0]]), method=method)[0]  # clamped to the edge, as any outside
 
 
 def test_height_at_equals_the_vectorised_lookup():

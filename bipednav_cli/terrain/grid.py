@@ -142,7 +142,7 @@ class Terrain:
         u = (x - x_min) / dx, v = (y - y_min) / dy, i = floor(u), j = floor(v), s = u - i, t = v - j:
           bilinear: z = (1-s)(1-t) z[j,i] + s(1-t) z[j,i+1] + (1-s)t z[j+1,i] + s t z[j+1,i+1];
           nearest:  z = z[floor(v + 1/2), floor(u + 1/2)] (ties go to the north-east node).
-        A point with a non-finite coordinate has height NaN.
+        A point with a NaN coordinate has height NaN (an infinite one is outside, so clamped).
         """
         try:
             lookup = _LOOKUPS[method]
@@ -151,7 +151,7 @@ class Terrain:
                 f"unknown height lookup {method!r}; valid: {', '.join(_LOOKUPS)}"
             ) from None
         u, v = self._fractional_index(xy)
-        unknown = ~(np.isfinite(u) & np.isfinite(v))
+        unknown = np.isnan(u) | np.isnan(v)
         if not unknown.any():
             return lookup(self.elevation_m, u, v)
         z = lookup(self.elevation_m, np.where(unknown, 0.0, u), np.where(unknown, 0.0, v))
