@@ -1,7 +1,8 @@
 """End to end on the shipped terrains: one episode (`bipednav simulate`'s Algorithm 1, default
 settings, pipm backend) per terrain reaches the goal at a seed measured to reach it, and a task
-with no safe route is refused before any work. Each episode takes one and a half to seven
-minutes on two cores, so they are marked `slow` and run with `make test-slow`."""
+with no safe route is refused before any work. The episodes take 25 s to a minute and a half on
+two cores: N24W102's, the shortest, runs in `make test`; the others are marked `slow` and run
+with `make test-slow`."""
 
 from __future__ import annotations
 
@@ -13,12 +14,19 @@ from bipednav_cli.experiment.feasibility import config_route_problem
 from bipednav_cli.runtime import enable_float64
 from bipednav_cli.terrain import load_named
 
-REACHES = [("ridge", "rbf", 0), ("rolling", "rbf", 0), ("N37W112", "nn", 0), ("hills", "rbf", 0)]
+SLOW = pytest.mark.slow
+REACHES = [
+    pytest.param("N24W102", "rbf", 0),
+    pytest.param("ridge", "rbf", 0, marks=SLOW),
+    pytest.param("rolling", "rbf", 0, marks=SLOW),
+    pytest.param("N37W112", "rbf", 0, marks=SLOW),
+    pytest.param("hills", "rbf", 0, marks=SLOW),
+    pytest.param("N17E102", "rbf", 0, marks=SLOW),
+]
 """(terrain, kernel, seed) that reached the goal in `bipednav benchmark --kernel all --terrain all
---seeds 1` (hills: `--terrain hills --seeds 1`, 299 steps; see the README's study)."""
+--seeds 3` (see the README's study): 79, 110, 111, 111, 123 and 130 steps."""
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize(("terrain", "kernel", "seed"), REACHES)
 def test_an_episode_reaches_the_goal_on_a_shipped_terrain(terrain, kernel, seed):
     enable_float64()
