@@ -356,3 +356,37 @@ def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypa
     assert all(ep.walk is None for ep in nav.epochs) and nav.robot.steps == 0
     assert not nav.reached_goal and nav.category == "cornered" and "no walkable plan" in nav.reason
     assert "the last no_switch (no switch for every admissible v2)" in nav.reason
+
+
+def test_a_margin_keeps_predicted_ground_below_z_safe_but_not_measured_ground():
+    from bipednav_cli.experiment.world import TraversabilityConfig
+
+    terrain = _flat()
+    mean, var = np.full(2500, 0.14), np.full(2500, 1e-6)  # safe by the mean, by 1 cm
+    foot = np.array([[0.0, 0.0, 0.14]])  # a foot measured 0.14 m here
+    plain = MapInForce.from_prediction(terrain, mean, var, 0.135)
+    wary = MapInForce.from_prediction(terrain, mean, var, 0.135, TraversabilityConfig(margin_m=0.02), known_safe=foot)
+    far, here = np.array([3.0, 3.0]), np.array([0.0, 0.0])
+    assert float(plain.grid.height(far)) <= 0.15 < float(wary.grid.height(far))
+    assert float(wary.mean_grid.height(far)) > 0.15  # the mean map of the fallback keeps it too
+    assert float(wary.grid.height(here)) == pytest.approx(0.14)  # a foothold stays what the foot measured
+    np.testing.assert_allclose(wary.belief.height(far), 0.14)
+    with pytest.raises(Exception, match="margin_m"):
+        TraversabilityConfig(margin_m=-0.01)
+
+
+def test_the_phase_space_plan_keeps_the_margin(monkeypatch):
+    received = []
+    real = navigation.plan_steps
+
+    def spy(*args, limits, **kwargs):
+        received.append(limits.z_safe)
+        return real(*args, limits=limits, **kwargs)
+
+    monkeypatch.setattr(navigation, "plan_steps", spy)
+    terrain = _flat()
+    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=300", "traversability.margin_m=0.02",
+                                           "max_epochs=1"])
+    world = MapInForce.true_map(terrain, 0.015, cfg.locomotion.lateral_foot_offset_m, cfg.traversability)
+    navigate(_navigator(cfg, (4.0, 0.0)), RobotState.at_start(np.array([-4.0, 0.0, 0.0]), cfg.locomotion), world)
+    assert received and received[0] == pytest.approx(cfg.safety_limits().z_safe - 0.02)

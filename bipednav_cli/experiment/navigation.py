@@ -159,8 +159,7 @@ class RobotState:
     """(m, 3) the apex poses walked through, oldest first, `pose` last: ground the robot has
     stood on (`recoveries.retrace_target`). None: `pose` alone."""
     footholds: np.ndarray | None = None
-    """(f, 3) where its feet landed, (x, y) and the height each foot measured there, oldest first
-    (the walk back over the trail steps on them again: `recoveries.trail_heights`). None: none."""
+    """(f, 3) where its feet landed, (x, y) and the height each measured (`recoveries.trail_heights`)."""
 
     def __post_init__(self) -> None:
         self.pose = np.asarray(self.pose, np.float64)
@@ -319,7 +318,8 @@ class Navigator:
                          status_category(lplan.status, first=False, local=True), waypoint, target, lplan, local_map)
         t0 = time.perf_counter()
         sp = plan_steps(lplan.path, lambda xs, ys: world.belief.height(np.stack([xs, ys], axis=-1)), cfg.locomotion,
-                        limits=lim, initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance)
+                        limits=dataclasses.replace(lim, z_safe=lim.z_safe - cfg.traversability.margin_m),
+                        initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance)
         timings["psp_s"] = time.perf_counter() - t0
         n_walk = len(lplan.path) - 1
         infeasible = sp.first_infeasible

@@ -18,20 +18,25 @@ from .maps import FootprintMap, GridMap
 class TraversabilityConfig:
     """Which ground the planners treat as traversable on the map in force.
 
-    A point is traversable when mu + kappa sigma <= z_safe (mu, sigma the GP's mean and
-    predictive std; kappa = 0 is the paper's mean-only rule), and the CoM path keeps
+    A point is traversable when mu + kappa sigma + margin <= z_safe (mu, sigma the GP's mean and
+    predictive std; kappa = 0 and margin 0 are the paper's mean-only rule), and the CoM path keeps
     `clearance_m` from any point that is not (the feet keep it beyond the lateral foot offset)."""
 
     kappa: float = 0.0
     """Standard deviations of the GP added to its mean before the z_safe test."""
     clearance_m: float = 0.0
     """Distance the CoM path (and the feet, beyond their offset) keeps from untraversable ground."""
+    margin_m: float = 0.0
+    """Metres added to the predicted heights (never to a height a foot measured) before the z_safe
+    test, by the planners and by the phase-space plan's foot choice."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.kappa) and self.kappa >= 0):
             raise ConfigError(f"traversability.kappa must be non-negative, got {self.kappa!r}")
         if not (math.isfinite(self.clearance_m) and self.clearance_m >= 0):
             raise ConfigError(f"traversability.clearance_m must be non-negative, got {self.clearance_m!r}")
+        if not (math.isfinite(self.margin_m) and self.margin_m >= 0):
+            raise ConfigError(f"traversability.margin_m must be non-negative, got {self.margin_m!r}")
 
 
 class MapInForce:
@@ -39,15 +44,15 @@ class MapInForce:
 
     - `belief`: the GP's mean and std (`GridMap`): the heights the phase-space plan follows and
       the std of the information term;
-    - `grid`: what the planners test against z_safe, mu + kappa sigma (`TraversabilityConfig`),
+    - `grid`: what the planners test against z_safe, mu + kappa sigma + margin (`TraversabilityConfig`),
       never above the height a foot measured at the nodes around a foothold the robot has
       stood on (`known_safe`), and dilated by the clearance (the highest height within
       `clearance_m`, `FootprintMap`);
     - `foot`: the same within the lateral foot offset plus the clearance, for the local planner,
       whose waypoints have a foot on either side;
-    - `mean_grid`: the GP mean dilated by the clearance, for a global plan that finds no route
-      on `grid` (`recoveries.global_on_mean_map`).
-    With kappa 0, no clearance and no foothold, `grid` is `belief` itself."""
+    - `mean_grid`: the GP mean (plus the margin, under the same clamp) dilated by the clearance,
+      for a global plan that finds no route on `grid` (`recoveries.global_on_mean_map`).
+    With kappa 0, no margin, no clearance and no foothold, `grid` is `belief` itself."""
 
     def __init__(self, terrain: Terrain, mean: np.ndarray, var: np.ndarray, belief: GridMap,
                  foot_offset_m: float, traversability: TraversabilityConfig = TraversabilityConfig(),
@@ -57,8 +62,9 @@ class MapInForce:
         self.belief = belief
         upper = belief
         known = np.empty((0, 3)) if known_safe is None else np.asarray(known_safe, np.float64).reshape(-1, 3)
-        if traversability.kappa > 0 or len(known):
-            heights = self.mean + traversability.kappa * np.sqrt(np.maximum(self.var, 0.0))
+        margin = traversability.margin_m
+        if traversability.kappa > 0 or margin > 0 or len(known):
+            heights = self.mean + traversability.kappa * np.sqrt(np.maximum(self.var, 0.0)) + margin
             heights = clamp_to_footholds(terrain, heights, known)
             upper = GridMap.from_prediction(terrain, heights, self.var)
         clearance = traversability.clearance_m
@@ -67,7 +73,9 @@ class MapInForce:
         if upper is belief:
             self.mean_grid = self.grid
         else:
-            self.mean_grid = FootprintMap(belief, clearance) if clearance > 0 else belief
+            lowered = belief if margin == 0 else GridMap.from_prediction(
+                terrain, clamp_to_footholds(terrain, self.mean + margin, known), self.var)
+            self.mean_grid = FootprintMap(lowered, clearance) if clearance > 0 else lowered
 
     @classmethod
     def from_prediction(cls, terrain: Terrain, mean: np.ndarray, var: np.ndarray, foot_offset_m: float,
