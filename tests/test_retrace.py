@@ -189,7 +189,8 @@ def test_trail_heights_read_the_height_a_foot_measured_near_a_foothold():
 
 def test_the_walk_back_steps_on_what_the_feet_measured_not_on_a_refit(pocket):
     # The refitted mean puts the last 2.4 m of the trail at 0.3 m, above z_safe: a backward plan
-    # on the mean has no first step; the robot's own footholds say the ground there is flat.
+    # on the mean has no first step (the robot is cornered for good when it does not know where
+    # its feet were); its own footholds say the ground there is flat.
     cfg = NavigationConfig()
     trail = _cornered_robot(cfg).trail
     forward = plan_steps(trail, lambda xs, ys: pocket.height(np.stack([xs, ys], -1)), cfg.locomotion,
@@ -200,8 +201,10 @@ def test_the_walk_back_steps_on_what_the_feet_measured_not_on_a_refit(pocket):
     mean = np.where((xx >= -2.4) & (xx <= 0.6) & (np.abs(yy) <= 0.6), 0.3, pocket.grid_heights().reshape(50, 50))
     world = MapInForce.from_prediction(pocket, mean.ravel(), np.full(2500, 1e-4), cfg.locomotion.lateral_foot_offset_m,
                                        known_safe=feet)  # the planners' map keeps the trail, as an episode's does
-    blind = _navigator(cfg, pocket).epoch(0, robot, world)
-    assert blind.recovery is None and blind.category == "cornered"
+    back = recoveries.backward_path(trail, len(trail) - 13)
+    blind = plan_steps(back, lambda xs, ys: world.belief.height(np.stack([xs, ys], -1)), cfg.locomotion,
+                       limits=cfg.safety_limits(), first_stance=recoveries.other_foot(robot.stance))
+    assert blind.first_infeasible == 0
     ep = _navigator(cfg, pocket).epoch(0, dataclasses.replace(robot, footholds=feet), world)
     assert ep.recovery == "retrace" and ep.walk.walked >= 12 and ep.walk.failure is None
     assert len(ep.walk.robot.footholds) == len(feet) + ep.walk.walked  # the walk back's feet join them
