@@ -335,10 +335,10 @@ def follow_route(
 
     With s the segment of `route` nearest to (x_0, y_0), the candidates are, for j = s + 1, ...,
     s + `ROUTE_JOINS`: (v_0, r_j, ..., r_p), (v_0, v_1, r_j, ..., r_p) and (v_0, v_1, v_2, r_j,
-    ..., r_p) with v_k = v_0 + k d_step (cos theta_0, sin theta_0); the first whose vertices keep mu_z <= z_safe
-    on the map and whose edges keep rules 1, 2 and 4 (`GlobalSteering`) is the plan. `route`
-    must end within the search's goal radius of `goal` (else None: it was made for another goal).
-    """
+    ..., r_p) with v_k = v_0 + k d_step (cos theta_0, sin theta_0); the first whose vertices keep
+    mu_z <= z_safe on the map and whose edges keep rules 1, 2 and 4 (`GlobalSteering`) is the
+    plan. `route` must end within the search's goal radius of `goal` (else None: it was made for
+    another goal)."""
     start = np.asarray(start, dtype=np.float64).copy()
     start[2] = wrap_angle(start[2])
     goal = np.asarray(goal, dtype=np.float64)[:2]
@@ -350,7 +350,8 @@ def follow_route(
     checker = HeightLimit(height_map, limits.z_safe)
     a, b = route[:-1], route[1:]
     ab = b - a
-    frac = np.clip(np.einsum("ij,ij->i", start[:2] - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+    frac = np.clip(np.einsum("ij,ij->i", start[:2] - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300),
+                   0.0, 1.0)
     nearest = int(np.argmin(np.hypot(*(a + frac[:, None] * ab - start[:2]).T)))
     heading = np.array([math.cos(start[2]), math.sin(start[2])])
     straight = start[:2] + config.d_step * np.arange(3)[:, None] * heading
