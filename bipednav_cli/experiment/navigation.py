@@ -275,12 +275,9 @@ class Navigator:
         kept = None
         if cfg.keep_route and self.route is not None:
             kept = follow_route(world.grid, pose, goal_seen, self.route, cfg.global_planner, lim)
-        if kept is not None:
-            gplan, factor, global_map = kept, 1.0, "risk-aware" if world.grid is not world.mean_grid else "mean"
-        else:
-            gplan, factor = global_plan_on(world.grid)
-            gplan, factor, global_map = recoveries.global_on_mean_map(gplan, factor, world.grid, world.mean_grid,
-                                                                     global_plan_on)
+        gplan, factor = (kept, 1.0) if kept is not None else global_plan_on(world.grid)
+        gplan, factor, global_map = recoveries.global_on_mean_map(gplan, factor, world.grid, world.mean_grid,
+                                                                 global_plan_on)
         self.route = gplan.path if gplan.status is PlannerStatus.EXACT and factor == 1.0 else None
         timings["global_plan_s"] = time.perf_counter() - t0
 
@@ -317,7 +314,7 @@ class Navigator:
             return ended(f"local plan to ({target[0]:.2f}, {target[1]:.2f}) ended {lplan.status.name}",
                          status_category(lplan.status, first=False, local=True), waypoint, target, lplan, local_map)
         t0 = time.perf_counter()
-        sp = plan_steps(lplan.path, lambda xs, ys: world.belief.height(np.stack([xs, ys], axis=-1)), cfg.locomotion,
+        sp = plan_steps(lplan.path, world.mean_height, cfg.locomotion,
                         limits=dataclasses.replace(lim, z_safe=lim.z_safe - cfg.traversability.margin_m),
                         initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance)
         timings["psp_s"] = time.perf_counter() - t0

@@ -77,6 +77,10 @@ class MapInForce:
                 terrain, clamp_to_footholds(terrain, self.mean + margin, known), self.var)
             self.mean_grid = FootprintMap(lowered, clearance) if clearance > 0 else lowered
 
+    def mean_height(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """mu(x, y) on `belief`: the heights the phase-space plan follows (its height source)."""
+        return self.belief.height(np.stack([xs, ys], axis=-1))
+
     @classmethod
     def from_prediction(cls, terrain: Terrain, mean: np.ndarray, var: np.ndarray, foot_offset_m: float,
                         traversability: TraversabilityConfig = TraversabilityConfig(),

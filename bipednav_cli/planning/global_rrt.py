@@ -353,23 +353,26 @@ def follow_route(
     frac = np.clip(np.einsum("ij,ij->i", start[:2] - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300),
                    0.0, 1.0)
     nearest = int(np.argmin(np.hypot(*(a + frac[:, None] * ab - start[:2]).T)))
+    # The route ahead is checked once: its rest from r_j keeps the rules iff every vertex and edge
+    # from r_j on does (none of them leaves v_0, so rule 1 does not apply to them).
+    ahead = route[nearest + 1:]
+    edge_ok = rule.edges_allowed(ahead[:-1], ahead[1:], np.zeros(len(ahead) - 1, dtype=bool))
+    edge_ok[edge_ok] = rule.edges_clear(ahead[:-1][edge_ok], ahead[1:][edge_ok])
+    rest_ok = np.logical_and.accumulate((checker.valid(ahead) & np.append(edge_ok, True))[::-1])[::-1]
+    checks = 2 * len(ahead) - 1
     heading = np.array([math.cos(start[2]), math.sin(start[2])])
     straight = start[:2] + config.d_step * np.arange(3)[:, None] * heading
-    checks = 0
-    for j in range(nearest + 1, min(nearest + 1 + ROUTE_JOINS, route.shape[0])):
+    for i in range(min(ROUTE_JOINS, len(ahead))):
+        if not rest_ok[i]:
+            continue
         for head in (straight[:1], straight[:2], straight):
-            path = np.vstack([head, route[j:]])
-            checks += path.shape[0]
-            if not np.all(checker.valid(path[1:])):
-                continue
-            from_start = np.zeros(path.shape[0] - 1, dtype=bool)
-            from_start[0] = True
-            checks += path.shape[0] - 1
-            if not np.all(rule.edges_allowed(path[:-1], path[1:], from_start)):
-                continue
-            if not np.all(rule.edges_clear(path[:-1], path[1:])):
-                continue
-            return _kept_plan(path, rule, config, start, goal, checks, time.perf_counter() - t0)
+            join = np.vstack([head, ahead[i]])
+            from_start = np.arange(len(head)) == 0
+            checks += 2 * len(head) - 1
+            if (np.all(checker.valid(join[1:-1])) and np.all(rule.edges_allowed(join[:-1], join[1:], from_start))
+                    and np.all(rule.edges_clear(join[:-1], join[1:]))):
+                path = np.vstack([head, ahead[i:]])
+                return _kept_plan(path, rule, config, start, goal, checks, time.perf_counter() - t0)
     return None
 
 
