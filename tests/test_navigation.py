@@ -379,9 +379,9 @@ def test_the_phase_space_plan_keeps_the_margin(monkeypatch):
     received = []
     real = navigation.plan_steps
 
-    def spy(*args, limits, **kwargs):
-        received.append(limits.z_safe)
-        return real(*args, limits=limits, **kwargs)
+    def spy(*args, limits, safety_heights, **kwargs):
+        received.append((limits.z_safe, safety_heights, args[1]))
+        return real(*args, limits=limits, safety_heights=safety_heights, **kwargs)
 
     monkeypatch.setattr(navigation, "plan_steps", spy)
     terrain = _flat()
@@ -389,4 +389,8 @@ def test_the_phase_space_plan_keeps_the_margin(monkeypatch):
                                            "max_epochs=1"])
     world = MapInForce.true_map(terrain, 0.015, cfg.locomotion.lateral_foot_offset_m, cfg.traversability)
     navigate(_navigator(cfg, (4.0, 0.0)), RobotState.at_start(np.array([-4.0, 0.0, 0.0]), cfg.locomotion), world)
-    assert received and received[0] == pytest.approx(cfg.safety_limits().z_safe - 0.02)
+    assert received
+    z_safe, safety, mean = received[0]
+    assert z_safe == cfg.safety_limits().z_safe
+    xs, ys = np.array([1.0, -2.0]), np.array([0.5, 1.5])
+    np.testing.assert_allclose(np.asarray(safety(xs, ys)) - np.asarray(mean(xs, ys)), 0.02)

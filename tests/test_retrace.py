@@ -12,7 +12,7 @@ from bipednav_cli.experiment import recoveries
 from bipednav_cli.experiment.navigation import NavigationConfig, Navigator, RobotState, navigate
 from bipednav_cli.experiment.walkers import PlanWalker, SimulatorWalker
 from bipednav_cli.experiment.maps import GridMap
-from bipednav_cli.experiment.world import MapInForce
+from bipednav_cli.experiment.world import MapInForce, measured_heights
 from bipednav_cli.locomotion import plan_steps
 from bipednav_cli.locomotion.features import ZeroModelError
 from bipednav_cli.planning import PlannerStatus
@@ -178,12 +178,12 @@ def test_max_retraces_is_refused_where_it_would_change_nothing():
         NavigationConfig(max_retraces=-1)
 
 
-def test_trail_heights_read_the_height_a_foot_measured_near_a_foothold():
+def test_measured_heights_read_the_height_a_foot_measured_near_a_foothold():
     flat = Terrain("flat", np.zeros((50, 50)))
     belief = GridMap.from_prediction(flat, np.full(2500, 0.2), np.full(2500, 1e-4))  # a refit gone high
-    height = recoveries.trail_heights(belief, np.array([[0.0, 0.0, 0.05], [1.0, 0.0, np.nan]]), 0.05)
+    height = measured_heights(belief, np.array([[0.0, 0.0, 0.05], [1.0, 0.0, np.nan]]), 0.05)
     np.testing.assert_allclose(height(np.array([0.03, 0.3, 1.0]), np.array([0.0, 0.0, 0.0])), [0.05, 0.2, 0.2])
-    no_feet = recoveries.trail_heights(belief, np.zeros((0, 3)), 0.05)
+    no_feet = measured_heights(belief, np.zeros((0, 3)), 0.05)
     np.testing.assert_allclose(no_feet(np.array([0.0]), np.array([0.0])), [0.2])
 
 

@@ -7,7 +7,8 @@ One episode runs the navigation loop (`navigation.navigate`) with the simulator 
    in force (`navigation.MapInForce`);
 2. each planning epoch plans globally and locally on it and walks the phase-space plan on the
    TRUE terrain, at most up to the next retrain (`retrain_every` steps; 0: the whole local plan,
-   retraining at each local waypoint as the paper does);
+   retraining at each local waypoint as the paper does), and retrains early when the walk
+   stopped before a foothold its own footholds showed to be too high (`Walk.stopped`);
 3. after every step the range sensor takes its samples around the robot; at each retrain the GP
    conditions on the new samples, refits its hyperparameters (warm-started) and predicts the
    grid again, with the footholds stood on known traversable (`MapInForce`);
@@ -90,12 +91,14 @@ EPOCH_COLUMNS = (
     "epoch", "steps", "n_train", "retrained", "fit_time_s", "predict_time_s", "global_plan_s",
     "local_plan_s", "psp_s", "sim_s", "env_error_sum_m", "env_error_mean_m", "env_std_m",
     "path_error_m2", "path_error_mean_abs_m", "path_std_m", "steps_walked", "global_status",
-    "global_kept", "global_cone_factor", "global_map", "local_status", "local_map", "recovery",
+    "global_kept", "global_cone_factor", "global_map", "local_status", "local_map", "recovery", "foothold_stop",
 )
 """Columns of epochs.csv, one row per planning epoch. The map of the epoch is the one measured;
 `retrained` says it was fitted for this epoch (the first fit for epoch 0), and `fit_time_s` /
 `predict_time_s` are what that fit and its grid prediction cost, plus the epoch's own foothold
-predictions. `global_kept` says the global plan is the last epoch's route, kept (`keep_route`)."""
+predictions. `global_kept` says the global plan is the last epoch's route, kept (`keep_route`);
+`foothold_stop` that the walk stopped before a planned foothold its own footholds showed to be
+too high (`MapInForce.walkable_steps`), which makes a retrain due."""
 
 
 class EpisodeResult(NamedTuple):
@@ -222,7 +225,8 @@ class EpisodeLearner:
                                  + self.gp.timings.predict_s - self._gp_at_begin.predict_s)
         self.retrained = False
         new_world = None
-        if not ending and (self.config.retrain_every == 0 or self.since_retrain >= self.config.retrain_every):
+        due = self.config.retrain_every == 0 or self.since_retrain >= self.config.retrain_every
+        if not ending and (due or row.get("foothold_stop")):
             before = self.gp.timings
             self.gp.add_and_retrain(np.vstack(self.pending_X) if self.pending_X else np.empty((0, 2)),
                                     np.concatenate(self.pending_y) if self.pending_y else np.empty(0))

@@ -14,8 +14,10 @@ Each planning epoch, from the robot's state (`RobotState`) and the map in force 
 6. the walk, by a `Walker` (a simulator on the true terrain, or the plan itself): at most the
    epoch's step budget, never onto a step the phase-space plan found infeasible (a plan whose
    first step is infeasible walks nothing and the next epoch plans again, at most
-   `MAX_IDLE_EPOCHS` times in a row), and no further than the last pose from which the next
-   global plan can leave (`recoveries.steps_to_leave`).
+   `MAX_IDLE_EPOCHS` times in a row), no further than the last pose from which the next
+   global plan can leave (`recoveries.steps_to_leave`), and never onto a planned foothold that
+   the walk's own footholds show to be too high (`MapInForce.walkable_steps`: the walk stops
+   there and the learner retrains).
 An epoch that finds the robot cornered (no way ahead within its heading limits on the map in
 force) walks it back over its own trail instead, when the walker can walk backward and
 `max_retraces` allows (`Navigator.retrace`, `recoveries.retrace_target`).
@@ -45,7 +47,7 @@ from ..sim import Execution
 from . import recoveries
 from .mapping import SamplingConfig
 from .verdicts import status_category, verdict
-from .world import MapInForce, TraversabilityConfig
+from .world import MapInForce, TraversabilityConfig, measured_heights
 
 MAX_IDLE_EPOCHS = 5
 """Epochs in a row whose local plan's first step the phase-space plan rejects before the robot is
@@ -159,7 +161,7 @@ class RobotState:
     """(m, 3) the apex poses walked through, oldest first, `pose` last: ground the robot has
     stood on (`recoveries.retrace_target`). None: `pose` alone."""
     footholds: np.ndarray | None = None
-    """(f, 3) where its feet landed, (x, y) and the height each measured (`recoveries.trail_heights`)."""
+    """(f, 3) where its feet landed, (x, y) and the height each measured (`world.measured_heights`)."""
 
     def __post_init__(self) -> None:
         self.pose = np.asarray(self.pose, np.float64)
@@ -196,6 +198,14 @@ class Walk(NamedTuple):
     """The simulator's record of the walk; None for a walk that is the plan itself."""
     category: str | None = None
     """The failure's category (a key of `records.OUTCOMES`), or None."""
+    stopped: bool = False
+    """The walk stopped before a planned foothold that its own footholds showed to be too high
+    (`MapInForce.walkable_steps`): the map is wrong there, and a retrain is due."""
+
+
+StepCheck = Callable[[np.ndarray, np.ndarray], int]
+"""check(planned_feet_xy (n, 2), measured_feet (n, 3)) -> how many leading steps may be walked,
+the footholds of steps before k known when step k is decided (`MapInForce.walkable_steps`)."""
 
 
 class Walker(Protocol):
@@ -204,8 +214,10 @@ class Walker(Protocol):
     walks_backward: bool
     """Whether it can walk the retrace recovery's backward walk (`recoveries.backward_path`)."""
 
-    def walk(self, path: np.ndarray, step_plan: StepPlan, n_steps: int, epoch: int, robot: RobotState) -> Walk:
-        """Walk steps 0 .. n_steps - 1 of `step_plan`, made through the apex waypoints `path`."""
+    def walk(self, path: np.ndarray, step_plan: StepPlan, n_steps: int, epoch: int, robot: RobotState,
+             check: StepCheck | None = None) -> Walk:
+        """Walk steps 0 .. n_steps - 1 of `step_plan`, made through the apex waypoints `path`,
+        stopping before the first step `check` refuses."""
         ...
 
 
@@ -263,7 +275,8 @@ class Navigator:
         cfg, lim = self.config, self.limits
         timings = {"global_plan_s": 0.0, "local_plan_s": 0.0, "psp_s": 0.0, "sim_s": 0.0}
         t0 = time.perf_counter()
-        goal_seen = recoveries.goal_with_foot_room(world.foot, self.goal, lim.z_safe, cfg.target_shift_max_m)
+        goal_seen = recoveries.goal_with_foot_room(world.foot, self.goal, lim.z_safe, cfg.target_shift_max_m,
+                                                   world.route_foot)
         pose = robot.pose
 
         def global_plan_on(height_map) -> tuple[GlobalPlan, float]:
@@ -314,9 +327,9 @@ class Navigator:
             return ended(f"local plan to ({target[0]:.2f}, {target[1]:.2f}) ended {lplan.status.name}",
                          status_category(lplan.status, first=False, local=True), waypoint, target, lplan, local_map)
         t0 = time.perf_counter()
-        sp = plan_steps(lplan.path, world.mean_height, cfg.locomotion,
-                        limits=dataclasses.replace(lim, z_safe=lim.z_safe - cfg.traversability.margin_m),
-                        initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance)
+        sp = plan_steps(lplan.path, world.mean_height, cfg.locomotion, limits=lim,
+                        initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance,
+                        safety_heights=world.foot_height)
         timings["psp_s"] = time.perf_counter() - t0
         n_walk = len(lplan.path) - 1
         infeasible = sp.first_infeasible
@@ -338,7 +351,8 @@ class Navigator:
         if self.max_steps is not None:
             n_walk = min(n_walk, self.max_steps - robot.steps)
         n_walk = recoveries.steps_to_leave(world.grid, lplan.path, max(1, n_walk), cfg.global_planner.d_step, lim)
-        walk = self.walker.walk(lplan.path, sp, n_walk, index, robot)
+        walk = self.walker.walk(lplan.path, sp, n_walk, index, robot,
+                                lambda planned, measured: world.walkable_steps(planned, measured, lim.z_safe))
         if walk.execution is not None:
             timings["sim_s"] = walk.execution.wall_s
         return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, walk,
@@ -390,7 +404,7 @@ class Navigator:
         k, _ = found
         path = recoveries.backward_path(robot.trail, k)
         t0 = time.perf_counter()
-        sp = plan_steps(path, recoveries.trail_heights(world.belief, robot.footholds, lim.foothold_radius_m), loc,
+        sp = plan_steps(path, measured_heights(world.belief, robot.footholds, lim.foothold_radius_m), loc,
                         limits=lim, initial_apex_velocity_m_s=loc.nominal_apex_velocity_m_s,
                         first_stance=recoveries.other_foot(robot.stance))
         timings["psp_s"] += time.perf_counter() - t0
@@ -494,4 +508,5 @@ def epoch_fields(ep: EpochPlan) -> dict[str, Any]:
             "global_kept": ep.global_plan.result.terminated_by == "kept", "global_cone_factor": ep.cone_factor,
             "local_status": None if ep.local_plan is None else ep.local_plan.status.name,
             "local_map": ep.local_map, "global_map": ep.global_map, "recovery": ep.recovery,
-            "steps_walked": 0 if ep.walk is None else ep.walk.walked}
+            "steps_walked": 0 if ep.walk is None else ep.walk.walked,
+            "foothold_stop": ep.walk is not None and ep.walk.stopped}

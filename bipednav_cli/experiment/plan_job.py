@@ -139,8 +139,8 @@ def run_plan(terrain: Terrain, config: PlanConfig, seed: int, *, start: tuple[fl
     if not walked:
         return finish(True, "the robot stands at the goal")
     t0 = time.perf_counter()
-    step_plan = plan_steps(_stitch(walked), world.mean_height,
-                           config.locomotion, limits=config.safety_limits())
+    step_plan = plan_steps(_stitch(walked), world.mean_height, config.locomotion, limits=config.safety_limits(),
+                           safety_heights=world.foot_height)
     timings["psp_s"] = time.perf_counter() - t0
     if not step_plan.feasible:
         k = step_plan.first_infeasible

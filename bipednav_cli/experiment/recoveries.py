@@ -23,7 +23,8 @@
   the global planner can leave, and plans again from there. The backward walk keeps every
   locomotion limit: it is the forward walk's steps in reverse order (the same lengths, turns
   and height changes), walked facing the way the robot came from behind; its phase-space plan
-  reads the heights its feet measured where they land near a foothold stood on (`trail_heights`).
+  reads the heights its feet measured where they land near a foothold stood on
+  (`world.measured_heights`).
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ import dataclasses
 from typing import Callable
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..locomotion import SafetyLimits
 from ..locomotion.features import wrap_angle
@@ -69,11 +69,16 @@ GlobalPlanner = Callable[[GlobalPlannerConfig, SafetyLimits], GlobalPlan]
 """LDA-G-RRT* from the robot to the goal on the map in force, given a config and the limits."""
 
 
-def goal_with_foot_room(foot: FootprintMap, goal: np.ndarray, z_safe: float, max_shift_m: float) -> np.ndarray:
-    """The point nearest `goal` within `max_shift_m` whose footprint height is at most z_safe,
-    or the goal itself when there is none."""
-    seen = foot.nearest_clear(goal, z_safe, max_shift_m)
-    return goal if seen is None else seen
+def goal_with_foot_room(foot: FootprintMap, goal: np.ndarray, z_safe: float, max_shift_m: float,
+                        fallback: FootprintMap | None = None) -> np.ndarray:
+    """The point nearest `goal` within `max_shift_m` whose footprint height is at most z_safe on
+    `foot`, else on `fallback` (the footprint of the global planner's map, which does not add
+    the feet's caution to ground the robot has not reached yet), else the goal itself."""
+    for room in (foot, fallback):
+        seen = None if room is None else room.nearest_clear(goal, z_safe, max_shift_m)
+        if seen is not None:
+            return seen
+    return goal
 
 
 def retry_with_bigger_budget(plan: GlobalPlanner, config: GlobalPlannerConfig, limits: SafetyLimits,
@@ -197,27 +202,6 @@ def turned(pose: np.ndarray) -> np.ndarray:
 def other_foot(stance: str) -> str:
     """'right' for 'left' and 'left' for 'right'."""
     return "right" if stance == "left" else "left"
-
-
-def trail_heights(belief: GridMap, footholds: np.ndarray, radius_m: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """Heights (xs, ys) -> z for the phase-space plan of the walk back over the trail:
-    z = z_k of the nearest foothold k stood on (x_k, y_k, z_k measured by the foot) when
-    ||(x, y) - (x_k, y_k)|| <= radius_m, else the GP mean. A foot that lands again where it
-    landed before stands on ground it has measured, whatever a refit made of the mean there."""
-    footholds = np.asarray(footholds, np.float64).reshape(-1, 3)
-    known = footholds[np.isfinite(footholds[:, 2])]
-    index = cKDTree(known[:, :2]) if len(known) else None
-
-    def height(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-        xy = np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], axis=-1)
-        z = np.asarray(belief.height(xy), np.float64).copy()
-        if index is not None:
-            dist, k = index.query(xy, distance_upper_bound=radius_m)
-            near = np.isfinite(dist)
-            z[near] = known[k[near], 2]
-        return z
-
-    return height
 
 
 def backward_path(trail: np.ndarray, k: int) -> np.ndarray:

@@ -3,7 +3,8 @@
 - `SimulatorWalker`: a simulator backend walks it on the TRUE terrain; the robot then stands at
   the achieved apex, x_k + (dx, dy) with (dx, dy) the backend's world-frame deviation, with the
   achieved apex velocity (clipped to the admissible range) and the plan's stance foot there;
-  the walk fails at the first fall or untraversable foothold;
+  the walk fails at the first fall or untraversable foothold, and stops short (`Walk.stopped`)
+  before the first planned foothold the navigator's check refuses (`MapInForce.walkable_steps`);
 - `PlanWalker`: the plan itself, as `plan --all` assumes: the robot ends exactly at waypoint
   n_steps of the plan with the plan's apex velocity and stance foot there; a step the plan
   found infeasible (no foot switch) fails the walk before it.
@@ -11,13 +12,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..locomotion import LocomotionConfig, SafetyLimits, StepPlan
 from ..seeding import seed_sequence
 from ..sim import Simulator, plan_waypoints
 from ..terrain import Terrain
-from .navigation import RobotState, Walk
+from .navigation import RobotState, StepCheck, Walk
 
 
 def epoch_seed(seed: int, epoch: int) -> int:
@@ -39,12 +42,24 @@ class SimulatorWalker:
         self.seed = int(seed)
         self.locomotion = locomotion
 
-    def walk(self, path: np.ndarray, step_plan: StepPlan, n_steps: int, epoch: int, robot: RobotState) -> Walk:
-        """Walk the first `n_steps` steps; see the module docstring."""
+    def walk(self, path: np.ndarray, step_plan: StepPlan, n_steps: int, epoch: int, robot: RobotState,
+             check: StepCheck | None = None) -> Walk:
+        """Walk the first `n_steps` steps, stopping before the first that `check` refuses; see the
+        module docstring."""
         ex = self.simulator.execute(step_plan, self.terrain, seed=epoch_seed(self.seed, epoch), limits=self.limits,
                                     max_steps=n_steps)
         walked = ex.steps
+        stopped = False
+        if check is not None and walked:
+            # A step's outcome depends on the steps before it alone, so the walk cut at the first
+            # refused step is the walk that stopped there.
+            k = check(step_plan.footsteps[1:len(walked) + 1, :2], np.array([s.foothold_m for s in walked]))
+            if k < len(walked):
+                walked, stopped = walked[:k], True
+                ex = dataclasses.replace(ex, steps=walked, sim_time_s=float(sum(s.duration_s for s in walked)))
         if not walked:
+            if stopped:
+                return Walk(0, robot, None, ex, None, True)
             return Walk(0, None, "the simulator walked no step", ex, "other")
         last = walked[-1]
         if not last.ok:
@@ -56,7 +71,8 @@ class SimulatorWalker:
         poses = np.column_stack([wp[k, :2] + np.array([s.deviation_world_m for s in walked]), wp[k, 2]])
         velocity = float(np.clip(last.achieved_apex_velocity_m_s, *self.locomotion.apex_velocity_range_m_s))
         feet = np.array([s.foothold_m for s in walked])
-        return Walk(len(walked), robot.walked_to(poses, velocity, step_plan.foot[k[-1]], feet), None, ex)
+        return Walk(len(walked), robot.walked_to(poses, velocity, step_plan.foot[k[-1]], feet), None, ex, None,
+                    stopped)
 
 
 class PlanWalker:
@@ -66,8 +82,10 @@ class PlanWalker:
     """`plan --all` answers with one forward plan from start to goal, so a cornered plan ends
     there: the retrace recovery is the episode's."""
 
-    def walk(self, path: np.ndarray, step_plan: StepPlan, n_steps: int, epoch: int, robot: RobotState) -> Walk:
-        """The robot at waypoint `n_steps` of `path`, or a failure at the plan's first infeasible step."""
+    def walk(self, path: np.ndarray, step_plan: StepPlan, n_steps: int, epoch: int, robot: RobotState,
+             check: StepCheck | None = None) -> Walk:
+        """The robot at waypoint `n_steps` of `path`, or a failure at the plan's first infeasible
+        step. `check` has nothing to refuse: the feet land on the map's own heights."""
         k = step_plan.first_infeasible
         if k is not None and k < n_steps:
             return Walk(k, None, f"phase-space plan: step {k} is infeasible ({step_plan.reason[k]})", None, "other")

@@ -1,15 +1,20 @@
 """The map in force: what the planners test against z_safe each epoch, made from the terrain GP's
-predictions (`MapInForce`), under the traversability rule (`TraversabilityConfig`) and with the
-ground the robot has stood on known safe (`clamp_to_footholds`)."""
+predictions (`MapInForce`), under the traversability rule (`TraversabilityConfig`), with the
+ground the robot has stood on known safe (`clamp_to_footholds`) and the ground around a foothold
+that measured higher than the map raised by as much (`residual_correction`)."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Callable
 
 import numpy as np
 
+from scipy.spatial import cKDTree
+
 from ..errors import ConfigError
+from ..locomotion.safety import FOOTHOLD_RADIUS_M
 from ..terrain import Terrain
 from .maps import FootprintMap, GridMap
 
@@ -29,6 +34,13 @@ class TraversabilityConfig:
     margin_m: float = 0.0
     """Metres added to the predicted heights (never to a height a foot measured) before the z_safe
     test, by the planners and by the phase-space plan's foot choice."""
+    residual_reach_m: float = 0.5
+    """How far from a foothold its residual (measured height minus the map's mean there, when
+    positive) raises the map (`residual_correction`), for the planners, the phase-space plan's
+    foot choice and the walk's check (`MapInForce.walkable_steps`); 0: footholds only clamp."""
+    foot_kappa: float = 1.0
+    """Standard deviations of the GP added at each planned foothold by the phase-space plan's foot
+    choice and the walk's check (kappa applies to the planners' maps; this to the feet alone)."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.kappa) and self.kappa >= 0):
@@ -37,6 +49,10 @@ class TraversabilityConfig:
             raise ConfigError(f"traversability.clearance_m must be non-negative, got {self.clearance_m!r}")
         if not (math.isfinite(self.margin_m) and self.margin_m >= 0):
             raise ConfigError(f"traversability.margin_m must be non-negative, got {self.margin_m!r}")
+        if not (math.isfinite(self.residual_reach_m) and self.residual_reach_m >= 0):
+            raise ConfigError(f"traversability.residual_reach_m must be non-negative, got {self.residual_reach_m!r}")
+        if not (math.isfinite(self.foot_kappa) and self.foot_kappa >= 0):
+            raise ConfigError(f"traversability.foot_kappa must be non-negative, got {self.foot_kappa!r}")
 
 
 class MapInForce:
@@ -44,42 +60,106 @@ class MapInForce:
 
     - `belief`: the GP's mean and std (`GridMap`): the heights the phase-space plan follows and
       the std of the information term;
-    - `grid`: what the planners test against z_safe, mu + kappa sigma + margin (`TraversabilityConfig`),
-      never above the height a foot measured at the nodes around a foothold the robot has
-      stood on (`known_safe`), and dilated by the clearance (the highest height within
+    - the footholds the robot has stood on (`known_safe`, x, y and the height each measured) and
+      their residuals r_i = z_i - mu(x_i, y_i); the correction c at each node is the largest
+      positive residual within `residual_reach_m` (`residual_correction`): ground beside a
+      foothold that measured higher than the map is taken to be as much higher;
+    - `grid`: what the global planner (and the local one on the centre line) tests against
+      z_safe, mu + c + kappa sigma + margin (`TraversabilityConfig`), never above the height a
+      foot measured at the nodes around a foothold (`clamp_to_footholds`: a refit never makes the
+      robot's own ground an obstacle), and dilated by the clearance (the highest height within
       `clearance_m`, `FootprintMap`);
-    - `foot`: the same within the lateral foot offset plus the clearance, for the local planner,
-      whose waypoints have a foot on either side;
-    - `mean_grid`: the GP mean (plus the margin, under the same clamp) dilated by the clearance,
-      for a global plan that finds no route on `grid` (`recoveries.global_on_mean_map`).
+    - `feet`: mu + c + max(kappa, foot_kappa) sigma + margin, unclamped: the clamp lowers a whole
+      cell around a spot the foot knows, and a foot placed elsewhere in that cell knows nothing;
+      the phase-space plan's foot choice and the walk's check (`walkable_steps`) read it, or the
+      height a foot measured within `foothold_radius_m` of a foothold (`foot_height`,
+      `measured_heights`);
+    - `foot`: `feet` within the lateral foot offset plus the clearance, for the local planner,
+      whose waypoints have a foot on either side (so it plans where the feet may go), and
+      `route_foot`, `grid` within the same, for a goal the feet's caution leaves no room at
+      (`recoveries.goal_with_foot_room`);
+    - `mean_grid`: mu + c (plus the margin, under the clamp) dilated by the clearance, for a
+      global plan that finds no route on `grid` (`recoveries.global_on_mean_map`).
     With kappa 0, no margin, no clearance and no foothold, `grid` is `belief` itself."""
 
     def __init__(self, terrain: Terrain, mean: np.ndarray, var: np.ndarray, belief: GridMap,
                  foot_offset_m: float, traversability: TraversabilityConfig = TraversabilityConfig(),
-                 known_safe: np.ndarray | None = None) -> None:
+                 known_safe: np.ndarray | None = None, foothold_radius_m: float = FOOTHOLD_RADIUS_M) -> None:
         self.terrain = terrain
         self.mean, self.var = np.asarray(mean), np.asarray(var)
         self.belief = belief
-        upper = belief
+        self.traversability = traversability
         known = np.empty((0, 3)) if known_safe is None else np.asarray(known_safe, np.float64).reshape(-1, 3)
-        margin = traversability.margin_m
-        if traversability.kappa > 0 or margin > 0 or len(known):
-            heights = self.mean + traversability.kappa * np.sqrt(np.maximum(self.var, 0.0)) + margin
-            heights = clamp_to_footholds(terrain, heights, known)
-            upper = GridMap.from_prediction(terrain, heights, self.var)
+        self.footholds = known
+        std = np.sqrt(np.maximum(self.var, 0.0))
+        self.correction = residual_correction(terrain.grid_points(), known[:, :2], self.residuals(known),
+                                              traversability.residual_reach_m)
+        raised = self.mean + self.correction
+        corrected = bool(self.correction.any())
+        margin, kappa = traversability.margin_m, traversability.kappa
+
+        def clamped(heights: np.ndarray) -> GridMap:
+            return GridMap.from_prediction(terrain, clamp_to_footholds(terrain, heights, known), self.var)
+
+        upper = belief
+        if kappa > 0 or margin > 0 or len(known) or corrected:
+            upper = clamped(raised + kappa * std + margin)
         clearance = traversability.clearance_m
         self.grid = FootprintMap(upper, clearance) if clearance > 0 else upper
-        self.foot = FootprintMap(upper, foot_offset_m + clearance)
+        self.feet = GridMap.from_prediction(
+            terrain, raised + max(kappa, traversability.foot_kappa) * std + margin, self.var)
+        self._foot_height = measured_heights(self.feet, known, foothold_radius_m)
+        self.foot = FootprintMap(self.feet, foot_offset_m + clearance)
+        self.route_foot = FootprintMap(upper, foot_offset_m + clearance)
         if upper is belief:
             self.mean_grid = self.grid
         else:
-            lowered = belief if margin == 0 else GridMap.from_prediction(
-                terrain, clamp_to_footholds(terrain, self.mean + margin, known), self.var)
+            lowered = belief if margin == 0 and not corrected else clamped(raised + margin)
             self.mean_grid = FootprintMap(lowered, clearance) if clearance > 0 else lowered
+        self._correction_map = GridMap.from_prediction(terrain, self.correction, np.zeros_like(self.correction))
+
+    def residuals(self, footholds: np.ndarray) -> np.ndarray:
+        """r_i = z_i - mu(x_i, y_i) for footholds (f, 3) on the map (NaN off it or unmeasured)."""
+        footholds = np.asarray(footholds, np.float64).reshape(-1, 3)
+        inside = self.belief.contains(footholds[:, :2]) & np.isfinite(footholds).all(axis=1)
+        out = np.full(len(footholds), np.nan)
+        if inside.any():
+            out[inside] = footholds[inside, 2] - self.belief.height(footholds[inside, :2])
+        return out
 
     def mean_height(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """mu(x, y) on `belief`: the heights the phase-space plan follows (its height source)."""
         return self.belief.height(np.stack([xs, ys], axis=-1))
+
+    def foot_height(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """The height the phase-space plan tests a foot at (x, y) with against z_safe: `feet`, or
+        what a foot measured there."""
+        return self._foot_height(xs, ys)
+
+    def walkable_steps(self, planned_xy: np.ndarray, measured: np.ndarray, z_safe: float) -> int:
+        """How many of a walk's steps the robot takes before a planned foothold that the walk's
+        own footholds show to be too high: the first k with
+
+            feet(p_k) + max(0, max_{j < k, |f_j - p_k| <= reach} r_j - c(p_k)) > z_safe,
+
+        p_k the k-th planned foothold (n, 2), f_j, r_j the walk's measured footholds (n, 3) and
+        their residuals on this map, c the map's own correction; n when there is none. Step 0
+        has no new foothold before it, so it passes whenever the plan's foot choice passed it."""
+        planned_xy = np.asarray(planned_xy, np.float64).reshape(-1, 2)
+        measured = np.asarray(measured, np.float64).reshape(-1, 3)
+        n, reach = len(planned_xy), self.traversability.residual_reach_m
+        if n < 2 or reach <= 0:
+            return n
+        inside = self.belief.contains(planned_xy)
+        safe_xy = np.where(inside[:, None], planned_xy, self.belief.extent_m[0::2])
+        base = self._foot_height(safe_xy[:, 0], safe_xy[:, 1])
+        old = self._correction_map.height(safe_xy)
+        r = self.residuals(measured)
+        for k in range(1, n):
+            near = (np.hypot(*(measured[:k, :2] - planned_xy[k]).T) <= reach) & (r[:k] > 0)
+            if near.any() and base[k] + max(0.0, float(r[:k][near].max()) - old[k]) > z_safe:
+                return k
+        return n
 
     @classmethod
     def from_prediction(cls, terrain: Terrain, mean: np.ndarray, var: np.ndarray, foot_offset_m: float,
@@ -93,10 +173,49 @@ class MapInForce:
     @classmethod
     def true_map(cls, terrain: Terrain, sigma_m: float, foot_offset_m: float,
                  traversability: TraversabilityConfig = TraversabilityConfig()) -> "MapInForce":
-        """The terrain itself, with the sensor noise as its constant std."""
+        """The terrain itself, with the sensor noise as its constant std (which the feet, knowing
+        the ground, do not add: foot_kappa 0)."""
         mean = terrain.grid_heights()
         return cls(terrain, mean, np.full_like(mean, float(sigma_m) ** 2), GridMap.true_map(terrain, sigma_m),
-                   foot_offset_m, traversability)
+                   foot_offset_m, dataclasses.replace(traversability, foot_kappa=0.0))
+
+
+def measured_heights(base, footholds: np.ndarray, radius_m: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Heights (xs, ys) -> z: z = z_k of the nearest foothold k stood on (x_k, y_k, z_k measured
+    by the foot) when ||(x, y) - (x_k, y_k)|| <= radius_m, else `base.height`. A foot that lands
+    again where it landed before stands on ground it has measured, whatever a refit made of the
+    map there."""
+    footholds = np.asarray(footholds, np.float64).reshape(-1, 3)
+    known = footholds[np.isfinite(footholds[:, 2])]
+    index = cKDTree(known[:, :2]) if len(known) else None
+
+    def height(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        xy = np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], axis=-1)
+        z = np.asarray(base.height(xy), np.float64).copy()
+        if index is not None:
+            dist, k = index.query(xy, distance_upper_bound=radius_m)
+            near = np.isfinite(dist)
+            z[near] = known[k[near], 2]
+        return z
+
+    return height
+
+
+def residual_correction(points_xy: np.ndarray, footholds_xy: np.ndarray, residuals: np.ndarray,
+                        reach_m: float) -> np.ndarray:
+    """At each point p (n, 2): c(p) = max(0, max_{i : |p - f_i| <= reach_m} r_i), the largest
+    positive residual of a foothold f_i within reach (0 where none is)."""
+    points_xy = np.asarray(points_xy, np.float64).reshape(-1, 2)
+    out = np.zeros(len(points_xy))
+    r = np.asarray(residuals, np.float64).reshape(-1)
+    raising = np.flatnonzero(np.isfinite(r) & (r > 0))
+    if reach_m <= 0 or not len(raising):
+        return out
+    near = cKDTree(points_xy).query_ball_point(np.asarray(footholds_xy, np.float64)[raising], reach_m)
+    for i, idx in zip(raising, near):
+        if idx:
+            out[idx] = np.maximum(out[idx], r[i])
+    return out
 
 
 def clamp_to_footholds(terrain: Terrain, heights: np.ndarray, footholds: np.ndarray) -> np.ndarray:

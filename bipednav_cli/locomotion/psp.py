@@ -88,13 +88,16 @@ def _foothold_heights(heights: HeightSource, xy: np.ndarray) -> np.ndarray:
     return z
 
 
-def _footing_ok(heights: Callable[[np.ndarray, np.ndarray], ArrayLike], stance_xy: np.ndarray,
+def _footing_ok(heights: Callable[[np.ndarray, np.ndarray], ArrayLike],
+                safety_heights: Callable[[np.ndarray, np.ndarray], ArrayLike], stance_xy: np.ndarray,
                 next_xy: np.ndarray, limits: SafetyLimits) -> np.ndarray:
     """Which candidate next feet (k, 2) land at most z_safe high and within dz_safe of the stance
-    foot: z(f) <= z_safe and |z(f) - z(stance)| <= dz_safe, heights read from `heights`."""
+    foot: s(f) <= z_safe and |z(f) - z(stance)| <= dz_safe, z read from `heights` and s from
+    `safety_heights`."""
     z = _foothold_heights(heights, np.vstack([stance_xy[None, :], next_xy]))
+    s = z[1:] if safety_heights is heights else _foothold_heights(safety_heights, next_xy)
     with np.errstate(invalid="ignore"):
-        return (z[1:] <= limits.z_safe) & (np.abs(z[1:] - z[0]) <= limits.dz_safe)
+        return (s <= limits.z_safe) & (np.abs(z[1:] - z[0]) <= limits.dz_safe)
 
 
 def plan_steps(
@@ -106,6 +109,7 @@ def plan_steps(
     initial_apex_velocity_m_s: float | None = None,
     initial_foot_offset_m: float | None = None,
     first_stance: str | None = None,
+    safety_heights: HeightSource | None = None,
 ) -> StepPlan:
     """Footsteps, apexes, switches and timing through apex waypoints (x, y, theta), (n, 3).
 
@@ -123,8 +127,9 @@ def plan_steps(
     4. the candidate of least `apex_velocity_cost` is taken among those whose next foot lies in
        the lateral placement range, both from the path (l) and from the current stance frame's
        path (l cos(dtheta) + d sin(dtheta) toward the foot's side) and, where `heights` is a
-       callable and some such candidate's foot f has z(f) <= z_safe and
-       |z(f) - z(stance foot)| <= dz_safe, among those (each candidate puts the foot somewhere
+       callable and some such candidate's foot f has s(f) <= z_safe and
+       |z(f) - z(stance foot)| <= dz_safe, among those (s read from `safety_heights`, by default
+       `heights` itself: a map may test the feet against z_safe more cautiously than it places them) (each candidate puts the foot somewhere
        else in the range, so the plan keeps to the height limits where the nominal footholds
        the planners checked do and a shifted one would not); failing the range, among the
        sagittally feasible ones, flagged LATERAL_RANGE.
@@ -139,7 +144,8 @@ def plan_steps(
     after it are AFTER_INFEASIBLE, with their feet at the nominal offset and NaN dynamics.
     Steps longer than max_step_length_m, onto footholds above z_safe, or onto footholds more than
     dz_safe above or below the previous one (|z_{k+1} - z_k| > dz_safe) are flagged but planned.
-    Foothold heights come from `heights` at the planned feet."""
+    Foothold heights come from `heights` at the planned feet, and the z_safe flag reads
+    `safety_heights` there (default: the same heights)."""
     cfg = LocomotionConfig() if config is None else config
     lim = derive_limits(cfg) if limits is None else limits
     wp = np.asarray(waypoints, dtype=float)
@@ -147,6 +153,7 @@ def plan_steps(
         raise ValueError(f"waypoints must have shape (n, 3) with n >= 1, got {wp.shape}")
     if not np.all(np.isfinite(wp)):
         raise ValueError("waypoints must be finite")
+    safe_z = heights if safety_heights is None else safety_heights
     stance = cfg.first_stance_foot if first_stance is None else first_stance
     if stance not in ("left", "right"):
         raise ConfigError(f"first_stance must be 'left' or 'right', got {stance!r}")
@@ -214,9 +221,9 @@ def plan_steps(
             lateral_ok = (offset >= lo) & (offset <= hi) & (placement >= lo) & (placement <= hi)
         cost = apex_velocity_cost(cand, offset, cfg)
         good = sag.feasible & lateral_ok
-        if callable(heights) and good.any():
+        if callable(heights) and callable(safe_z) and good.any():
             next_feet = xy[k + 1] + np.broadcast_to(foot_next, cand.shape)[:, None] * lat_axis[k + 1]
-            footing = good & _footing_ok(heights, xy[k] + y_foot[k] * lat_axis[k], next_feet, lim)
+            footing = good & _footing_ok(heights, safe_z, xy[k] + y_foot[k] * lat_axis[k], next_feet, lim)
             if footing.any():
                 good = footing
         problems: list[tuple[StepStatus, str]] = []
@@ -252,6 +259,7 @@ def plan_steps(
 
     foot_xy = xy + y_foot[:, None] * lat_axis
     z_foot = _foothold_heights(heights, foot_xy)
+    z_test = z_foot if safe_z is heights else _foothold_heights(safe_z, foot_xy)
     apex_xy = xy + y_apex[:, None] * lat_axis
     with np.errstate(divide="ignore", invalid="ignore"):
         slope_a = (z_foot[1:] - z_foot[:-1]) / d
@@ -266,10 +274,10 @@ def plan_steps(
     # lands foot k + 1, and step 0 also answers for the stance foot it starts on.
     for k in range(m):
         for j in ((0, 1) if k == 0 else (k + 1,)):
-            if np.isfinite(z_foot[j]) and z_foot[j] <= lim.z_safe:
+            if np.isfinite(z_test[j]) and z_test[j] <= lim.z_safe:
                 continue
-            text = (f"foothold {j} at {z_foot[j]:.3f} m is above z_safe = {lim.z_safe} m"
-                    if np.isfinite(z_foot[j]) else f"foothold {j} height is not finite")
+            text = (f"foothold {j} at {z_test[j]:.3f} m is above z_safe = {lim.z_safe} m"
+                    if np.isfinite(z_test[j]) else f"foothold {j} height is not finite")
             if status[k] is StepStatus.FEASIBLE:
                 status[k] = StepStatus.FOOTHOLD_TOO_HIGH
             reasons[k] = "; ".join(r for r in (reasons[k], text) if r)
