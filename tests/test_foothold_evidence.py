@@ -141,3 +141,29 @@ def test_walkable_steps_lets_the_first_step_go_and_uses_only_footholds_within_re
     assert world.walkable_steps(planned, high, 0.145) == 1  # step 1 lies within reach of foot 0
     assert world.walkable_steps(np.array([[0.0, 0.0], [2.0, 0.0]]), high[:2], 0.145) == 2  # beyond reach
     assert world.walkable_steps(planned[:1], high[:1], 0.0) == 1
+
+
+def test_a_refit_that_smooths_a_bump_again_keeps_what_the_foot_saw():
+    terrain = _terrain(np.zeros((50, 50)))
+    refit = np.full(2500, 0.12)  # the refit puts the ground 1 cm under the foot
+    foot = np.array([[0.0, 0.0, 0.13]])
+    then = np.array([[0.0, 0.0, 0.13, 0.10]])  # the map it landed on said 0.10
+    forgetful = MapInForce.from_prediction(terrain, refit, NO_STD, 0.135, _plain(), known_safe=foot)
+    mindful = MapInForce.from_prediction(terrain, refit, NO_STD, 0.135, _plain(), known_safe=then)
+    np.testing.assert_allclose(forgetful.residuals(foot), [0.01])
+    np.testing.assert_allclose(mindful.residuals(then), [0.03])
+    near = (np.array([0.15]), np.array([0.1]))
+    assert float(forgetful.foot_height(*near)[0]) == pytest.approx(0.13, abs=1e-6)
+    assert float(mindful.foot_height(*near)[0]) == pytest.approx(0.15, abs=1e-6)
+    # an unknown mean then (NaN) is the current residual
+    np.testing.assert_allclose(mindful.residuals(np.array([[0.0, 0.0, 0.13, np.nan]])), [0.01])
+
+
+def test_a_residual_reaches_its_full_reach_through_the_grid():
+    terrain = _terrain(np.zeros((50, 50)))
+    foot = np.array([[0.0, 0.0, 0.13]])
+    world = MapInForce.from_prediction(terrain, np.full(2500, 0.10), NO_STD, 0.135, _plain(), known_safe=foot)
+    edge = np.array([0.45, 0.1])  # within reach; two nodes of its cell lie beyond it
+    assert float(world.grid.height(edge)) == pytest.approx(0.13)
+    assert float(world.foot_height(edge[:1], edge[1:])[0]) == pytest.approx(0.13)
+    assert float(world.foot_height(np.array([1.5]), np.array([0.0]))[0]) == pytest.approx(0.10)

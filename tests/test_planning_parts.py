@@ -280,3 +280,17 @@ def test_lda_l_fast_paths_plan_what_the_vectorised_lookups_plan(check_edges):
         np.testing.assert_array_equal(fast.path, slow.path)
         np.testing.assert_array_equal(fast.tree.vertices, slow.tree.vertices)
         np.testing.assert_array_equal(fast.tree.parents, slow.tree.parents)
+
+
+def test_the_flood_fill_proof_runs_on_the_interpolated_map_below_a_footprint_map(monkeypatch):
+    from bipednav_cli.experiment.maps import FootprintMap, GridMap
+    from bipednav_cli.planning import validity
+
+    base = GridMap.true_map(ring_terrain(), 0.015)
+    seen = []
+    monkeypatch.setattr(validity, "connected_on_grid", lambda m, a, b, z: seen.append(m) or True)
+    reach = validity.grid_reachability(FootprintMap(base, 0.135), Z_SAFE)
+    assert reach is not None and reach((-3.0, -3.0), (2.0, 2.0))
+    # a footprint height is the highest around a point, not interpolated between its nodes: the
+    # proof holds on its base only
+    assert seen == [base]

@@ -168,6 +168,7 @@ class EpisodeLearner:
         self.executed: list[dict[str, Any]] = []
         self.com_path = [np.array([*start[:2], np.nan])]
         self.footholds: list[np.ndarray] = []
+        self.foothold_means: list[float] = []  # the map's mean at each foothold when the foot landed
         self.known_safe = stance_footholds(terrain, start, config.locomotion.lateral_foot_offset_m)
         self.path_true: list[float] = []
         self.path_mean: list[float] = []
@@ -204,6 +205,7 @@ class EpisodeLearner:
                 self.path_mean.extend(fmean[on_map].tolist())
                 self.path_std.extend(fstd[on_map].tolist())
                 self.footholds.extend(fx)
+                self.foothold_means.extend(fmean.tolist())
                 self.com_path.extend(np.array([s.achieved_apex_m for s in walked]))
                 t0 = time.perf_counter()
                 Xs, ys = self.sensor.sense(np.array([s.achieved_apex_m[:2] for s in walked]))
@@ -231,7 +233,8 @@ class EpisodeLearner:
             self.gp.add_and_retrain(np.vstack(self.pending_X) if self.pending_X else np.empty((0, 2)),
                                     np.concatenate(self.pending_y) if self.pending_y else np.empty(0))
             self.pending_X, self.pending_y = [], []
-            known = np.vstack([self.known_safe, np.array(self.footholds).reshape(-1, 3)])
+            stood = np.column_stack([np.array(self.footholds).reshape(-1, 3), self.foothold_means])
+            known = np.vstack([np.column_stack([self.known_safe, np.full(len(self.known_safe), np.nan)]), stood])
             new_world = self.world = predict_map(self.terrain, self.gp, self.config, known)
             self.since_retrain, self.retrained, self.refits = 0, True, self.refits + 1
             self.map_fit_s = self.gp.timings.fit_s - before.fit_s

@@ -79,7 +79,8 @@ def _like(terrain: Terrain, grid: np.ndarray, suffix: str) -> Terrain:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class FootprintMap:
-    """A map whose height at a point is the highest believed height within `radius_m` of it.
+    """A map whose height at a point is the highest believed height within `radius_m` of it
+    (on `tested` when it is given, else on `base`).
 
     The local planner's waypoints are CoM apex positions, but the feet land the lateral foot
     offset beside them; planning on this map keeps the footholds of valid waypoints below z_safe.
@@ -87,6 +88,21 @@ class FootprintMap:
 
     base: GridMap
     radius_m: float
+    tested: GridMap | None = None
+    """The map the probes read, when it is not `base` (which the planners read footholds on,
+    `planning.footholds`): the ground a foot may stand on tested one way, the heights between
+    consecutive feet read another."""
+
+    @property
+    def _probed(self) -> GridMap:
+        return self.base if self.tested is None else self.tested
+
+    @property
+    def lower_bound_map(self) -> GridMap:
+        """The probed map, at or below this one everywhere: a flood fill proves a goal unreachable
+        on it (`planning.validity.grid_reachability`), not on this map's nodes, between which a
+        footprint height is not interpolated."""
+        return self._probed
 
     def _ring(self) -> np.ndarray:
         angles = np.arange(8) * (np.pi / 4)
@@ -96,12 +112,13 @@ class FootprintMap:
         xy = np.asarray(xy, np.float64)
         x0, x1, y0, y1 = self.extent_m
         probes = np.clip(xy[..., None, :] + self._ring(), [x0, y0], [x1, y1])
-        return np.maximum(self.base.height(xy), self.base.height(probes).max(axis=-1))
+        probed = self._probed
+        return np.maximum(probed.height(xy), probed.height(probes).max(axis=-1))
 
     def height_at(self, x: float, y: float) -> float:
         """`height` at the one point (x, y), in Python floats: the same probes and the same result."""
         x0, x1, y0, y1 = self.extent_m
-        base = self.base.height_at
+        base = self._probed.height_at
         z = base(x, y)
         for dx, dy in self._ring_offsets:
             z = max(z, base(min(max(x + dx, x0), x1), min(max(y + dy, y0), y1)))

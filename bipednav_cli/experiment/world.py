@@ -60,10 +60,13 @@ class MapInForce:
 
     - `belief`: the GP's mean and std (`GridMap`): the heights the phase-space plan follows and
       the std of the information term;
-    - the footholds the robot has stood on (`known_safe`, x, y and the height each measured) and
-      their residuals r_i = z_i - mu(x_i, y_i); the correction c at each node is the largest
-      positive residual within `residual_reach_m` (`residual_correction`): ground beside a
-      foothold that measured higher than the map is taken to be as much higher;
+    - the footholds the robot has stood on (`known_safe`, x, y and the height each measured, and
+      optionally the mean the map had there when the foot landed) and their residuals
+      r_i = z_i - mu(x_i, y_i) (`residuals`); the correction c at a point is the largest
+      positive residual within `residual_reach_m` of it (`residual_correction`): ground beside a
+      foothold that measured higher than the map is taken to be as much higher (carried at the
+      grid's nodes, each taking the residuals up to a cell diagonal beyond the reach, so that a
+      bilinear lookup within reach never thins one out);
     - `grid`: what the global planner (and the local one on the centre line) tests against
       z_safe, mu + c + kappa sigma + margin (`TraversabilityConfig`), never above the height a
       foot measured at the nodes around a foothold (`clamp_to_footholds`: a refit never makes the
@@ -75,7 +78,9 @@ class MapInForce:
       height a foot measured within `foothold_radius_m` of a foothold (`foot_height`,
       `measured_heights`);
     - `foot`: `feet` within the lateral foot offset plus the clearance, for the local planner,
-      whose waypoints have a foot on either side (so it plans where the feet may go), and
+      whose waypoints have a foot on either side (so it plans where the feet may go), with the
+      footholds' heights between consecutive feet read on `feet` under the clamp (the side slope
+      the feet stand on, as they measured it); and
       `route_foot`, `grid` within the same, for a goal the feet's caution leaves no room at
       (`recoveries.goal_with_foot_room`);
     - `mean_grid`: mu + c (plus the margin, under the clamp) dilated by the clearance, for a
@@ -89,11 +94,18 @@ class MapInForce:
         self.mean, self.var = np.asarray(mean), np.asarray(var)
         self.belief = belief
         self.traversability = traversability
-        known = np.empty((0, 3)) if known_safe is None else np.asarray(known_safe, np.float64).reshape(-1, 3)
+        stood = _with_means(known_safe)
+        known = stood[:, :3]
         self.footholds = known
         std = np.sqrt(np.maximum(self.var, 0.0))
-        self.correction = residual_correction(terrain.grid_points(), known[:, :2], self.residuals(known),
-                                              traversability.residual_reach_m)
+        # A node takes a residual up to a cell diagonal beyond its reach, so that the bilinear
+        # blend of a cell's four nodes gives every point within reach the whole residual.
+        ny, nx = terrain.shape
+        x0, x1, y0, y1 = terrain.extent_m
+        diagonal = math.hypot((x1 - x0) / (nx - 1), (y1 - y0) / (ny - 1))
+        reach = traversability.residual_reach_m
+        self.correction = residual_correction(terrain.grid_points(), known[:, :2], self.residuals(stood),
+                                              reach + diagonal if reach > 0 else 0.0)
         raised = self.mean + self.correction
         corrected = bool(self.correction.any())
         margin, kappa = traversability.margin_m, traversability.kappa
@@ -106,25 +118,29 @@ class MapInForce:
             upper = clamped(raised + kappa * std + margin)
         clearance = traversability.clearance_m
         self.grid = FootprintMap(upper, clearance) if clearance > 0 else upper
-        self.feet = GridMap.from_prediction(
-            terrain, raised + max(kappa, traversability.foot_kappa) * std + margin, self.var)
+        wary = raised + max(kappa, traversability.foot_kappa) * std + margin
+        self.feet = GridMap.from_prediction(terrain, wary, self.var)
         self._foot_height = measured_heights(self.feet, known, foothold_radius_m)
-        self.foot = FootprintMap(self.feet, foot_offset_m + clearance)
+        self._correction_map = GridMap.from_prediction(terrain, self.correction, np.zeros_like(self.correction))
+        self.foot = FootprintMap(clamped(wary), foot_offset_m + clearance, tested=self.feet)
         self.route_foot = FootprintMap(upper, foot_offset_m + clearance)
         if upper is belief:
             self.mean_grid = self.grid
         else:
             lowered = belief if margin == 0 and not corrected else clamped(raised + margin)
             self.mean_grid = FootprintMap(lowered, clearance) if clearance > 0 else lowered
-        self._correction_map = GridMap.from_prediction(terrain, self.correction, np.zeros_like(self.correction))
 
     def residuals(self, footholds: np.ndarray) -> np.ndarray:
-        """r_i = z_i - mu(x_i, y_i) for footholds (f, 3) on the map (NaN off it or unmeasured)."""
-        footholds = np.asarray(footholds, np.float64).reshape(-1, 3)
-        inside = self.belief.contains(footholds[:, :2]) & np.isfinite(footholds).all(axis=1)
-        out = np.full(len(footholds), np.nan)
+        """r_i = z_i - min(mu(x_i, y_i), m_i) for footholds (f, 3) or (f, 4) on the map (NaN off
+        it or unmeasured): m_i, the optional fourth column, is the mean of the map in force when
+        the foot landed (NaN: not known), so that a refit that smooths a bump away again does not
+        forget by how much the map there has been seen to be low."""
+        stood = _with_means(footholds)
+        inside = self.belief.contains(stood[:, :2]) & np.isfinite(stood[:, :3]).all(axis=1)
+        out = np.full(len(stood), np.nan)
         if inside.any():
-            out[inside] = footholds[inside, 2] - self.belief.height(footholds[inside, :2])
+            mu = self.belief.height(stood[inside, :2])
+            out[inside] = stood[inside, 2] - np.fmin(mu, stood[inside, 3])
         return out
 
     def mean_height(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -180,18 +196,29 @@ class MapInForce:
                    foot_offset_m, dataclasses.replace(traversability, foot_kappa=0.0))
 
 
+def _with_means(footholds: np.ndarray | None) -> np.ndarray:
+    """Footholds (f, 3) or (f, 4) as (f, 4), the fourth column NaN where it was not given."""
+    if footholds is None:
+        return np.empty((0, 4))
+    f = np.asarray(footholds, np.float64)
+    f = f.reshape(-1, f.shape[-1] if f.ndim > 1 else 3)
+    return f if f.shape[1] == 4 else np.column_stack([f[:, :3], np.full(len(f), np.nan)])
+
+
 def measured_heights(base, footholds: np.ndarray, radius_m: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     """Heights (xs, ys) -> z: z = z_k of the nearest foothold k stood on (x_k, y_k, z_k measured
-    by the foot) when ||(x, y) - (x_k, y_k)|| <= radius_m, else `base.height`. A foot that lands
+    by the foot) when ||(x, y) - (x_k, y_k)|| <= radius_m, else `base`'s height there
+    (`base`: a map, or a function of points (..., 2)). A foot that lands
     again where it landed before stands on ground it has measured, whatever a refit made of the
     map there."""
+    lookup = base.height if hasattr(base, "height") else base
     footholds = np.asarray(footholds, np.float64).reshape(-1, 3)
     known = footholds[np.isfinite(footholds[:, 2])]
     index = cKDTree(known[:, :2]) if len(known) else None
 
     def height(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         xy = np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], axis=-1)
-        z = np.asarray(base.height(xy), np.float64).copy()
+        z = np.asarray(lookup(xy), np.float64).copy()
         if index is not None:
             dist, k = index.query(xy, distance_upper_bound=radius_m)
             near = np.isfinite(dist)

@@ -49,7 +49,12 @@ def point_traversable(height_map: HeightMap, z_safe: float) -> Callable[[np.ndar
 def grid_reachability(
     height_map: HeightMap, z_safe: float
 ) -> Callable[[np.ndarray, np.ndarray], bool] | None:
-    """`connected_on_grid` on a gridded map; None (no proof available) otherwise."""
+    """`connected_on_grid` on a gridded map; None (no proof available) otherwise. A map that is
+    not interpolated between its nodes (a footprint map: the highest height around a point)
+    names the interpolated map below it as `lower_bound_map`, and the proof runs on that one:
+    where the lower bound has no way, the map has none either."""
+    while getattr(height_map, "lower_bound_map", None) is not None:
+        height_map = height_map.lower_bound_map
     if isinstance(height_map, GriddedHeightMap):
         return lambda a, b: connected_on_grid(height_map, a, b, z_safe)
     return None
