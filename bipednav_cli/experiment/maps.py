@@ -93,7 +93,7 @@ class FootprintMap:
     `planning.footholds`): the ground a foot may stand on tested one way, the heights between
     consecutive feet read another."""
 
-    @property
+    @functools.cached_property
     def _probed(self) -> GridMap:
         return self.base if self.tested is None else self.tested
 
