@@ -67,12 +67,14 @@ def test_the_feet_know_the_spot_a_foot_measured_not_the_cell_around_it():
     assert z[0] == pytest.approx(0.12) and z[1] == pytest.approx(0.16)
 
 
-def test_foot_kappa_adds_the_std_at_the_feet_and_not_to_the_planners_map():
+def test_foot_kappa_adds_the_std_at_the_feet_and_not_to_the_global_planners_map():
     terrain = _terrain(np.zeros((50, 50)))
     mean, var = np.full(2500, 0.14), np.full(2500, 0.02 ** 2)
     world = MapInForce.from_prediction(terrain, mean, var, 0.135, TraversabilityConfig(foot_kappa=1.0))
     p = np.array([2.0, 2.0])
     assert float(world.grid.height(p)) == pytest.approx(0.14)
+    assert float(world.foot.height(p)) == pytest.approx(0.16)  # the local planner's feet are tested alike
+    assert float(world.plain_foot.height(p)) == pytest.approx(0.14)  # where that leaves no room
     assert float(world.foot_height(p[:1], p[1:])[0]) == pytest.approx(0.16)
     # the true map knows its ground: its std is only there to keep the information term finite
     true = MapInForce.true_map(terrain, 0.02, 0.135, TraversabilityConfig(foot_kappa=1.0))
@@ -167,3 +169,49 @@ def test_a_residual_reaches_its_full_reach_through_the_grid():
     assert float(world.grid.height(edge)) == pytest.approx(0.13)
     assert float(world.foot_height(edge[:1], edge[1:])[0]) == pytest.approx(0.13)
     assert float(world.foot_height(np.array([1.5]), np.array([0.0]))[0]) == pytest.approx(0.10)
+
+
+def test_a_walk_stopped_by_its_footholds_makes_the_episode_retrain_at_once():
+    from bipednav_cli.config import merge
+    from bipednav_cli.experiment.episode import EpisodeConfig, EpisodeLearner, predict_map
+    from bipednav_cli.gp.regressor import TerrainGP
+    from bipednav_cli.seeding import rng
+    from bipednav_cli.sensing import RangeSensor
+    from bipednav_cli.terrain import load_named
+
+    terrain = load_named("rolling")
+    cfg = merge(EpisodeConfig(), None, ["gp.kernel=rbf", "gp.iterations_initial=5", "gp.iterations_retrain=2",
+                                        "retrain_every=20"])
+    X = terrain.grid_points()[::25]
+    gp = TerrainGP(cfg.gp, terrain.extent_m, 0)
+    gp.fit(X, terrain.height(X))
+    learner = EpisodeLearner(terrain, cfg, RangeSensor(terrain, cfg.sensor, rng(0, "sensor")), gp,
+                             predict_map(terrain, gp, cfg), X, np.array(terrain.default_start))
+    assert learner.finish({"foothold_stop": False}, False) is None  # 0 of 20 steps: no retrain due
+    assert learner.finish({"foothold_stop": True}, False) is not None
+    assert learner.refits == 1 and learner.rows[-1]["foothold_stop"] is True
+    assert learner.finish({"foothold_stop": True}, True) is None  # a run that ends does not retrain
+
+
+def test_a_walk_up_to_a_foot_the_map_cannot_confirm_stops_there_for_a_retrain(monkeypatch):
+    from bipednav_cli.config import merge
+    from bipednav_cli.experiment import navigation
+    from bipednav_cli.experiment.navigation import NavigationConfig, Navigator, epoch_fields
+    from bipednav_cli.experiment.walkers import PlanWalker
+    from bipednav_cli.seeding import rng
+
+    real = navigation.plan_steps
+
+    def unsure_beyond(*args, safety_heights, **kwargs):  # the feet's test fails past x = -1.5
+        return real(*args, safety_heights=lambda xs, ys: np.where(np.asarray(xs) > -1.5, 0.2, 0.0), **kwargs)
+
+    monkeypatch.setattr(navigation, "plan_steps", unsure_beyond)
+    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=1000"])
+    world = MapInForce.true_map(_terrain(np.zeros((50, 50))), 0.015, cfg.locomotion.lateral_foot_offset_m)
+    navigator = Navigator(cfg, np.array([3.0, 0.0]), PlanWalker(), global_rng=rng(0, "global_rrt"),
+                          local_rng=rng(0, "local_rrt"), model_error=ZeroModelError())
+    robot = RobotState.at_start(np.array([-3.0, 0.0, 0.0]), cfg.locomotion)
+    ep = navigator.epoch(0, robot, world)
+    k = ep.step_plan.first_infeasible
+    assert k is not None and k >= 1 and ep.walk.walked == k and ep.walk.stopped
+    assert ep.walk.robot.pose[0] <= -1.5 + 0.2 and epoch_fields(ep)["foothold_stop"] is True

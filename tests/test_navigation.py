@@ -39,6 +39,7 @@ class _Plan:
 
     def __init__(self, status: PlannerStatus, terminated_by: str = "") -> None:
         self.status = status
+        self.chosen_index = 0 if status in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE) else None
         self.result = type("R", (), {"terminated_by": terminated_by, "status": status})()
 
 
@@ -104,6 +105,22 @@ def test_plan_on_centre_line_when_the_footprint_start_is_invalid():
     maps.append(None)  # the next call answers EXACT at once
     plan, which = recoveries.plan_on_centre_line(planner, foot, grid)
     assert which == "footprint" and maps[1] is foot
+
+
+def test_plan_on_the_plain_footprint_where_the_feet_caution_leaves_no_plan():
+    maps = []
+
+    def planner(height_map):
+        maps.append(height_map)
+        return _Plan(PlannerStatus.INFEASIBLE if height_map is foot else PlannerStatus.EXACT)
+
+    grid = GridMap.true_map(_flat(), 0.015)
+    foot, plain = FootprintMap(grid, 0.135), FootprintMap(grid, 0.135, tested=grid)
+    plan, which = recoveries.plan_on_centre_line(planner, foot, grid, plain)
+    assert which == "plain footprint" and maps == [foot, plain] and plan.status is PlannerStatus.EXACT
+    maps.clear()
+    plan, which = recoveries.plan_on_centre_line(planner, foot, grid)  # no plain map: the failure stands
+    assert which == "footprint" and plan.status is PlannerStatus.INFEASIBLE and maps == [foot]
 
 
 def test_steps_to_leave_stops_before_a_wall_too_near_to_turn_from():

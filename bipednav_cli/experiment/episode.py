@@ -8,7 +8,8 @@ One episode runs the navigation loop (`navigation.navigate`) with the simulator 
 2. each planning epoch plans globally and locally on it and walks the phase-space plan on the
    TRUE terrain, at most up to the next retrain (`retrain_every` steps; 0: the whole local plan,
    retraining at each local waypoint as the paper does), and retrains early when the walk
-   stopped before a foothold its own footholds showed to be too high (`Walk.stopped`);
+   stopped before a foothold its own footholds showed to be too high or the map could not
+   confirm (`Walk.stopped`);
 3. after every step the range sensor takes its samples around the robot; at each retrain the GP
    conditions on the new samples, refits its hyperparameters (warm-started) and predicts the
    grid again, with the footholds stood on known traversable (`MapInForce`);
@@ -98,7 +99,8 @@ EPOCH_COLUMNS = (
 `predict_time_s` are what that fit and its grid prediction cost, plus the epoch's own foothold
 predictions. `global_kept` says the global plan is the last epoch's route, kept (`keep_route`);
 `foothold_stop` that the walk stopped before a planned foothold its own footholds showed to be
-too high (`MapInForce.walkable_steps`), which makes a retrain due."""
+too high (`MapInForce.walkable_steps`) or the phase-space plan could not confirm below z_safe,
+which makes a retrain due."""
 
 
 class EpisodeResult(NamedTuple):

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..gp.config import GPConfig
-from ..locomotion import LimitsConfig, LocomotionConfig, SafetyLimits, StepPlan, plan_steps
+from ..locomotion import LimitsConfig, LocomotionConfig, SafetyLimits, StepPlan, StepStatus, plan_steps
 from ..locomotion.features import ModelErrorPredictor
 from ..planning import (GlobalPlan, GlobalPlannerConfig, LocalPlan, LocalPlannerConfig, PlannerStatus, follow_route,
                         plan_global, plan_local)
@@ -200,7 +200,8 @@ class Walk(NamedTuple):
     """The failure's category (a key of `records.OUTCOMES`), or None."""
     stopped: bool = False
     """The walk stopped before a planned foothold that its own footholds showed to be too high
-    (`MapInForce.walkable_steps`): the map is wrong there, and a retrain is due."""
+    (`MapInForce.walkable_steps`), or that the phase-space plan could not confirm below z_safe
+    (FOOTHOLD_TOO_HIGH): the map is wrong or unsure there, and a retrain is due."""
 
 
 StepCheck = Callable[[np.ndarray, np.ndarray], int]
@@ -236,7 +237,7 @@ class EpochPlan(NamedTuple):
     """The local target: the waypoint moved to room for the feet."""
     local_plan: LocalPlan | None
     local_map: str | None
-    """The map LDA-L-RRT* planned on: 'footprint' or 'centre line'."""
+    """The map LDA-L-RRT* planned on: 'footprint', 'plain footprint' (without the feet's caution) or 'centre line'."""
     step_plan: StepPlan | None
     walk: Walk | None
     failure: str | None
@@ -276,7 +277,7 @@ class Navigator:
         timings = {"global_plan_s": 0.0, "local_plan_s": 0.0, "psp_s": 0.0, "sim_s": 0.0}
         t0 = time.perf_counter()
         goal_seen = recoveries.goal_with_foot_room(world.foot, self.goal, lim.z_safe, cfg.target_shift_max_m,
-                                                   world.route_foot)
+                                                   world.plain_foot)
         pose = robot.pose
 
         def global_plan_on(height_map) -> tuple[GlobalPlan, float]:
@@ -306,8 +307,9 @@ class Navigator:
         waypoint = gplan.reachable_local_waypoint(pose, lim.d_safe, lim.dtheta_safe)
         if waypoint is None:
             return ended("the global plan has no local waypoint beyond the robot", "cornered")
-        target = world.foot.nearest_clear(waypoint, lim.z_safe, cfg.target_shift_max_m)
-        if target is None:
+        target, room = recoveries.clear_point(waypoint, lim.z_safe, cfg.target_shift_max_m, world.foot,
+                                              world.plain_foot)
+        if room is None:
             return ended(f"local target ({waypoint[0]:.2f}, {waypoint[1]:.2f}) has no room for the feet", "cornered",
                          waypoint)
         there = recoveries.at_local_target(pose, waypoint, target, goal_seen, cfg.local_planner.search.goal_radius_m,
@@ -320,7 +322,11 @@ class Navigator:
             return plan_local(height_map, pose, target, cfg.local_planner, lim, rng=self.local_rng,
                               uncertainty=world.belief, model_error=self.model_error, first_foot=robot.stance)
 
-        lplan, local_map = recoveries.plan_on_centre_line(local_plan, world.foot, world.grid)
+        if room is world.foot:
+            lplan, local_map = recoveries.plan_on_centre_line(local_plan, world.foot, world.grid, world.plain_foot)
+        else:
+            lplan, local_map = recoveries.plan_on_centre_line(local_plan, world.plain_foot, world.grid)
+            local_map = "plain footprint" if local_map == "footprint" else local_map
         timings["local_plan_s"] = time.perf_counter() - t0
         if lplan.chosen_index is None or lplan.status not in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE) \
                 or len(lplan.path) < 2:
@@ -353,6 +359,11 @@ class Navigator:
         n_walk = recoveries.steps_to_leave(world.grid, lplan.path, max(1, n_walk), cfg.global_planner.d_step, lim)
         walk = self.walker.walk(lplan.path, sp, n_walk, index, robot,
                                 lambda planned, measured: world.walkable_steps(planned, measured, lim.z_safe))
+        if walk.robot is not None and infeasible is not None and walk.walked == infeasible \
+                and sp.status[infeasible] is StepStatus.FOOTHOLD_TOO_HIGH:
+            # It walked up to a foot the map cannot confirm: the map is to learn from what the
+            # walk there sensed before the next plan.
+            walk = walk._replace(stopped=True)
         if walk.execution is not None:
             timings["sim_s"] = walk.execution.wall_s
         return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, walk,
@@ -388,12 +399,12 @@ class Navigator:
             gplan = plan_global(world.grid, pose, cornered.goal_seen, route, lim, rng=self.global_rng)
             waypoint = None if gplan.status is not PlannerStatus.EXACT else \
                 gplan.reachable_local_waypoint(pose, lim.d_safe, lim.dtheta_safe)
-            target = None if waypoint is None else world.foot.nearest_clear(waypoint, lim.z_safe,
-                                                                            cfg.target_shift_max_m)
+            target = None if waypoint is None else world.plain_foot.nearest_clear(waypoint, lim.z_safe,
+                                                                                  cfg.target_shift_max_m)
             if target is None:
                 return None
             stance = robot.stance if (last - k) % 2 == 0 else recoveries.other_foot(robot.stance)
-            lplan = plan_local(world.foot, pose, target, check, lim, rng=self.local_rng,
+            lplan = plan_local(world.plain_foot, pose, target, check, lim, rng=self.local_rng,
                                uncertainty=world.belief, model_error=self.model_error, first_foot=stance)
             return gplan if lplan.status is PlannerStatus.EXACT and lplan.chosen_index is not None else None
 

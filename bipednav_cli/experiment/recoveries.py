@@ -70,15 +70,21 @@ GlobalPlanner = Callable[[GlobalPlannerConfig, SafetyLimits], GlobalPlan]
 
 
 def goal_with_foot_room(foot: FootprintMap, goal: np.ndarray, z_safe: float, max_shift_m: float,
-                        fallback: FootprintMap | None = None) -> np.ndarray:
+                        plain: FootprintMap | None = None) -> np.ndarray:
     """The point nearest `goal` within `max_shift_m` whose footprint height is at most z_safe on
-    `foot`, else on `fallback` (the footprint of the global planner's map, which does not add
-    the feet's caution to ground the robot has not reached yet), else the goal itself."""
-    for room in (foot, fallback):
-        seen = None if room is None else room.nearest_clear(goal, z_safe, max_shift_m)
+    `foot`, else on `plain` (the footprint without the feet's caution), else the goal itself."""
+    return clear_point(goal, z_safe, max_shift_m, foot, plain)[0]
+
+
+def clear_point(xy: np.ndarray, z_safe: float, max_shift_m: float, foot: FootprintMap,
+                plain: FootprintMap | None = None) -> tuple[np.ndarray, FootprintMap | None]:
+    """(point, map): the point nearest `xy` within `max_shift_m` with room for the feet on the
+    first of `foot`, `plain` that has one, and that map; (xy, None) where neither has."""
+    for room in (foot, plain):
+        seen = None if room is None else room.nearest_clear(xy, z_safe, max_shift_m)
         if seen is not None:
-            return seen
-    return goal
+            return seen, room
+    return np.asarray(xy, np.float64), None
 
 
 def retry_with_bigger_budget(plan: GlobalPlanner, config: GlobalPlannerConfig, limits: SafetyLimits,
@@ -135,15 +141,21 @@ def global_on_mean_map(gplan: GlobalPlan, factor: float, risky: object, mean: ob
 
 
 def plan_on_centre_line(plan: Callable[[object], LocalPlan], foot: FootprintMap,
-                        grid: GridMap) -> tuple[LocalPlan, str]:
-    """LDA-L-RRT* on the footprint map; when that start is INVALID_START (the map in force puts
-    ground above z_safe within a foot's offset of where the robot stands, and it stands there
-    all the same), again on the centre-line map. `plan(height_map)` runs the planner. Returns
-    (plan, "footprint" or "centre line")."""
-    lplan = plan(foot)
-    if lplan.status is PlannerStatus.INVALID_START:
-        return plan(grid), "centre line"
-    return lplan, "footprint"
+                        grid: GridMap, plain: FootprintMap | None = None) -> tuple[LocalPlan, str]:
+    """LDA-L-RRT* on the footprint map `foot`; where that gives no plan to walk (no EXACT or
+    APPROXIMATE candidate) and `plain` is given, on `plain` (the footprint without the feet's
+    caution: "plain footprint"); when a start is INVALID_START (the map in force puts ground
+    above z_safe within a foot's offset of where the robot stands, and it stands there all the
+    same), on the centre-line map. `plan(height_map)` runs the planner. Returns (plan,
+    "footprint", "plain footprint" or "centre line")."""
+    maps = [(foot, "footprint")] + ([(plain, "plain footprint")] if plain is not None else [])
+    for height_map, name in maps:
+        lplan = plan(height_map)
+        if lplan.status is PlannerStatus.INVALID_START:
+            return plan(grid), "centre line"
+        if lplan.chosen_index is not None and lplan.status in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE):
+            return lplan, name
+    return lplan, name
 
 
 def can_leave(grid: GridMap, pose: np.ndarray, d_step: float, limits: SafetyLimits, rays: int = LEAVE_RAYS) -> bool:

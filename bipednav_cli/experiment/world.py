@@ -72,17 +72,17 @@ class MapInForce:
       foot measured at the nodes around a foothold (`clamp_to_footholds`: a refit never makes the
       robot's own ground an obstacle), and dilated by the clearance (the highest height within
       `clearance_m`, `FootprintMap`);
-    - `feet`: mu + c + max(kappa, foot_kappa) sigma + margin, unclamped: the clamp lowers a whole
-      cell around a spot the foot knows, and a foot placed elsewhere in that cell knows nothing;
-      the phase-space plan's foot choice and the walk's check (`walkable_steps`) read it, or the
-      height a foot measured within `foothold_radius_m` of a foothold (`foot_height`,
-      `measured_heights`);
-    - `foot`: `feet` within the lateral foot offset plus the clearance, for the local planner,
-      whose waypoints have a foot on either side (so it plans where the feet may go), with the
-      footholds' heights between consecutive feet read on `feet` under the clamp (the side slope
-      the feet stand on, as they measured it); and
-      `route_foot`, `grid` within the same, for a goal the feet's caution leaves no room at
-      (`recoveries.goal_with_foot_room`);
+    - `feet`: mu + c + max(kappa, foot_kappa) sigma + margin, unclamped (the clamp lowers a whole
+      cell around a spot a foot knows, and a foot placed elsewhere in that cell knows nothing):
+      what the phase-space plan's foot choice and the walk's check (`walkable_steps`) test each
+      foot on, or the height a foot measured within `foothold_radius_m` of a foothold
+      (`foot_height`, `measured_heights`);
+    - `foot`: for the local planner, whose waypoints have a foot on either side, the highest of
+      `feet` within the lateral foot offset plus the clearance, with the heights between
+      consecutive feet read on `grid` before its dilation (under the clamp: the side slope the
+      feet stand on, as they measured it); `plain_foot` the same on mu + c + kappa sigma +
+      margin, for where the feet's caution leaves no room (ground the GP has not seen yet: the
+      walk then stops before the first foot it cannot confirm, and the episode retrains there);
     - `mean_grid`: mu + c (plus the margin, under the clamp) dilated by the clearance, for a
       global plan that finds no route on `grid` (`recoveries.global_on_mean_map`).
     With kappa 0, no margin, no clearance and no foothold, `grid` is `belief` itself."""
@@ -118,12 +118,14 @@ class MapInForce:
             upper = clamped(raised + kappa * std + margin)
         clearance = traversability.clearance_m
         self.grid = FootprintMap(upper, clearance) if clearance > 0 else upper
-        wary = raised + max(kappa, traversability.foot_kappa) * std + margin
-        self.feet = GridMap.from_prediction(terrain, wary, self.var)
+        self.feet = GridMap.from_prediction(terrain, raised + max(kappa, traversability.foot_kappa) * std + margin,
+                                            self.var)
         self._foot_height = measured_heights(self.feet, known, foothold_radius_m)
         self._correction_map = GridMap.from_prediction(terrain, self.correction, np.zeros_like(self.correction))
-        self.foot = FootprintMap(clamped(wary), foot_offset_m + clearance, tested=self.feet)
-        self.route_foot = FootprintMap(upper, foot_offset_m + clearance)
+        reach_m = foot_offset_m + clearance
+        self.foot = FootprintMap(upper, reach_m, tested=self.feet)
+        self.plain_foot = FootprintMap(upper, reach_m, tested=GridMap.from_prediction(
+            terrain, raised + kappa * std + margin, self.var))
         if upper is belief:
             self.mean_grid = self.grid
         else:
