@@ -185,6 +185,9 @@ def test_measured_heights_read_the_height_a_foot_measured_near_a_foothold():
     np.testing.assert_allclose(height(np.array([0.03, 0.3, 1.0]), np.array([0.0, 0.0, 0.0])), [0.05, 0.2, 0.2])
     no_feet = measured_heights(belief, np.zeros((0, 3)), 0.05)
     np.testing.assert_allclose(no_feet(np.array([0.0]), np.array([0.0])), [0.2])
+    # a candidate foot of NaN (the phase-space plan's, past a step it could not switch) reads NaN
+    z = height(np.array([np.nan, 0.03]), np.array([0.0, 0.0]))
+    assert np.isnan(z[0]) and z[1] == pytest.approx(0.05)
 
 
 def test_the_walk_back_steps_on_what_the_feet_measured_not_on_a_refit(pocket):

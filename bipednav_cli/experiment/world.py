@@ -221,10 +221,11 @@ def measured_heights(base, footholds: np.ndarray, radius_m: float) -> Callable[[
     def height(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         xy = np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], axis=-1)
         z = np.asarray(lookup(xy), np.float64).copy()
-        if index is not None:
-            dist, k = index.query(xy, distance_upper_bound=radius_m)
+        finite = np.isfinite(xy).all(axis=-1)  # a point of NaN has no foothold near it
+        if index is not None and finite.any():
+            dist, k = index.query(xy[finite], distance_upper_bound=radius_m)
             near = np.isfinite(dist)
-            z[near] = known[k[near], 2]
+            z[np.flatnonzero(finite.reshape(-1))[near]] = known[k[near], 2]
         return z
 
     return height
