@@ -1,4 +1,4 @@
-"""The two ways the navigation loop walks an epoch's plan (`navigation.Walker`).
+"""The two ways the navigation loop walks an epoch's plan (`walk.Walker`).
 
 - `SimulatorWalker`: a simulator backend walks it on the TRUE terrain; the robot then stands at
   the achieved apex, x_k + (dx, dy) with (dx, dy) the backend's world-frame deviation, with the
@@ -20,7 +20,7 @@ from ..locomotion import LocomotionConfig, SafetyLimits, StepPlan
 from ..seeding import seed_sequence
 from ..sim import Simulator, plan_waypoints
 from ..terrain import Terrain
-from .navigation import RobotState, StepCheck, Walk
+from .walk import RobotState, StepCheck, Walk
 
 
 def epoch_seed(seed: int, epoch: int) -> int:

@@ -1,0 +1,90 @@
+"""What the navigation loop knows of the robot between epochs (`RobotState`) and how a walker
+walks an epoch's phase-space plan (`Walker`, `Walk`, `StepCheck`); the walkers themselves are in
+`walkers`."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, NamedTuple, Protocol
+
+import numpy as np
+
+from ..locomotion import LocomotionConfig, StepPlan
+from ..sim import Execution
+
+
+@dataclasses.dataclass
+class RobotState:
+    """The robot as the loop knows it between epochs."""
+
+    pose: np.ndarray
+    """(x, y, theta) of its apex waypoint, m and rad."""
+    velocity_m_s: float
+    """Sagittal apex velocity."""
+    stance: str
+    """The stance foot at that apex, 'left' or 'right'."""
+    steps: int = 0
+    """Steps walked so far."""
+    trail: np.ndarray | None = None
+    """(m, 3) the apex poses walked through, oldest first, `pose` last: ground the robot has
+    stood on (`recoveries.retrace_target`). None: `pose` alone."""
+    footholds: np.ndarray | None = None
+    """(f, 3) where its feet landed, (x, y) and the height each measured (`world.measured_heights`)."""
+
+    def __post_init__(self) -> None:
+        self.pose = np.asarray(self.pose, np.float64)
+        if self.trail is None:
+            self.trail = self.pose[None, :].copy()
+        self.footholds = np.zeros((0, 3)) if self.footholds is None else np.asarray(self.footholds, np.float64)
+
+    def walked_to(self, poses: np.ndarray, velocity_m_s: float, stance: str,
+                  footholds: np.ndarray | None = None) -> "RobotState":
+        """The robot after walking one step to each of `poses` ((n, 3), n >= 1), the last its new
+        pose, its feet landing at `footholds` ((n, 3) x, y, measured height; None: not known)."""
+        poses = np.asarray(poses, np.float64).reshape(-1, 3)
+        feet = self.footholds if footholds is None else np.vstack([self.footholds, np.reshape(footholds, (-1, 3))])
+        return RobotState(poses[-1].copy(), velocity_m_s, stance, self.steps + len(poses),
+                          np.vstack([self.trail, poses]), feet)
+
+    @classmethod
+    def at_start(cls, start: np.ndarray, locomotion: LocomotionConfig) -> "RobotState":
+        """Standing at `start` with the nominal apex velocity on the first stance foot."""
+        return cls(np.asarray(start, np.float64).copy(), locomotion.nominal_apex_velocity_m_s,
+                   locomotion.first_stance_foot)
+
+
+class Walk(NamedTuple):
+    """What a walker did with an epoch's step plan."""
+
+    walked: int
+    """Steps walked."""
+    robot: RobotState | None
+    """The robot after the walk; None when it failed."""
+    failure: str | None
+    """Why the walk failed (a fall, an untraversable foothold, no step at all), or None."""
+    execution: Execution | None
+    """The simulator's record of the walk; None for a walk that is the plan itself."""
+    category: str | None = None
+    """The failure's category (a key of `records.OUTCOMES`), or None."""
+    stopped: bool = False
+    """The walk stopped before a planned foothold that its own footholds showed to be too high
+    (`MapInForce.walkable_steps`), or that the phase-space plan could not confirm below z_safe
+    (FOOTHOLD_TOO_HIGH): the map is wrong or unsure there, and a retrain is due."""
+
+
+StepCheck = Callable[[np.ndarray, np.ndarray], int]
+"""check(planned_feet_xy (n, 2), measured_feet (n, 3)) -> how many leading steps may be walked,
+the footholds of steps before k known when step k is decided (`MapInForce.walkable_steps`)."""
+
+
+class Walker(Protocol):
+    """Walks the first `n_steps` steps of an epoch's phase-space plan."""
+
+    walks_backward: bool
+    """Whether it can walk the retrace recovery's backward walk (`recoveries.backward_path`)."""
+
+    def walk(self, path: np.ndarray, step_plan: StepPlan, n_steps: int, epoch: int, robot: RobotState,
+             check: StepCheck | None = None) -> Walk:
+        """Walk steps 0 .. n_steps - 1 of `step_plan`, made through the apex waypoints `path`,
+        stopping before the first step `check` refuses."""
+        ...
