@@ -245,11 +245,9 @@ class Navigator:
             return plan_local(height_map, pose, target, cfg.local_planner, lim, rng=self.local_rng,
                               uncertainty=world.belief, model_error=self.model_error, first_foot=robot.stance)
 
-        if room is world.foot:
-            lplan, local_map = recoveries.plan_on_centre_line(local_plan, world.foot, world.grid, world.plain_foot)
-        else:
-            lplan, local_map = recoveries.plan_on_centre_line(local_plan, world.plain_foot, world.grid)
-            local_map = "plain footprint" if local_map == "footprint" else local_map
+        # A target with room only without the feet's caution is planned to without it.
+        lplan, local_map = recoveries.plan_on_centre_line(local_plan, world.foot if room is world.foot else None,
+                                                          world.grid, world.plain_foot)
         timings["local_plan_s"] = time.perf_counter() - t0
         if lplan.chosen_index is None or lplan.status not in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE) \
                 or len(lplan.path) < 2:

@@ -140,15 +140,15 @@ def global_on_mean_map(gplan: GlobalPlan, factor: float, risky: object, mean: ob
     return again, again_factor, "mean"
 
 
-def plan_on_centre_line(plan: Callable[[object], LocalPlan], foot: FootprintMap,
+def plan_on_centre_line(plan: Callable[[object], LocalPlan], foot: FootprintMap | None,
                         grid: GridMap, plain: FootprintMap | None = None) -> tuple[LocalPlan, str]:
     """LDA-L-RRT* on the footprint map `foot`; where that gives no plan to walk (no EXACT or
-    APPROXIMATE candidate) and `plain` is given, on `plain` (the footprint without the feet's
-    caution: "plain footprint"); when a start is INVALID_START (the map in force puts ground
-    above z_safe within a foot's offset of where the robot stands, and it stands there all the
-    same), on the centre-line map. `plan(height_map)` runs the planner. Returns (plan,
-    "footprint", "plain footprint" or "centre line")."""
-    maps = [(foot, "footprint")] + ([(plain, "plain footprint")] if plain is not None else [])
+    APPROXIMATE candidate), or `foot` is None, on `plain` when it is given (the footprint
+    without the feet's caution: "plain footprint"); when a start is INVALID_START (the map in
+    force puts ground above z_safe within a foot's offset of where the robot stands, and it
+    stands there all the same), on the centre-line map. `plan(height_map)` runs the planner.
+    Returns (plan, "footprint", "plain footprint" or "centre line")."""
+    maps = [(m, name) for m, name in ((foot, "footprint"), (plain, "plain footprint")) if m is not None]
     for height_map, name in maps:
         lplan = plan(height_map)
         if lplan.status is PlannerStatus.INVALID_START:

@@ -114,7 +114,7 @@ class MapInForce:
             return GridMap.from_prediction(terrain, clamp_to_footholds(terrain, heights, known), self.var)
 
         upper = belief
-        if kappa > 0 or margin > 0 or len(known) or corrected:
+        if kappa > 0 or margin > 0 or len(known):  # a correction needs a foothold
             upper = clamped(raised + kappa * std + margin)
         clearance = traversability.clearance_m
         self.grid = FootprintMap(upper, clearance) if clearance > 0 else upper
@@ -207,20 +207,19 @@ def _with_means(footholds: np.ndarray | None) -> np.ndarray:
     return f if f.shape[1] == 4 else np.column_stack([f[:, :3], np.full(len(f), np.nan)])
 
 
-def measured_heights(base, footholds: np.ndarray, radius_m: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+def measured_heights(base: GridMap, footholds: np.ndarray,
+                     radius_m: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     """Heights (xs, ys) -> z: z = z_k of the nearest foothold k stood on (x_k, y_k, z_k measured
-    by the foot) when ||(x, y) - (x_k, y_k)|| <= radius_m, else `base`'s height there
-    (`base`: a map, or a function of points (..., 2)). A foot that lands
-    again where it landed before stands on ground it has measured, whatever a refit made of the
-    map there."""
-    lookup = base.height if hasattr(base, "height") else base
+    by the foot) when ||(x, y) - (x_k, y_k)|| <= radius_m, else `base`'s height there. A foot
+    that lands again where it landed before stands on ground it has measured, whatever a refit
+    made of the map there."""
     footholds = np.asarray(footholds, np.float64).reshape(-1, 3)
     known = footholds[np.isfinite(footholds[:, 2])]
     index = cKDTree(known[:, :2]) if len(known) else None
 
     def height(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         xy = np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], axis=-1)
-        z = np.asarray(lookup(xy), np.float64).copy()
+        z = np.asarray(base.height(xy), np.float64).copy()
         finite = np.isfinite(xy).all(axis=-1)  # a point of NaN has no foothold near it
         if index is not None and finite.any():
             dist, k = index.query(xy[finite], distance_upper_bound=radius_m)
