@@ -15,6 +15,7 @@ STREAM_NAMES = (
     "terrain",
     "prior_samples",
     "sensor",
+    "look",
     "gp_fit",
     "global_rrt",
     "local_rrt",

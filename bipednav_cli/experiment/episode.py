@@ -93,14 +93,17 @@ EPOCH_COLUMNS = (
     "local_plan_s", "psp_s", "sim_s", "env_error_sum_m", "env_error_mean_m", "env_std_m",
     "path_error_m2", "path_error_mean_abs_m", "path_std_m", "steps_walked", "global_status",
     "global_kept", "global_cone_factor", "global_map", "local_status", "local_map", "recovery", "foothold_stop",
+    "looked",
 )
 """Columns of epochs.csv, one row per planning epoch. The map of the epoch is the one measured;
 `retrained` says it was fitted for this epoch (the first fit for epoch 0), and `fit_time_s` /
 `predict_time_s` are what that fit and its grid prediction cost, plus the epoch's own foothold
 predictions. `global_kept` says the global plan is the last epoch's route, kept (`keep_route`);
 `foothold_stop` that the walk stopped before a planned foothold its own footholds showed to be
-too high (`MapInForce.walkable_steps`) or the phase-space plan could not confirm below z_safe,
-which makes a retrain due."""
+too high (`MapInForce.walkable_steps`), a look showed to be too high, or the phase-space plan
+could not confirm below z_safe, which makes a retrain due; `looked` how many of the sensor's look
+samples at the foothold it stopped before (or, standing, at the first foothold of a plan it could
+not start) enter the map, which makes a retrain due as well."""
 
 
 class EpisodeResult(NamedTuple):
@@ -216,6 +219,12 @@ class EpisodeLearner:
                 self.pending_y.append(ys)
                 self.samples.append(Xs)
             self.since_retrain += len(walked)
+        if epoch.looked is not None:
+            X, z = epoch.looked
+            seen = np.isfinite(z)
+            self.pending_X.append(X[seen])
+            self.pending_y.append(z[seen])
+            self.samples.append(X[seen])
         row.update(self.path_scores())
 
     def path_scores(self) -> dict[str, float]:
@@ -230,7 +239,7 @@ class EpisodeLearner:
         self.retrained = False
         new_world = None
         due = self.config.retrain_every == 0 or self.since_retrain >= self.config.retrain_every
-        if not ending and (due or row.get("foothold_stop")):
+        if not ending and (due or row.get("foothold_stop") or row.get("looked")):
             before = self.gp.timings
             self.gp.add_and_retrain(np.vstack(self.pending_X) if self.pending_X else np.empty((0, 2)),
                                     np.concatenate(self.pending_y) if self.pending_y else np.empty(0))
@@ -281,7 +290,7 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
     loc = config.locomotion
 
     # The robot senses where it stands before its first plan, as after every step.
-    sensor = RangeSensor(terrain, config.sensor, rng(seed, "sensor"))
+    sensor = RangeSensor(terrain, config.sensor, rng(seed, "sensor"), rng(seed, "look"))
     X0, y0 = prior_samples(terrain, config.sampling.samples, config.sampling.noise_std_m, seed)
     Xs, ys = sensor.sense(start_a[None, :2])
     X0, y0 = np.vstack([X0, Xs]), np.concatenate([y0, ys])
@@ -292,7 +301,8 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
     walker = SimulatorWalker(simulator, terrain, limits, seed, loc,
                              walks_backward=SIMULATORS.get(config.backend).walks_backward)
     navigator = Navigator(config, goal_a, walker, global_rng=rng(seed, "global_rrt"),
-                          local_rng=rng(seed, "local_rrt"), model_error=predictor, max_steps=config.max_steps)
+                          local_rng=rng(seed, "local_rrt"), model_error=predictor, max_steps=config.max_steps,
+                          look=navigation.Look(sensor.look, sensor.look_std_m) if config.sensor.look_samples else None)
     hear = None if on_epoch is None else (lambda ep, row: on_epoch(learner.rows[-1]))
     try:
         nav = navigate(navigator, RobotState.at_start(start_a, loc), world, learner=learner, on_epoch=hear)

@@ -175,6 +175,17 @@ class EpochPlan(NamedTuple):
     recovery: str | None = None
     """'retrace' when the robot, cornered, walked back over its trail this epoch (`global_plan`
     and the statuses are then the cornered plan's, `target` the pose walked back to)."""
+    looked: tuple[np.ndarray, np.ndarray] | None = None
+    """The look's samples ((k, 2), (k,)) at the foothold the robot stopped before, or at the first
+    foothold of a plan it could not start: data for the map (`Look`)."""
+
+
+class Look(NamedTuple):
+    """The sensor's look at planned footholds (`RangeSensor.look`): `samples(points (n, 2))` ->
+    ((n, k, 2), (n, k)), and the std of a look's height estimate."""
+
+    samples: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+    std_m: float
 
 
 class Navigator:
@@ -182,7 +193,7 @@ class Navigator:
 
     def __init__(self, config: NavigationConfig, goal: np.ndarray, walker: Walker, *,
                  global_rng: np.random.Generator, local_rng: np.random.Generator,
-                 model_error: ModelErrorPredictor, max_steps: int | None = None) -> None:
+                 model_error: ModelErrorPredictor, max_steps: int | None = None, look: Look | None = None) -> None:
         self.config = config
         self.limits = config.safety_limits()
         self.goal = np.asarray(goal, np.float64)
@@ -190,9 +201,10 @@ class Navigator:
         self.global_rng, self.local_rng = global_rng, local_rng
         self.model_error = model_error
         self.max_steps = max_steps
+        self.look = look
         self.retraces = 0
         self.route: np.ndarray | None = None  # the last EXACT global path, for `keep_route`
-        self.idle = 0  # epochs in a row whose local plan's first step the phase-space plan rejected
+        self.idle = 0  # epochs in a row that walked no step (the first step rejected or refused)
 
     def epoch(self, index: int, robot: RobotState, world: MapInForce, budget: int | None = None) -> EpochPlan:
         """Plan and walk one epoch (see the module docstring); `budget` caps the steps walked."""
@@ -269,17 +281,28 @@ class Navigator:
                     return ended(f"no walkable plan in {self.idle} epochs in a row: the first step of each local "
                                  f"plan was infeasible, the last {sp.status[0].name.lower()} ({sp.reason[0]})",
                                  "cornered", waypoint, target, lplan, local_map)
+                # It stands, and looks at where its first foot was to go (the map learns from it).
+                seen = None
+                if self.look is not None:
+                    first = sp.footsteps[1, :2] if np.isfinite(sp.footsteps[1, :2]).all() else lplan.path[1, :2]
+                    X, z = self.look.samples(first[None, :])
+                    seen = (X[0], z[0])
                 return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, None,
-                                 None, timings, None, global_map)
+                                 None, timings, None, global_map, looked=seen)
             n_walk = infeasible
-        self.idle = 0
         if budget is not None:
             n_walk = min(n_walk, budget)
         if self.max_steps is not None:
             n_walk = min(n_walk, self.max_steps - robot.steps)
         n_walk = recoveries.steps_to_leave(world.grid, lplan.path, max(1, n_walk), cfg.global_planner.d_step, lim)
+        # The feet it may walk onto and the one after them, where a stop leaves it looking.
+        ahead = sp.footsteps[1:n_walk + 2, :2]
+        looked = None if self.look is None else self.look.samples(ahead)
+        z_look = None if looked is None else world.looked_heights(ahead, *looked)
+        std = 0.0 if self.look is None else self.look.std_m
         walk = self.walker.walk(lplan.path, sp, n_walk, index, robot,
-                                lambda planned, measured: world.walkable_steps(planned, measured, lim.z_safe))
+                                lambda planned, measured: world.walkable_steps(planned, measured, lim.z_safe,
+                                                                               z_look, std))
         if walk.robot is not None and infeasible is not None and walk.walked == infeasible \
                 and sp.status[infeasible] is StepStatus.FOOTHOLD_TOO_HIGH:
             # It walked up to a foot the map cannot confirm: the map is to learn from what the
@@ -287,9 +310,15 @@ class Navigator:
             walk = walk._replace(stopped=True)
         if walk.execution is not None:
             timings["sim_s"] = walk.execution.wall_s
+        seen = None
+        if walk.stopped and looked is not None and walk.walked < len(ahead):
+            seen = (looked[0][walk.walked], looked[1][walk.walked])
+        self.idle = 0 if walk.walked > 0 or walk.robot is None else self.idle + 1
+        if self.idle >= MAX_IDLE_EPOCHS:
+            return ended(f"no walkable plan in {self.idle} epochs in a row: the last one's first foothold was "
+                         f"refused", "cornered", waypoint, target, lplan, local_map)
         return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, walk,
-                         walk.failure, timings, walk.category, global_map)
-
+                         walk.failure, timings, walk.category, global_map, looked=seen)
 
     def retrace(self, cornered: EpochPlan, robot: RobotState, world: MapInForce) -> EpochPlan | None:
         """The cornered epoch turned into a walk back over the robot's trail, or None (no retrace
@@ -441,4 +470,5 @@ def epoch_fields(ep: EpochPlan) -> dict[str, Any]:
             "local_status": None if ep.local_plan is None else ep.local_plan.status.name,
             "local_map": ep.local_map, "global_map": ep.global_map, "recovery": ep.recovery,
             "steps_walked": 0 if ep.walk is None else ep.walk.walked,
-            "foothold_stop": ep.walk is not None and ep.walk.stopped}
+            "foothold_stop": ep.walk is not None and ep.walk.stopped,
+            "looked": 0 if ep.looked is None else int(np.isfinite(ep.looked[1]).sum())}

@@ -121,6 +121,9 @@ class MapInForce:
         self.feet = GridMap.from_prediction(terrain, raised + max(kappa, traversability.foot_kappa) * std + margin,
                                             self.var)
         self._foot_height = measured_heights(self.feet, known, foothold_radius_m)
+        measured = known[np.isfinite(known[:, 2])]
+        self._stood = cKDTree(measured[:, :2]) if len(measured) else None
+        self._foothold_radius_m = foothold_radius_m
         self._correction_map = GridMap.from_prediction(terrain, self.correction, np.zeros_like(self.correction))
         reach_m = foot_offset_m + clearance
         self.foot = FootprintMap(upper, reach_m, tested=self.feet)
@@ -154,30 +157,57 @@ class MapInForce:
         what a foot measured there."""
         return self._foot_height(xs, ys)
 
-    def walkable_steps(self, planned_xy: np.ndarray, measured: np.ndarray, z_safe: float) -> int:
-        """How many of a walk's steps the robot takes before a planned foothold that the walk's
-        own footholds show to be too high: the first k with
+    def looked_heights(self, points_xy: np.ndarray, looked_xy: np.ndarray, looked_z: np.ndarray) -> np.ndarray:
+        """The height a look gives each of the (n, 2) points from its samples (n, k, 2), (n, k):
+        z_look(p) = mu(p) + mean_s (z_s - mu(s)), the map's mean corrected by the samples' mean
+        residual (NaN for a point off the map or without a sample on it)."""
+        points = np.asarray(points_xy, np.float64).reshape(-1, 2)
+        X = np.asarray(looked_xy, np.float64).reshape(len(points), -1, 2)
+        z = np.asarray(looked_z, np.float64).reshape(len(points), -1)
+        out = np.full(len(points), np.nan)
+        on = self.belief.contains(X) & np.isfinite(z)
+        rows = self.belief.contains(points) & on.any(axis=1)
+        if rows.any():
+            residual = np.where(on, z - self.belief.height(np.where(on[..., None], X, points[:, None, :])), 0.0)
+            mean_residual = residual.sum(axis=1)[rows] / on.sum(axis=1)[rows]
+            out[rows] = self.belief.height(points[rows]) + mean_residual
+        return out
 
-            feet(p_k) + max(0, max_{j < k, |f_j - p_k| <= reach} r_j - c(p_k)) > z_safe,
+    def walkable_steps(self, planned_xy: np.ndarray, measured: np.ndarray, z_safe: float,
+                       looked: np.ndarray | None = None, looked_std_m: float = 0.0) -> int:
+        """How many of a walk's steps the robot takes before a planned foothold that the walk's
+        own footholds, or a look at it, show to be too high: the first k with
+
+            feet(p_k) + max(0, max_{j < k, |f_j - p_k| <= reach} r_j - c(p_k)) > z_safe   or
+            z_look(p_k) + foot_kappa * looked_std_m > z_safe,
 
         p_k the k-th planned foothold (n, 2), f_j, r_j the walk's measured footholds (n, 3) and
-        their residuals on this map, c the map's own correction; n when there is none. Step 0
-        has no new foothold before it, so it passes whenever the plan's foot choice passed it."""
+        their residuals on this map, c the map's own correction, z_look the height a look gave p_k
+        (`looked_heights`, (n,), NaN: not looked at; a foothold within `foothold_radius_m` of one
+        stood on keeps what the foot measured); n when there is none. Step 0 has no new foothold
+        before it, so only a look can refuse it."""
         planned_xy = np.asarray(planned_xy, np.float64).reshape(-1, 2)
         measured = np.asarray(measured, np.float64).reshape(-1, 3)
         n, reach = len(planned_xy), self.traversability.residual_reach_m
-        if n < 2 or reach <= 0:
-            return n
         inside = self.belief.contains(planned_xy)
         safe_xy = np.where(inside[:, None], planned_xy, self.belief.extent_m[0::2])
-        base = self._foot_height(safe_xy[:, 0], safe_xy[:, 1])
-        old = self._correction_map.height(safe_xy)
-        r = self.residuals(measured)
-        for k in range(1, n):
-            near = (np.hypot(*(measured[:k, :2] - planned_xy[k]).T) <= reach) & (r[:k] > 0)
-            if near.any() and base[k] + max(0.0, float(r[:k][near].max()) - old[k]) > z_safe:
-                return k
-        return n
+        too_high = np.zeros(n, bool)
+        if looked is not None:
+            unknown = np.ones(n, bool) if self._stood is None else \
+                ~np.isfinite(self._stood.query(safe_xy, distance_upper_bound=self._foothold_radius_m)[0])
+            z_look = np.asarray(looked, np.float64).reshape(-1)[:n]
+            with np.errstate(invalid="ignore"):
+                too_high = unknown & inside & (z_look + self.traversability.foot_kappa * looked_std_m > z_safe)
+        if reach > 0 and n > 1:
+            base = self._foot_height(safe_xy[:, 0], safe_xy[:, 1])
+            old = self._correction_map.height(safe_xy)
+            r = self.residuals(measured)
+            for k in range(1, n):
+                near = (np.hypot(*(measured[:k, :2] - planned_xy[k]).T) <= reach) & (r[:k] > 0)
+                if near.any() and base[k] + max(0.0, float(r[:k][near].max()) - old[k]) > z_safe:
+                    too_high[k] = True
+        refused = np.flatnonzero(too_high)
+        return int(refused[0]) if len(refused) else n
 
     @classmethod
     def from_prediction(cls, terrain: Terrain, mean: np.ndarray, var: np.ndarray, foot_offset_m: float,

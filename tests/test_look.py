@@ -1,0 +1,143 @@
+"""The robot looks where its feet are about to land (`RangeSensor.look`): a walk stops before a
+foot whose look shows it above z_safe, even where the map is sure of itself, and a robot that
+cannot start a plan looks at its first foot, which makes the episode retrain."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bipednav_cli.config import merge
+from bipednav_cli.experiment import navigation
+from bipednav_cli.experiment.navigation import Look, NavigationConfig, Navigator, RobotState, epoch_fields
+from bipednav_cli.experiment.walkers import PlanWalker, SimulatorWalker
+from bipednav_cli.experiment.world import MapInForce, TraversabilityConfig
+from bipednav_cli.locomotion import LocomotionConfig, default_limits
+from bipednav_cli.locomotion.features import ZeroModelError
+from bipednav_cli.seeding import rng
+from bipednav_cli.sensing import RangeSensor, SensorConfig
+from bipednav_cli.sim import make_simulator
+from bipednav_cli.terrain import Terrain
+
+LIMITS = default_limits()
+X = np.linspace(-10, 10, 50)
+NO_STD = np.full(2500, 1e-12)
+
+
+def _terrain(z: np.ndarray) -> Terrain:
+    return Terrain("test", z, default_start=(-3.0, 0.0, 0.0), default_goal=(3.0, 0.0))
+
+
+def test_the_look_samples_a_small_disc_round_each_point_from_a_stream_of_its_own():
+    terrain = _terrain(np.full((50, 50), 0.10))
+    cfg = SensorConfig(look_samples=8, look_radius_m=0.05)
+    points = np.array([[0.0, 0.0], [2.0, -1.0], [10.0, 0.0]])  # the last on the map's edge
+    looker = RangeSensor(terrain, cfg, rng(0, "sensor"), rng(0, "look"))
+    Xl, zl = looker.look(points)
+    assert Xl.shape == (3, 8, 2) and zl.shape == (3, 8)
+    assert np.all(np.hypot(*(Xl - points[:, None, :]).transpose(2, 0, 1)) <= 0.05 + 1e-12)
+    assert abs(float(np.mean(zl[:2])) - 0.10) < 3 * 0.015 / 4
+    off = ~terrain.contains(Xl[2])
+    assert off.any() and np.isnan(zl[2][off]).all() and np.isfinite(zl[2][~off]).all()
+    # the paper's samples do not depend on whether the robot looked
+    plain = RangeSensor(terrain, cfg, rng(0, "sensor"), rng(0, "look"))
+    np.testing.assert_array_equal(looker.sense(points[:2])[0], plain.sense(points[:2])[0])
+    assert looker.look_std_m == pytest.approx(0.015 / np.sqrt(8))
+    assert RangeSensor(terrain, SensorConfig(look_samples=0), rng(0, "sensor")).look_std_m == np.inf
+
+
+def test_a_look_corrects_the_map_by_its_samples_mean_residual():
+    ramp = np.tile(0.10 + 0.01 * X, (50, 1))
+    world = MapInForce.from_prediction(_terrain(ramp), ramp.reshape(-1), NO_STD, 0.135, TraversabilityConfig())
+    points = np.array([[1.0, 0.0], [-2.0, 3.0], [30.0, 0.0]])
+    samples = points[:, None, :] + np.array([[0.03, 0.0], [-0.03, 0.01]])
+    truth = 0.02 + world.belief.height(samples)  # the ground is 2 cm above the map, slope and all
+    z = world.looked_heights(points, samples, truth)
+    np.testing.assert_allclose(z[:2], world.belief.height(points[:2]) + 0.02, atol=1e-9)
+    assert np.isnan(z[2])  # off the map
+    truth[1, 0] = np.nan  # a sample that saw nothing counts for nothing
+    assert world.looked_heights(points, samples, truth)[1] == pytest.approx(float(world.belief.height(points[1])) + 0.02)
+
+
+def test_a_look_refuses_a_foot_even_the_first_and_not_one_a_foot_measured():
+    terrain = _terrain(np.zeros((50, 50)))
+    planned = np.array([[0.0, 0.0], [0.3, 0.0], [0.6, 0.0]])
+    nothing = np.zeros((0, 3))
+    world = MapInForce.from_prediction(terrain, np.full(2500, 0.13), NO_STD, 0.135, TraversabilityConfig())
+    assert world.walkable_steps(planned, nothing, 0.15, np.array([0.14, 0.16, 0.14]), 0.005) == 1
+    assert world.walkable_steps(planned, nothing, 0.15, np.array([0.148, 0.14, 0.14]), 0.005) == 0  # + 1 std
+    assert world.walkable_steps(planned, nothing, 0.15, np.array([0.148, 0.14, 0.14]), 0.0) == 3
+    assert world.walkable_steps(planned, nothing, 0.15, np.array([np.nan, 0.14, 0.14]), 0.005) == 3
+    stood = MapInForce.from_prediction(terrain, np.full(2500, 0.13), NO_STD, 0.135, TraversabilityConfig(),
+                                       known_safe=np.array([[0.0, 0.0, 0.13]]))
+    assert stood.walkable_steps(planned, nothing, 0.15, np.array([0.16, 0.14, 0.14]), 0.005) == 3
+
+
+def _wall() -> np.ndarray:
+    """0.12 m everywhere but a 0.17 m wall two node columns wide across the map near x = 0.4."""
+    z = np.full((50, 50), 0.12)
+    z[:, 25:27] = 0.17
+    return z
+
+
+def _navigator(walker, look: Look | None) -> tuple[Navigator, NavigationConfig]:
+    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=1000", "max_retraces=0"])
+    return Navigator(cfg, np.array([4.0, 0.0]), walker, global_rng=rng(0, "global_rrt"),
+                     local_rng=rng(0, "local_rrt"), model_error=ZeroModelError(), look=look), cfg
+
+
+def test_a_walk_stops_before_a_foot_its_look_shows_too_high_where_the_map_is_sure():
+    truth = _terrain(_wall())
+    world = MapInForce.from_prediction(truth, np.full(2500, 0.12), NO_STD, 0.135, TraversabilityConfig())
+    walker = SimulatorWalker(make_simulator("pipm", ZeroModelError()), truth, LIMITS, 0, LocomotionConfig())
+    start = np.array([-0.6, 0.0, 0.0])
+
+    blind, cfg = _navigator(walker, None)
+    ep = blind.epoch(0, RobotState.at_start(start, cfg.locomotion), world)
+    assert ep.category == "unsafe_untraversable"  # the map knows no wall and the robot steps on it
+
+    sensor = RangeSensor(truth, SensorConfig(), rng(0, "sensor"), rng(0, "look"))
+    wary, _ = _navigator(walker, Look(sensor.look, sensor.look_std_m))
+    ep = wary.epoch(0, RobotState.at_start(start, cfg.locomotion), world)
+    assert ep.failure is None and ep.walk.stopped
+    assert max((s.terrain_height_m for s in ep.walk.execution.steps), default=0.0) <= LIMITS.z_safe
+    X_seen, z_seen = ep.looked
+    foot = ep.step_plan.footsteps[ep.walk.walked + 1, :2]
+    assert len(z_seen) == 8 and np.all(np.hypot(*(X_seen - foot).T) <= 0.05 + 1e-12)
+    assert float(np.mean(z_seen)) > LIMITS.z_safe
+    assert epoch_fields(ep)["looked"] == 8 and epoch_fields(ep)["foothold_stop"] is True
+
+
+def test_a_robot_that_cannot_start_looks_at_its_first_foot_and_the_episode_retrains(monkeypatch):
+    from bipednav_cli.experiment.episode import EpisodeConfig, EpisodeLearner, predict_map
+    from bipednav_cli.gp.regressor import TerrainGP
+    from bipednav_cli.terrain import load_named
+
+    real = navigation.plan_steps
+
+    def unsure(*args, safety_heights, **kwargs):  # the feet's test refuses every foot
+        return real(*args, safety_heights=lambda xs, ys: np.full(np.shape(xs), 0.2), **kwargs)
+
+    monkeypatch.setattr(navigation, "plan_steps", unsure)
+    terrain = _terrain(np.zeros((50, 50)))
+    sensor = RangeSensor(terrain, SensorConfig(), rng(0, "sensor"), rng(0, "look"))
+    navigator, cfg = _navigator(PlanWalker(), Look(sensor.look, sensor.look_std_m))
+    world = MapInForce.true_map(terrain, 0.015, cfg.locomotion.lateral_foot_offset_m)
+    ep = navigator.epoch(0, RobotState.at_start(np.array([-3.0, 0.0, 0.0]), cfg.locomotion), world)
+    assert ep.walk is None and ep.failure is None and ep.step_plan.first_infeasible == 0
+    X_seen, _ = ep.looked
+    assert np.all(np.hypot(*(X_seen - ep.step_plan.footsteps[1, :2]).T) <= 0.05 + 1e-12)
+    blind, _ = _navigator(PlanWalker(), None)
+    assert blind.epoch(0, RobotState.at_start(np.array([-3.0, 0.0, 0.0]), cfg.locomotion), world).looked is None
+
+    rolling = load_named("rolling")
+    ecfg = merge(EpisodeConfig(), None, ["gp.kernel=rbf", "gp.iterations_initial=5", "gp.iterations_retrain=2"])
+    Xp = rolling.grid_points()[::25]
+    gp = TerrainGP(ecfg.gp, rolling.extent_m, 0)
+    gp.fit(Xp, rolling.height(Xp))
+    learner = EpisodeLearner(rolling, ecfg, sensor, gp, predict_map(rolling, gp, ecfg), Xp,
+                             np.array(rolling.default_start))
+    row = {**epoch_fields(ep)}
+    learner.observe(ep, row)
+    n_before = gp.n_train
+    assert learner.finish(row, False) is not None and gp.n_train == n_before + 8
