@@ -16,8 +16,9 @@ Each planning epoch, from the robot's state (`RobotState`) and the map in force 
    first step is infeasible walks nothing and the next epoch plans again, at most
    `MAX_IDLE_EPOCHS` times in a row), no further than the last pose from which the next
    global plan can leave (`recoveries.steps_to_leave`), and never onto a planned foothold that
-   the walk's own footholds show to be too high (`MapInForce.walkable_steps`: the walk stops
-   there and the learner retrains).
+   the walk's own footholds, or the sensor's look at it (`Look`), show to be too high
+   (`MapInForce.walkable_steps`: the walk stops there, and the learner retrains on the look's
+   samples of that foot); a robot that walks nothing looks at the foot it was to take first.
 An epoch that finds the robot cornered (no way ahead within its heading limits on the map in
 force) walks it back over its own trail instead, when the walker can walk backward and
 `max_retraces` allows (`Navigator.retrace`, `recoveries.retrace_target`).
