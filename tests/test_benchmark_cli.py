@@ -9,6 +9,7 @@ import importlib.util
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -401,14 +402,33 @@ def test_ray_missing_is_a_one_line_error(monkeypatch, tmp_path, capsys):
 def test_existing_folders_need_resume_and_the_same_arguments(baseline, tmp_path, capsys):
     code, _, err = run_cli(BASE + ["--jobs", "1", "--out", str(baseline)] + SETS, capsys)
     assert code == 1 and "is not empty; add --resume" in err and len(err.strip().splitlines()) == 1
-    code, _, err = run_cli(["benchmark", "--kernel", "rbf", "--terrain", "hills", "--seeds", "3", "--resume",
+    code, _, err = run_cli(["benchmark", "--kernel", "rbf", "--terrain", "hills", "--seeds", "1", "--resume",
                             "--out", str(baseline)] + SETS, capsys)
     assert code == 1 and "other arguments (seeds" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run_cli(["benchmark", "--kernel", "rbf", "--kernel", "ak", "--terrain", "hills", "--seeds", "3",
+                            "--resume", "--out", str(baseline)] + SETS, capsys)
+    assert code == 1 and "other arguments (kernels, seeds" in err
     stranger = tmp_path / "stranger"
     stranger.mkdir()
     (stranger / "notes.txt").write_text("x")
     code, _, err = run_cli(BASE + ["--resume", "--out", str(stranger)] + SETS, capsys)
     assert code == 1 and "not a sweep folder" in err
+
+
+def test_more_seeds_extend_a_fixed_sweep_and_keep_its_runs(baseline, tmp_path, capsys):
+    out = tmp_path / "extended"
+    shutil.copytree(baseline, out)
+    code, stdout, err = run_cli(["benchmark", "--kernel", "rbf", "--terrain", "hills", "--seeds", "3", "--jobs", "1",
+                                 "--resume", "--out", str(out)] + SETS, capsys)
+    assert code == 0, err
+    assert "3 runs (1 run now, 2 resumed)" in stdout
+    pd.testing.assert_frame_equal(_rows(out).iloc[:2], _rows(baseline))
+    assert list(_rows(out)["seed"]) == [0, 1, 2]
+    assert json.loads((out / "sweep.json").read_text())["arguments"]["seeds"] == 3
+    # the extended sweep resumes as itself
+    code, stdout, _ = run_cli(["benchmark", "--kernel", "rbf", "--terrain", "hills", "--seeds", "3", "--jobs", "1",
+                               "--resume", "--out", str(out)] + SETS, capsys)
+    assert code == 0 and "3 runs (0 run now, 3 resumed)" in stdout
 
 
 @pytest.mark.parametrize("argv, message", [

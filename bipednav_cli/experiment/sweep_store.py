@@ -43,8 +43,9 @@ def open_sweep(sweep: Sweep, out_dir: Path, *, resume: bool) -> dict[str, dict[s
     """Check `out_dir` for `sweep`; return the rows of the runs already in it, by run id.
 
     A new or empty folder is fine (nothing is written yet: the scheduler writes the manifest). A
-    non-empty one needs `resume` and a manifest with the same arguments; its half-published run
-    folders (hidden names) are removed.
+    non-empty one needs `resume` and a manifest with the same arguments, or, under the fixed
+    protocol, the same but for more seeds (the sweep is extended: its runs are kept and the
+    manifest rewritten); its half-published run folders (hidden names) are removed.
     """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
@@ -67,10 +68,15 @@ def open_sweep(sweep: Sweep, out_dir: Path, *, resume: bool) -> dict[str, dict[s
 
 
 def write_manifest(sweep: Sweep, out_dir: Path) -> None:
-    """Write `out_dir`/sweep.json (arguments and candidate jobs) unless it is there already."""
+    """Write `out_dir`/sweep.json (arguments and candidate jobs) unless it is there already with
+    the same arguments (`open_sweep` lets only a sweep extended by more seeds differ)."""
     path = Path(out_dir) / MANIFEST
     if path.is_file():
-        return
+        try:
+            if json.loads(path.read_text()).get("arguments") == _plain(sweep.identity()):
+                return
+        except (OSError, json.JSONDecodeError) as exc:
+            raise OutputError(f"cannot read {path}: {exc}") from None
     write_json_atomic(path, {
         "version": MANIFEST_VERSION,
         "arguments": sweep.identity(),
@@ -118,6 +124,11 @@ def _plain(obj: Any) -> Any:
 
 def _check_same(theirs: dict[str, Any], ours: dict[str, Any], out_dir: Path) -> None:
     differ = [k for k in ours if theirs.get(k) != ours[k]] + [k for k in theirs if k not in ours]
+    # More seeds extend a fixed sweep: every run in it is one the new sweep has too (the fixed
+    # protocol reads no required successes).
+    if "seeds" in differ and set(differ) <= {"seeds", "required_successes"} and ours.get("protocol") == "fixed" \
+            and isinstance(theirs.get("seeds"), int) and ours["seeds"] > theirs["seeds"]:
+        return
     if differ:
         first = differ[0]
         detail = ("the config differs" if first == "config" else
