@@ -142,6 +142,12 @@ def test_simulate_cli_writes_the_records(tmp_path, capsys):
     row = summary_row(record)
     assert tuple(row) == SUMMARY_COLUMNS and row["kernel"] == "rbf" and row["terrain"] == "rolling"
     assert "reached the goal" in stdout
+    split = next(line for line in stdout.splitlines() if line.startswith("time: "))
+    total, parts = split[len("time: "):].split(" s = ")
+    seconds = [float(p.rsplit(" ", 2)[1]) for p in parts.split(", ")]
+    assert len(seconds) == 9 and "GP fit" in parts and "global planning" in parts
+    assert sum(seconds) == pytest.approx(record["total_time_s"], abs=0.06)
+    assert float(total) == pytest.approx(record["total_time_s"], abs=0.06)
 
 
 @pytest.mark.parametrize("argv, message", [

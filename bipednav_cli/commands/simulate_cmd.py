@@ -71,6 +71,21 @@ def simulate_command(
     summary = (f"{result.reason}; {int(m['steps'])} steps, {m['total_time_s']:.1f} s; path error "
                f"{m['path_error_mean_abs_m']:.4f} m (mean abs), env error {m['env_error_sum_m']:.1f} m "
                f"(sum over the grid), env std {m['env_std_m']:.4f} m")
+    typer.echo(time_split(result.timings))
     if not result.reached_goal:
         raise BipednavError(summary)
     typer.echo(summary)
+
+
+TIME_PARTS = (("fit_s", "GP fit"), ("predict_s", "prediction"), ("compile_s", "JAX compilation"),
+              ("global_plan_s", "global planning"), ("local_plan_s", "local planning"),
+              ("psp_s", "phase-space planning"), ("sim_s", "simulation"), ("sense_s", "sensing"))
+
+
+def time_split(timings: dict[str, float]) -> str:
+    """Where an episode's time went, in one line: each part of `TIME_PARTS`, and the rest of
+    total_s (loading, maps, records) as `other`."""
+    parts = [(label, float(timings.get(key, 0.0))) for key, label in TIME_PARTS]
+    other = float(timings["total_s"]) - sum(t for _, t in parts)
+    shown = ", ".join(f"{label} {t:.2f} s" for label, t in [*parts, ("other", max(other, 0.0))])
+    return f"time: {timings['total_s']:.1f} s = {shown}"
