@@ -73,6 +73,18 @@ def test_a_look_refuses_a_foot_even_the_first_and_not_one_a_foot_measured():
     assert stood.walkable_steps(planned, nothing, 0.15, np.array([0.16, 0.14, 0.14]), 0.005) == 3
 
 
+def test_a_look_refuses_a_foot_far_from_the_height_the_plan_gave_it():
+    terrain = _terrain(np.zeros((50, 50)))
+    world = MapInForce.from_prediction(terrain, np.full(2500, 0.05), NO_STD, 0.135, TraversabilityConfig())
+    planned = np.array([[0.0, 0.0, 0.05], [0.3, 0.0, 0.05], [0.6, 0.0, 0.05]])
+    nothing = np.zeros((0, 3))
+    seen = np.array([0.06, 0.11, 0.05])  # step 1 lands 6 cm above its plan, well under z_safe
+    assert world.walkable_steps(planned, nothing, 0.15, seen, 0.005, 0.05) == 1
+    assert world.walkable_steps(planned, nothing, 0.15, np.array([0.06, -0.01, 0.05]), 0.005, 0.05) == 1  # a drop
+    assert world.walkable_steps(planned, nothing, 0.15, seen, 0.005, 0.07) == 3
+    assert world.walkable_steps(planned[:, :2], nothing, 0.15, seen, 0.005, 0.05) == 3  # no planned height given
+
+
 def _wall() -> np.ndarray:
     """0.12 m everywhere but a 0.17 m wall two node columns wide across the map near x = 0.4."""
     z = np.full((50, 50), 0.12)

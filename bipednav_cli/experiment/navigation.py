@@ -303,7 +303,7 @@ class Navigator:
         std = 0.0 if self.look is None else self.look.std_m
         walk = self.walker.walk(lplan.path, sp, n_walk, index, robot,
                                 lambda planned, measured: world.walkable_steps(planned, measured, lim.z_safe,
-                                                                               z_look, std))
+                                                                               z_look, std, lim.dz_safe))
         if walk.robot is not None and infeasible is not None and walk.walked == infeasible \
                 and sp.status[infeasible] is StepStatus.FOOTHOLD_TOO_HIGH:
             # It walked up to a foot the map cannot confirm: the map is to learn from what the

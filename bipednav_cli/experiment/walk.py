@@ -73,8 +73,9 @@ class Walk(NamedTuple):
 
 
 StepCheck = Callable[[np.ndarray, np.ndarray], int]
-"""check(planned_feet_xy (n, 2), measured_feet (n, 3)) -> how many leading steps may be walked,
-the footholds of steps before k known when step k is decided (`MapInForce.walkable_steps`)."""
+"""check(planned_feet (n, 3) x, y and planned height, measured_feet (n, 3)) -> how many leading
+steps may be walked, the footholds of steps before k known when step k is decided
+(`MapInForce.walkable_steps`)."""
 
 
 class Walker(Protocol):

@@ -53,7 +53,7 @@ class SimulatorWalker:
         if check is not None and walked:
             # A step's outcome depends on the steps before it alone, so the walk cut at the first
             # refused step is the walk that stopped there.
-            k = check(step_plan.footsteps[1:len(walked) + 1, :2], np.array([s.foothold_m for s in walked]))
+            k = check(step_plan.footsteps[1:len(walked) + 1], np.array([s.foothold_m for s in walked]))
             if k < len(walked):
                 walked, stopped = walked[:k], True
                 ex = dataclasses.replace(ex, steps=walked, sim_time_s=float(sum(s.duration_s for s in walked)))

@@ -173,20 +173,26 @@ class MapInForce:
             out[rows] = self.belief.height(points[rows]) + mean_residual
         return out
 
-    def walkable_steps(self, planned_xy: np.ndarray, measured: np.ndarray, z_safe: float,
-                       looked: np.ndarray | None = None, looked_std_m: float = 0.0) -> int:
+    def walkable_steps(self, planned: np.ndarray, measured: np.ndarray, z_safe: float,
+                       looked: np.ndarray | None = None, looked_std_m: float = 0.0,
+                       plan_tolerance_m: float = math.inf) -> int:
         """How many of a walk's steps the robot takes before a planned foothold that the walk's
-        own footholds, or a look at it, show to be too high: the first k with
+        own footholds, or a look at it, show to be too high, or a look shows to lie far from the
+        height the plan gave it: the first k with
 
             feet(p_k) + max(0, max_{j < k, |f_j - p_k| <= reach} r_j - c(p_k)) > z_safe   or
-            z_look(p_k) + foot_kappa * looked_std_m > z_safe,
+            z_look(p_k) + foot_kappa * looked_std_m > z_safe                              or
+            |z_look(p_k) - z_k| > plan_tolerance_m,
 
-        p_k the k-th planned foothold (n, 2), f_j, r_j the walk's measured footholds (n, 3) and
-        their residuals on this map, c the map's own correction, z_look the height a look gave p_k
+        p_k, z_k the k-th planned foothold and its planned height (`planned` (n, 2) or (n, 3); the
+        last test needs the height), f_j, r_j the walk's measured footholds (n, 3) and their
+        residuals on this map, c the map's own correction, z_look the height a look gave p_k
         (`looked_heights`, (n,), NaN: not looked at; a foothold within `foothold_radius_m` of one
         stood on keeps what the foot measured); n when there is none. Step 0 has no new foothold
         before it, so only a look can refuse it."""
-        planned_xy = np.asarray(planned_xy, np.float64).reshape(-1, 2)
+        planned = np.asarray(planned, np.float64)
+        planned = planned.reshape(-1, planned.shape[-1] if planned.ndim > 1 else 2)
+        planned_xy = planned[:, :2]
         measured = np.asarray(measured, np.float64).reshape(-1, 3)
         n, reach = len(planned_xy), self.traversability.residual_reach_m
         inside = self.belief.contains(planned_xy)
@@ -197,7 +203,10 @@ class MapInForce:
                 ~np.isfinite(self._stood.query(safe_xy, distance_upper_bound=self._foothold_radius_m)[0])
             z_look = np.asarray(looked, np.float64).reshape(-1)[:n]
             with np.errstate(invalid="ignore"):
-                too_high = unknown & inside & (z_look + self.traversability.foot_kappa * looked_std_m > z_safe)
+                wrong = z_look + self.traversability.foot_kappa * looked_std_m > z_safe
+                if planned.shape[1] > 2:
+                    wrong |= np.abs(z_look - planned[:, 2]) > plan_tolerance_m
+                too_high = unknown & inside & wrong
         if reach > 0 and n > 1:
             base = self._foot_height(safe_xy[:, 0], safe_xy[:, 1])
             old = self._correction_map.height(safe_xy)
