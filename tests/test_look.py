@@ -59,7 +59,7 @@ def test_a_look_corrects_the_map_by_its_samples_mean_residual():
     assert world.looked_heights(points, samples, truth)[1] == pytest.approx(float(world.belief.height(points[1])) + 0.02)
 
 
-def test_a_look_refuses_a_foot_even_the_first_and_not_one_a_foot_measured():
+def test_a_look_refuses_a_foot_even_the_first_and_beside_a_foothold():
     terrain = _terrain(np.zeros((50, 50)))
     planned = np.array([[0.0, 0.0], [0.3, 0.0], [0.6, 0.0]])
     nothing = np.zeros((0, 3))
@@ -70,7 +70,8 @@ def test_a_look_refuses_a_foot_even_the_first_and_not_one_a_foot_measured():
     assert world.walkable_steps(planned, nothing, 0.15, np.array([np.nan, 0.14, 0.14]), 0.005) == 3
     stood = MapInForce.from_prediction(terrain, np.full(2500, 0.13), NO_STD, 0.135, TraversabilityConfig(),
                                        known_safe=np.array([[0.0, 0.0, 0.13]]))
-    assert stood.walkable_steps(planned, nothing, 0.15, np.array([0.16, 0.14, 0.14]), 0.005) == 3
+    # a look sees the spot itself: on a slope, a foot beside one stood on can be higher
+    assert stood.walkable_steps(planned, nothing, 0.15, np.array([0.16, 0.14, 0.14]), 0.005) == 0
 
 
 def test_a_look_refuses_a_foot_far_from_the_height_the_plan_gave_it():

@@ -221,3 +221,28 @@ def test_a_walk_records_where_the_feet_landed(pocket):
                             np.array([[-6.8, 0.1, 0.0], [-6.6, -0.1, 0.01]]))
     np.testing.assert_allclose(after.footholds, [[-6.8, 0.1, 0.0], [-6.6, -0.1, 0.01]])
     assert len(after.walked_to(np.array([[-6.4, 0.0, 0.0]]), 0.4, "right").footholds) == 2
+
+
+def test_the_walk_back_looks_before_each_foot_too(pocket):
+    from bipednav_cli.experiment.navigation import Look
+    from bipednav_cli.sensing import RangeSensor, SensorConfig
+
+    # The look sees ground above z_safe on the trail 0.3 to 0.7 m behind the robot (a made-up
+    # sensor terrain: the walk itself is on the pocket, whose trail is flat).
+    z = pocket.elevation_m.copy()
+    xx, yy = np.meshgrid(X, X)
+    z[(xx >= -0.7) & (xx <= -0.3) & (np.abs(yy) <= 0.5)] = 0.3
+    sensor = RangeSensor(Terrain("seen", z), SensorConfig(), rng(0, "sensor"), rng(0, "look"))
+    cfg = NavigationConfig()
+    walker = SimulatorWalker(make_simulator("pipm", ZeroModelError()), pocket, cfg.safety_limits(), 0,
+                             cfg.locomotion, walks_backward=True)
+    nav = Navigator(cfg, np.asarray(pocket.default_goal, float), walker, global_rng=rng(0, "global_rrt"),
+                    local_rng=rng(0, "local_rrt"), model_error=ZeroModelError(), max_steps=600,
+                    look=Look(sensor.look, sensor.look_std_m))
+    ep = nav.epoch(0, _cornered_robot(cfg), _world(pocket, cfg))
+    assert ep.recovery == "retrace" and ep.failure is None and ep.walk.stopped
+    assert all(s.foothold_m[0] > -0.3 for s in ep.walk.execution.steps)
+    X_seen, z_seen = ep.looked
+    # the trail's plan puts that foot at 0 m; the look sees it more than dz_safe higher
+    foot = ep.step_plan.footsteps[ep.walk.walked + 1, :2]
+    assert float(np.mean(z_seen)) > cfg.safety_limits().dz_safe and np.all(np.hypot(*(X_seen - foot).T) <= 0.05)

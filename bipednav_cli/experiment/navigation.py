@@ -296,30 +296,40 @@ class Navigator:
         if self.max_steps is not None:
             n_walk = min(n_walk, self.max_steps - robot.steps)
         n_walk = recoveries.steps_to_leave(world.grid, lplan.path, max(1, n_walk), cfg.global_planner.d_step, lim)
-        # The feet it may walk onto and the one after them, where a stop leaves it looking.
-        ahead = sp.footsteps[1:n_walk + 2, :2]
-        looked = None if self.look is None else self.look.samples(ahead)
-        z_look = None if looked is None else world.looked_heights(ahead, *looked)
-        std = 0.0 if self.look is None else self.look.std_m
-        walk = self.walker.walk(lplan.path, sp, n_walk, index, robot,
-                                lambda planned, measured: world.walkable_steps(planned, measured, lim.z_safe,
-                                                                               z_look, std, lim.dz_safe))
-        if walk.robot is not None and infeasible is not None and walk.walked == infeasible \
-                and sp.status[infeasible] is StepStatus.FOOTHOLD_TOO_HIGH:
-            # It walked up to a foot the map cannot confirm: the map is to learn from what the
-            # walk there sensed before the next plan.
-            walk = walk._replace(stopped=True)
+        # A walk up to a foot the map cannot confirm stops there: the map is to learn from what
+        # the walk there sensed before the next plan.
+        unconfirmed = infeasible is not None and n_walk == infeasible \
+            and sp.status[infeasible] is StepStatus.FOOTHOLD_TOO_HIGH
+        walk, seen = self._walk_looking(lplan.path, sp, n_walk, index, robot, world, unconfirmed)
         if walk.execution is not None:
             timings["sim_s"] = walk.execution.wall_s
-        seen = None
-        if walk.stopped and looked is not None and walk.walked < len(ahead):
-            seen = (looked[0][walk.walked], looked[1][walk.walked])
         self.idle = 0 if walk.walked > 0 or walk.robot is None else self.idle + 1
         if self.idle >= MAX_IDLE_EPOCHS:
             return ended(f"no walkable plan in {self.idle} epochs in a row: the last one's first foothold was "
                          f"refused", "cornered", waypoint, target, lplan, local_map)
         return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, walk,
                          walk.failure, timings, walk.category, global_map, looked=seen)
+
+    def _walk_looking(self, path: np.ndarray, sp: StepPlan, n_walk: int, index: int, robot: RobotState,
+                      world: MapInForce, unconfirmed_next: bool = False) -> tuple[Walk, tuple | None]:
+        """The walker's walk of `n_walk` steps of `sp`, looking at each foot before it lands
+        (`Look`) and stopping before the first one `MapInForce.walkable_steps` refuses (or, with
+        `unconfirmed_next`, before the foot after the last), and the look's samples of the foot
+        it stopped before (None: it did not stop, or there is no look)."""
+        lim = self.limits
+        ahead = sp.footsteps[1:n_walk + 2]  # the feet it may walk onto and the one after them
+        looked = None if self.look is None else self.look.samples(ahead[:, :2])
+        z_look = None if looked is None else world.looked_heights(ahead[:, :2], *looked)
+        std = 0.0 if self.look is None else self.look.std_m
+        walk = self.walker.walk(path, sp, n_walk, index, robot,
+                                lambda planned, measured: world.walkable_steps(planned, measured, lim.z_safe,
+                                                                               z_look, std, lim.dz_safe))
+        if walk.robot is not None and unconfirmed_next and walk.walked == n_walk:
+            walk = walk._replace(stopped=True)
+        seen = None
+        if walk.stopped and looked is not None and walk.walked < len(ahead):
+            seen = (looked[0][walk.walked], looked[1][walk.walked])
+        return walk, seen
 
     def retrace(self, cornered: EpochPlan, robot: RobotState, world: MapInForce) -> EpochPlan | None:
         """The cornered epoch turned into a walk back over the robot's trail, or None (no retrace
@@ -380,7 +390,7 @@ class Navigator:
         self.idle = 0
         behind = RobotState(path[0], loc.nominal_apex_velocity_m_s, recoveries.other_foot(robot.stance), robot.steps,
                             footholds=robot.footholds)
-        walk = self.walker.walk(path, sp, n_walk, cornered.index, behind)
+        walk, seen = self._walk_looking(path, sp, n_walk, cornered.index, behind, world)
         if walk.execution is not None:
             timings["sim_s"] += walk.execution.wall_s
         if walk.robot is not None:
@@ -391,7 +401,7 @@ class Navigator:
                                                   recoveries.other_foot(back.stance), back.steps, trail,
                                                   back.footholds))
         return cornered._replace(target=robot.trail[k, :2], step_plan=sp, walk=walk, failure=walk.failure,
-                                 timings=timings, category=walk.category, recovery="retrace")
+                                 timings=timings, category=walk.category, recovery="retrace", looked=seen)
 
 
 class Learner(Protocol):

@@ -121,9 +121,6 @@ class MapInForce:
         self.feet = GridMap.from_prediction(terrain, raised + max(kappa, traversability.foot_kappa) * std + margin,
                                             self.var)
         self._foot_height = measured_heights(self.feet, known, foothold_radius_m)
-        measured = known[np.isfinite(known[:, 2])]
-        self._stood = cKDTree(measured[:, :2]) if len(measured) else None
-        self._foothold_radius_m = foothold_radius_m
         self._correction_map = GridMap.from_prediction(terrain, self.correction, np.zeros_like(self.correction))
         reach_m = foot_offset_m + clearance
         self.foot = FootprintMap(upper, reach_m, tested=self.feet)
@@ -187,9 +184,10 @@ class MapInForce:
         p_k, z_k the k-th planned foothold and its planned height (`planned` (n, 2) or (n, 3); the
         last test needs the height), f_j, r_j the walk's measured footholds (n, 3) and their
         residuals on this map, c the map's own correction, z_look the height a look gave p_k
-        (`looked_heights`, (n,), NaN: not looked at; a foothold within `foothold_radius_m` of one
-        stood on keeps what the foot measured); n when there is none. Step 0 has no new foothold
-        before it, so only a look can refuse it."""
+        (`looked_heights`, (n,), NaN: not looked at; a look sees the spot itself, so it is tested
+        on ground a foot stood on nearby as well: on a slope, 5 cm from a foothold can be 1 cm
+        higher); n when there is none. Step 0 has no new foothold before it, so only a look can
+        refuse it."""
         planned = np.asarray(planned, np.float64)
         planned = planned.reshape(-1, planned.shape[-1] if planned.ndim > 1 else 2)
         planned_xy = planned[:, :2]
@@ -199,14 +197,12 @@ class MapInForce:
         safe_xy = np.where(inside[:, None], planned_xy, self.belief.extent_m[0::2])
         too_high = np.zeros(n, bool)
         if looked is not None:
-            unknown = np.ones(n, bool) if self._stood is None else \
-                ~np.isfinite(self._stood.query(safe_xy, distance_upper_bound=self._foothold_radius_m)[0])
             z_look = np.asarray(looked, np.float64).reshape(-1)[:n]
             with np.errstate(invalid="ignore"):
                 wrong = z_look + self.traversability.foot_kappa * looked_std_m > z_safe
                 if planned.shape[1] > 2:
                     wrong |= np.abs(z_look - planned[:, 2]) > plan_tolerance_m
-                too_high = unknown & inside & wrong
+                too_high = inside & wrong
         if reach > 0 and n > 1:
             base = self._foot_height(safe_xy[:, 0], safe_xy[:, 1])
             old = self._correction_map.height(safe_xy)
