@@ -147,6 +147,28 @@ def test_at_local_target_tells_the_goal_from_a_dead_end():
     assert recoveries.at_local_target(pose, elsewhere, elsewhere, elsewhere, 0.2, 0.3) is None
 
 
+def test_a_goal_without_room_is_approached_from_afar_and_judged_from_near():
+    z = np.zeros((50, 50))
+    xx, yy = np.meshgrid(X, X)
+    z[np.hypot(xx - 3.0, yy) <= 0.8] = 0.3  # a hill round the goal, wider than the goal's shift
+    foot = FootprintMap(GridMap.true_map(_terrain(z), 0.015), 0.135)
+    goal = np.array([3.0, 0.0])
+    far, near = np.array([-3.0, 0.0, 0.0]), np.array([1.5, 0.0, 0.0])
+    point, approach = recoveries.goal_to_plan_to(foot, goal, far, 0.15, 0.5, 2.0)
+    assert approach and float(foot.height(point)) <= 0.15 and np.linalg.norm(point - goal) <= 1.0 + 1e-9
+    point, approach = recoveries.goal_to_plan_to(foot, goal, near, 0.15, 0.5, 2.0)
+    assert not approach and np.array_equal(point, goal)  # near enough to judge: no room, the goal itself
+    assert recoveries.goal_to_plan_to(foot, goal, far, 0.15, 0.5, 0.0)[1] is False
+    clear = np.array([-5.0, -5.0])
+    point_clear, approach = recoveries.goal_to_plan_to(foot, clear, far, 0.15, 0.5, 2.0)
+    assert not approach and np.array_equal(point_clear, clear)
+    # standing at the point planned to on the way is no success
+    robot = RobotState(np.array([*point, 0.0]), 0.4, "left", 30)
+    ep = navigation.EpochPlan(0, point, None, 1.0, None, None, None, None, None, None, None, {})
+    assert verdicts.verdict(ep, robot, 0.3)[0] is True
+    assert verdicts.verdict(ep._replace(goal_approach=True), robot, 0.3) == (False, "", None)
+
+
 def test_verdict_order():
     robot = RobotState(np.array([2.9, 0.0, 0.0]), 0.4, "left", 30)
     ep = navigation.EpochPlan(0, np.array([3.0, 0.0]), None, 1.0, None, None, None, None, None, None, None, {})

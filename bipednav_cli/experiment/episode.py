@@ -93,7 +93,7 @@ EPOCH_COLUMNS = (
     "local_plan_s", "psp_s", "sim_s", "env_error_sum_m", "env_error_mean_m", "env_std_m",
     "path_error_m2", "path_error_mean_abs_m", "path_std_m", "steps_walked", "global_status",
     "global_kept", "global_cone_factor", "global_map", "local_status", "local_map", "recovery", "foothold_stop",
-    "looked",
+    "looked", "goal_approach",
 )
 """Columns of epochs.csv, one row per planning epoch. The map of the epoch is the one measured;
 `retrained` says it was fitted for this epoch (the first fit for epoch 0), and `fit_time_s` /
@@ -103,7 +103,9 @@ predictions. `global_kept` says the global plan is the last epoch's route, kept 
 too high (`MapInForce.walkable_steps`), a look showed to be too high, or the phase-space plan
 could not confirm below z_safe, which makes a retrain due; `looked` how many of the sensor's look
 samples at the foothold it stopped before (or, standing, at the first foothold of a plan it could
-not start) enter the map, which makes a retrain due as well."""
+not start) enter the map, which makes a retrain due as well; `goal_approach` that the epoch
+planned to a point near the goal, the map leaving the goal itself no room for the feet
+(`goal_approach_m`)."""
 
 
 class EpisodeResult(NamedTuple):

@@ -1,7 +1,9 @@
 """The navigation loop that `plan --all` and `simulate` share: the paper's Algorithm 1.
 
 Each planning epoch, from the robot's state (`RobotState`) and the map in force (`MapInForce`):
-1. the goal as the map allows the feet (`recoveries.goal_with_foot_room`);
+1. the goal as the map allows the feet (`recoveries.goal_with_foot_room`), or, where the map
+   leaves it no room and the robot is still far from it, a point near it that has room
+   (`recoveries.goal_to_plan_to`, `goal_approach_m`);
 2. LDA-G-RRT* from the robot to it, with its recoveries (a bigger budget, wider barriers), or
    the last epoch's route, joined to the robot, where it keeps the planner's rules on the map in
    force (`keep_route`);
@@ -108,6 +110,10 @@ class NavigationConfig:
     max_retraces: int = 5
     """How many times a cornered robot may walk back over its trail in one run
     (`recoveries.retrace_target`); 0 ends the run cornered, as the paper's loop does."""
+    goal_approach_m: float = 2.0
+    """A goal the map in force leaves no room for the feet is approached, not judged, while the
+    robot is farther than this from it: the planners plan to the nearest point with room within
+    half of it (`recoveries.goal_to_plan_to`), where the sensor sees the goal; 0: judged at once."""
     keep_route: bool = True
     """Keep the last epoch's global path while it keeps LDA-G-RRT*'s rules on the map in force
     (`global_rrt.follow_route`); False: plan afresh every epoch, as the paper's loop does."""
@@ -121,6 +127,8 @@ class NavigationConfig:
             raise ConfigError("max_retraces must be non-negative")
         if self.target_shift_max_m < 0:
             raise ConfigError("target_shift_max_m must be non-negative")
+        if not self.goal_approach_m >= 0:
+            raise ConfigError("goal_approach_m must be non-negative")
         self.safety_limits()  # limits that cannot be derived are refused now, not mid-run
 
     def safety_limits(self) -> SafetyLimits:
@@ -179,6 +187,10 @@ class EpochPlan(NamedTuple):
     looked: tuple[np.ndarray, np.ndarray] | None = None
     """The look's samples ((k, 2), (k,)) at the foothold the robot stopped before, or at the first
     foothold of a plan it could not start: data for the map (`Look`)."""
+    goal_approach: bool = False
+    """`goal_seen` is not the goal but a point near it with room for the feet: the map leaves the
+    goal none, and the robot is farther than `goal_approach_m` from it (`recoveries.goal_to_plan_to`);
+    standing there is no success."""
 
 
 class Look(NamedTuple):
@@ -206,15 +218,18 @@ class Navigator:
         self.retraces = 0
         self.route: np.ndarray | None = None  # the last EXACT global path, for `keep_route`
         self.idle = 0  # epochs in a row that walked no step (the first step rejected or refused)
+        self.approaching = False  # the last epoch planned to a point near a goal without room (`goal_approach_m`)
 
     def epoch(self, index: int, robot: RobotState, world: MapInForce, budget: int | None = None) -> EpochPlan:
         """Plan and walk one epoch (see the module docstring); `budget` caps the steps walked."""
         cfg, lim = self.config, self.limits
         timings = {"global_plan_s": 0.0, "local_plan_s": 0.0, "psp_s": 0.0, "sim_s": 0.0}
         t0 = time.perf_counter()
-        goal_seen = recoveries.goal_with_foot_room(world.foot, self.goal, lim.z_safe, cfg.target_shift_max_m,
-                                                   world.plain_foot)
         pose = robot.pose
+        goal_seen, approach = recoveries.goal_to_plan_to(world.foot, self.goal, pose, lim.z_safe,
+                                                         cfg.target_shift_max_m, cfg.goal_approach_m, world.plain_foot)
+        if approach != self.approaching:
+            self.route, self.approaching = None, approach  # a route to another point
 
         def global_plan_on(height_map) -> tuple[GlobalPlan, float]:
             def plan(g_cfg: GlobalPlannerConfig, limits: SafetyLimits) -> GlobalPlan:
@@ -233,7 +248,7 @@ class Navigator:
 
         def ended(failure: str, category: str, waypoint=None, target=None, lplan=None, local_map=None) -> EpochPlan:
             cornered = EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, None, None,
-                                 failure, timings, category, global_map)
+                                 failure, timings, category, global_map, goal_approach=approach)
             if category != "cornered":
                 return cornered
             return self.retrace(cornered, robot, world) or cornered
@@ -289,7 +304,7 @@ class Navigator:
                     X, z = self.look.samples(first[None, :])
                     seen = (X[0], z[0])
                 return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, None,
-                                 None, timings, None, global_map, looked=seen)
+                                 None, timings, None, global_map, looked=seen, goal_approach=approach)
             n_walk = infeasible
         if budget is not None:
             n_walk = min(n_walk, budget)
@@ -308,7 +323,7 @@ class Navigator:
             return ended(f"no walkable plan in {self.idle} epochs in a row: the last one's first foothold was "
                          f"refused", "cornered", waypoint, target, lplan, local_map)
         return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, walk,
-                         walk.failure, timings, walk.category, global_map, looked=seen)
+                         walk.failure, timings, walk.category, global_map, looked=seen, goal_approach=approach)
 
     def _walk_looking(self, path: np.ndarray, sp: StepPlan, n_walk: int, index: int, robot: RobotState,
                       world: MapInForce, unconfirmed_next: bool = False) -> tuple[Walk, tuple | None]:
@@ -482,4 +497,5 @@ def epoch_fields(ep: EpochPlan) -> dict[str, Any]:
             "local_map": ep.local_map, "global_map": ep.global_map, "recovery": ep.recovery,
             "steps_walked": 0 if ep.walk is None else ep.walk.walked,
             "foothold_stop": ep.walk is not None and ep.walk.stopped,
-            "looked": 0 if ep.looked is None else int(np.isfinite(ep.looked[1]).sum())}
+            "looked": 0 if ep.looked is None else int(np.isfinite(ep.looked[1]).sum()),
+            "goal_approach": ep.goal_approach}

@@ -1,7 +1,9 @@
 """What the navigation loop does when a plan cannot be made as asked: each recovery is one function.
 
 - `goal_with_foot_room`: a goal without room for the feet on the map in force is replaced by the
-  nearest point that has it (at most `target_shift_max_m` away);
+  nearest point that has it (at most `target_shift_max_m` away); `goal_to_plan_to`: one with no
+  such point is approached, while the robot is farther than `goal_approach_m` from it, by way of
+  the nearest point with room within half that distance;
 - `retry_with_bigger_budget`: LDA-G-RRT* that did not reach the goal (APPROXIMATE) or did not
   leave the start (TIMEOUT) runs again with `GLOBAL_RETRY_FACTOR` times its iterations;
 - `widen_barriers`: LDA-G-RRT* whose tree cannot leave the start inside its safety barriers
@@ -74,6 +76,19 @@ def goal_with_foot_room(foot: FootprintMap, goal: np.ndarray, z_safe: float, max
     """The point nearest `goal` within `max_shift_m` whose footprint height is at most z_safe on
     `foot`, else on `plain` (the footprint without the feet's caution), else the goal itself."""
     return clear_point(goal, z_safe, max_shift_m, foot, plain)[0]
+
+
+def goal_to_plan_to(foot: FootprintMap, goal: np.ndarray, pose: np.ndarray, z_safe: float, max_shift_m: float,
+                    approach_m: float, plain: FootprintMap | None = None) -> tuple[np.ndarray, bool]:
+    """(point, approach): the goal as the feet allow it (`goal_with_foot_room`, approach False);
+    but where neither map leaves it room and the robot stands farther than `approach_m` from it,
+    the nearest point within approach_m / 2 of it with room on `plain` (else `foot`), approach
+    True: the map far from the robot is a guess, and the goal is judged from nearer."""
+    seen, room = clear_point(goal, z_safe, max_shift_m, foot, plain)
+    if room is not None or approach_m <= 0 or np.hypot(*(np.asarray(pose)[:2] - goal)) <= approach_m:
+        return seen, False
+    near = (plain or foot).nearest_clear(goal, z_safe, approach_m / 2)
+    return (seen, False) if near is None else (near, True)
 
 
 def clear_point(xy: np.ndarray, z_safe: float, max_shift_m: float, foot: FootprintMap,

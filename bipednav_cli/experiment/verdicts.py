@@ -41,13 +41,14 @@ class Verdict(NamedTuple):
 
 def verdict(epoch: EpochPlan, robot: RobotState, goal_radius_m: float, max_steps: int | None = None) -> Verdict:
     """How the run stands after `epoch`, the robot now `robot`: at the goal's foot-room point or
-    within `goal_radius_m` of the goal as the map allows the feet (reached), any failure (with
-    its category), or the step budget spent."""
+    within `goal_radius_m` of the goal as the map allows the feet (reached; a point planned to
+    on the way to a goal without room, `EpochPlan.goal_approach`, is not), any failure (with its
+    category), or the step budget spent."""
     if epoch.failure == recoveries.AT_GOAL:
         return Verdict(True, f"reached the goal's nearest point with room for the feet in {robot.steps} steps", "reached")
     if epoch.failure is not None:
         return Verdict(False, epoch.failure, epoch.category or "other")
-    if np.hypot(*(robot.pose[:2] - epoch.goal_seen)) <= goal_radius_m:
+    if not epoch.goal_approach and np.hypot(*(robot.pose[:2] - epoch.goal_seen)) <= goal_radius_m:
         return Verdict(True, f"reached the goal in {robot.steps} steps", "reached")
     if max_steps is not None and robot.steps >= max_steps:
         return Verdict(False, f"step budget of {max_steps} steps ran out", "budget_spent")
