@@ -56,7 +56,8 @@ def test_a_look_corrects_the_map_by_its_samples_mean_residual():
     np.testing.assert_allclose(z[:2], world.belief.height(points[:2]) + 0.02, atol=1e-9)
     assert np.isnan(z[2])  # off the map
     truth[1, 0] = np.nan  # a sample that saw nothing counts for nothing
-    assert world.looked_heights(points, samples, truth)[1] == pytest.approx(float(world.belief.height(points[1])) + 0.02)
+    expected = float(world.belief.height(points[1])) + 0.02
+    assert world.looked_heights(points, samples, truth)[1] == pytest.approx(expected)
 
 
 def test_a_look_refuses_a_foot_even_the_first_and_beside_a_foothold():
