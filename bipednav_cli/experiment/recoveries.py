@@ -87,7 +87,7 @@ def goal_to_plan_to(foot: FootprintMap, goal: np.ndarray, pose: np.ndarray, z_sa
     seen, room = clear_point(goal, z_safe, max_shift_m, foot, plain)
     if room is not None or approach_m <= 0 or np.hypot(*(np.asarray(pose)[:2] - goal)) <= approach_m:
         return seen, False
-    near = (plain or foot).nearest_clear(goal, z_safe, approach_m / 2)
+    near = (plain if plain is not None else foot).nearest_clear(goal, z_safe, approach_m / 2)
     return (seen, False) if near is None else (near, True)
 
 
