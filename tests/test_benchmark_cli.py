@@ -424,7 +424,8 @@ def test_more_seeds_extend_a_fixed_sweep_and_keep_its_runs(baseline, tmp_path, c
     assert "3 runs (1 run now, 2 resumed)" in stdout
     pd.testing.assert_frame_equal(_rows(out).iloc[:2], _rows(baseline))
     assert list(_rows(out)["seed"]) == [0, 1, 2]
-    assert json.loads((out / "sweep.json").read_text())["arguments"]["seeds"] == 3
+    manifest = json.loads((out / "sweep.json").read_text())
+    assert manifest["arguments"]["seeds"] == 3 and manifest["extended_from"]["arguments"]["seeds"] == 2
     # the extended sweep resumes as itself
     code, stdout, _ = run_cli(["benchmark", "--kernel", "rbf", "--terrain", "hills", "--seeds", "3", "--jobs", "1",
                                "--resume", "--out", str(out)] + SETS, capsys)

@@ -246,9 +246,10 @@ class Navigator:
         self.route = gplan.path if gplan.status is PlannerStatus.EXACT and factor == 1.0 else None
         timings["global_plan_s"] = time.perf_counter() - t0
 
-        def ended(failure: str, category: str, waypoint=None, target=None, lplan=None, local_map=None) -> EpochPlan:
+        def ended(failure: str, category: str, waypoint=None, target=None, lplan=None, local_map=None,
+                  looked=None) -> EpochPlan:
             cornered = EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, None, None,
-                                 failure, timings, category, global_map, goal_approach=approach)
+                                 failure, timings, category, global_map, looked=looked, goal_approach=approach)
             if category != "cornered":
                 return cornered
             return self.retrace(cornered, robot, world) or cornered
@@ -265,6 +266,9 @@ class Navigator:
                          waypoint)
         there = recoveries.at_local_target(pose, waypoint, target, goal_seen, cfg.local_planner.search.goal_radius_m,
                                            cfg.goal_radius_m)
+        if there == recoveries.AT_GOAL and approach:
+            there = (f"the robot stands at ({target[0]:.2f}, {target[1]:.2f}) near the goal, which the map leaves "
+                     f"no room for the feet")
         if there is not None:
             return ended(there, None if there == recoveries.AT_GOAL else "cornered", waypoint, target)
         t0 = time.perf_counter()
@@ -299,9 +303,8 @@ class Navigator:
                                  "cornered", waypoint, target, lplan, local_map)
                 # It stands, and looks at where its first foot was to go (the map learns from it).
                 seen = None
-                if self.look is not None:
-                    first = sp.footsteps[1, :2] if np.isfinite(sp.footsteps[1, :2]).all() else lplan.path[1, :2]
-                    X, z = self.look.samples(first[None, :])
+                if self.look is not None and np.isfinite(sp.footsteps[1, :2]).all():
+                    X, z = self.look.samples(sp.footsteps[1:2, :2])
                     seen = (X[0], z[0])
                 return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, None,
                                  None, timings, None, global_map, looked=seen, goal_approach=approach)
@@ -321,7 +324,7 @@ class Navigator:
         self.idle = 0 if walk.walked > 0 or walk.robot is None else self.idle + 1
         if self.idle >= MAX_IDLE_EPOCHS:
             return ended(f"no walkable plan in {self.idle} epochs in a row: the last one's first foothold was "
-                         f"refused", "cornered", waypoint, target, lplan, local_map)
+                         f"refused", "cornered", waypoint, target, lplan, local_map, seen)
         return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, walk,
                          walk.failure, timings, walk.category, global_map, looked=seen, goal_approach=approach)
 
@@ -349,9 +352,9 @@ class Navigator:
     def retrace(self, cornered: EpochPlan, robot: RobotState, world: MapInForce) -> EpochPlan | None:
         """The cornered epoch turned into a walk back over the robot's trail, or None (no retrace
         left, a walker that cannot walk backward, no pose to leave from, or a backward plan whose
-        first step is infeasible). The pose walked back to is `recoveries.retrace_target`'s: one
-        from which LDA-G-RRT* finds a route (EXACT, stopping at its first) with a reachable local
-        waypoint, and LDA-L-RRT*, on 1 / `recoveries.RETRACE_CHECK_DIVISOR` of its iterations, an
+        first step is infeasible or refused by the look). The pose walked back to is
+        `recoveries.retrace_target`'s: one from which LDA-G-RRT* finds a route (EXACT, stopping at
+        its first) with a reachable local waypoint, and LDA-L-RRT*, on 1 / `recoveries.RETRACE_CHECK_DIVISOR` of its iterations, an
         EXACT plan to it (a global path may turn round where the feet cannot). The robot stops,
         walks `recoveries.backward_path` (set off at the nominal apex velocity, its stance foot's
         name swapped) and, back there, faces the way it faced then and sets off again at the
@@ -406,6 +409,8 @@ class Navigator:
         behind = RobotState(path[0], loc.nominal_apex_velocity_m_s, recoveries.other_foot(robot.stance), robot.steps,
                             footholds=robot.footholds)
         walk, seen = self._walk_looking(path, sp, n_walk, cornered.index, behind, world)
+        if walk.walked == 0 and walk.failure is None:
+            return None  # the look refused the first foot back
         if walk.execution is not None:
             timings["sim_s"] += walk.execution.wall_s
         if walk.robot is not None:

@@ -69,14 +69,19 @@ def open_sweep(sweep: Sweep, out_dir: Path, *, resume: bool) -> dict[str, dict[s
 
 def write_manifest(sweep: Sweep, out_dir: Path) -> None:
     """Write `out_dir`/sweep.json (arguments and candidate jobs) unless it is there already with
-    the same arguments (`open_sweep` lets only a sweep extended by more seeds differ)."""
+    the same arguments (`open_sweep` lets only a sweep extended by more seeds differ: its first
+    arguments and provenance are kept under `extended_from`)."""
     path = Path(out_dir) / MANIFEST
+    earlier = None
     if path.is_file():
         try:
-            if json.loads(path.read_text()).get("arguments") == _plain(sweep.identity()):
-                return
+            old = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise OutputError(f"cannot read {path}: {exc}") from None
+        if old.get("arguments") == _plain(sweep.identity()):
+            return
+        # Extended: the kept runs came from the sweep as it was first written.
+        earlier = old.get("extended_from") or {k: old.get(k) for k in ("arguments", "versions", "git_revision", "host")}
     write_json_atomic(path, {
         "version": MANIFEST_VERSION,
         "arguments": sweep.identity(),
@@ -86,6 +91,7 @@ def write_manifest(sweep: Sweep, out_dir: Path) -> None:
         "jobs": [{"run_id": j.run_id, "kernel": j.kernel, "terrain": j.terrain_name, "seed": j.seed,
                   "retrain_every_steps": j.retrain_every} for j in sweep.candidate_jobs()],
         **provenance(),
+        **({"extended_from": earlier} if earlier is not None else {}),
     })
 
 

@@ -67,8 +67,9 @@ class Walk(NamedTuple):
     category: str | None = None
     """The failure's category (a key of `records.OUTCOMES`), or None."""
     stopped: bool = False
-    """The walk stopped before a planned foothold that its own footholds showed to be too high
-    (`MapInForce.walkable_steps`), or that the phase-space plan could not confirm below z_safe
+    """The walk stopped before a planned foothold that its own footholds or the sensor's look
+    showed to be too high or off its planned height (`MapInForce.walkable_steps`), or that the
+    phase-space plan could not confirm below z_safe
     (FOOTHOLD_TOO_HIGH): the map is wrong or unsure there, and a retrain is due."""
 
 

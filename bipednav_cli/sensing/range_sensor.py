@@ -50,7 +50,9 @@ class SensorConfig:
 
 
 class RangeSensor:
-    """Samples `terrain` around the robot with the generator it is given (the run's sensor stream)."""
+    """Samples `terrain` around the robot with the generator it is given (the run's sensor
+    stream); the look draws from `look_rng` (the episode gives it the run's look stream; without
+    one it shares the sensor's, and the paper's samples then depend on the looks)."""
 
     def __init__(self, terrain: Terrain, config: SensorConfig, rng: np.random.Generator,
                  look_rng: np.random.Generator | None = None) -> None:
