@@ -112,8 +112,9 @@ def test_walking_onto_an_unseen_wall_is_recorded_not_raised():
     z[:, np.argmin(np.abs(x - 0.0))] = 0.4
     z[:8, :] = 0.0  # a way round exists, so the global planner has a goal to aim at
     wall = Terrain("wall", z, default_start=(-3.0, 0.0, 0.0), default_goal=(3.0, 0.0))
-    # The robot never senses (and the prior is a handful of points), so its map misses the wall.
-    cfg = _config("rbf", "sampling.samples=20", "sensor.samples_per_step=0")
+    # The robot never senses nor looks (and the prior is a handful of points), so its map misses
+    # the wall (tests/test_look.py has the robot that looks stop before it).
+    cfg = _config("rbf", "sampling.samples=20", "sensor.samples_per_step=0", "sensor.look_samples=0")
     res = run_episode(wall, cfg, 0)
     assert not res.reached_goal
     # the foot lands on the wall's flank, where the map saw flat ground: above z_safe, or more

@@ -49,7 +49,7 @@ from ..planning import (GlobalPlan, GlobalPlannerConfig, LocalPlan, LocalPlanner
 from . import recoveries
 from .mapping import SamplingConfig
 from .verdicts import status_category, verdict
-from .walk import RobotState, Walk, Walker
+from .walk import Look, RobotState, Walk, Walker
 from .world import MapInForce, TraversabilityConfig, measured_heights
 
 MAX_IDLE_EPOCHS = 5
@@ -192,13 +192,6 @@ class EpochPlan(NamedTuple):
     goal none, and the robot is farther than `goal_approach_m` from it (`recoveries.goal_to_plan_to`);
     standing there is no success."""
 
-
-class Look(NamedTuple):
-    """The sensor's look at planned footholds (`RangeSensor.look`): `samples(points (n, 2))` ->
-    ((n, k, 2), (n, k)), and the std of a look's height estimate."""
-
-    samples: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
-    std_m: float
 
 
 class Navigator:

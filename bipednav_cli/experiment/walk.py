@@ -1,5 +1,5 @@
 """What the navigation loop knows of the robot between epochs (`RobotState`) and how a walker
-walks an epoch's phase-space plan (`Walker`, `Walk`, `StepCheck`); the walkers themselves are in
+walks an epoch's phase-space plan (`Walker`, `Walk`, `StepCheck`, `Look`); the walkers themselves are in
 `walkers`."""
 
 from __future__ import annotations
@@ -71,6 +71,14 @@ class Walk(NamedTuple):
     showed to be too high or off its planned height (`MapInForce.walkable_steps`), or that the
     phase-space plan could not confirm below z_safe
     (FOOTHOLD_TOO_HIGH): the map is wrong or unsure there, and a retrain is due."""
+
+
+class Look(NamedTuple):
+    """The sensor's look at planned footholds (`RangeSensor.look`): `samples(points (n, 2))` ->
+    ((n, k, 2), (n, k)), and the std of a look's height estimate."""
+
+    samples: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+    std_m: float
 
 
 StepCheck = Callable[[np.ndarray, np.ndarray], int]
