@@ -211,7 +211,6 @@ class Navigator:
         self.retraces = 0
         self.route: np.ndarray | None = None  # the last EXACT global path, for `keep_route`
         self.idle = 0  # epochs in a row that walked no step (the first step rejected or refused)
-        self.approaching = False  # the last epoch planned to a point near a goal without room (`goal_approach_m`)
 
     def epoch(self, index: int, robot: RobotState, world: MapInForce, budget: int | None = None) -> EpochPlan:
         """Plan and walk one epoch (see the module docstring); `budget` caps the steps walked."""
@@ -221,8 +220,6 @@ class Navigator:
         pose = robot.pose
         goal_seen, approach = recoveries.goal_to_plan_to(world.foot, self.goal, pose, lim.z_safe,
                                                          cfg.target_shift_max_m, cfg.goal_approach_m, world.plain_foot)
-        if approach != self.approaching:
-            self.route, self.approaching = None, approach  # a route to another point
 
         def global_plan_on(height_map) -> tuple[GlobalPlan, float]:
             def plan(g_cfg: GlobalPlannerConfig, limits: SafetyLimits) -> GlobalPlan:
