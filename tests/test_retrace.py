@@ -246,3 +246,58 @@ def test_the_walk_back_looks_before_each_foot_too(pocket):
     # the trail's plan puts that foot at 0 m; the look sees it more than dz_safe higher
     foot = ep.step_plan.footsteps[ep.walk.walked + 1, :2]
     assert float(np.mean(z_seen)) > cfg.safety_limits().dz_safe and np.all(np.hypot(*(X_seen - foot).T) <= 0.05)
+
+
+def test_walked_height_change_is_the_largest_change_on_the_stretch_walked_back():
+    feet = np.array([[0.0, 0.0, 0.0], [0.2, 0.0, 0.06], [0.4, 0.0, 0.02], [0.6, 0.0, np.nan], [0.8, 0.0, 0.05]])
+    assert recoveries.walked_height_change(feet, 1) == 0.0  # the one pair has an unmeasured foot
+    assert recoveries.walked_height_change(feet, 3) == pytest.approx(0.04)
+    assert recoveries.walked_height_change(feet, 4) == pytest.approx(0.06)
+    assert recoveries.walked_height_change(feet, 0) == 0.0 and recoveries.walked_height_change(feet[:0], 3) == 0.0
+
+
+def _trail_feet(cfg: NavigationConfig, terrain: Terrain, trail: np.ndarray, z_left_m: float = 0.0) -> np.ndarray:
+    """The feet of the forward walk along `trail`, the left ones measuring `z_left_m` (a side slope)."""
+    forward = plan_steps(trail, lambda xs, ys: terrain.height(np.stack([xs, ys], -1)), cfg.locomotion,
+                         limits=cfg.safety_limits(), first_stance="left")
+    z = np.where(np.asarray(forward.foot[1:]) == "left", z_left_m, terrain.height(forward.footsteps[1:, :2]))
+    return np.column_stack([forward.footsteps[1:, :2], z]), forward.foot[-1]
+
+
+def test_the_walk_back_walks_a_height_change_it_walked_even_above_dz_safe(pocket):
+    # The feet measured 6 cm between left and right (a side slope the map made gentler): the
+    # forward walk took those steps, and the walk back takes them again instead of refusing its
+    # first step on dz_safe (5.05 cm).
+    cfg = NavigationConfig()
+    trail = _cornered_robot(cfg).trail
+    feet, stance = _trail_feet(cfg, pocket, trail, 0.06)
+    assert recoveries.walked_height_change(feet, 4) > cfg.safety_limits().dz_safe
+    robot = RobotState(trail[-1], cfg.locomotion.nominal_apex_velocity_m_s, stance, len(trail) - 1, trail, feet)
+    ep = _navigator(cfg, pocket).epoch(0, robot, _world(pocket, cfg))
+    assert ep.recovery == "retrace" and ep.failure is None and ep.walk.walked >= 4
+    rise = np.abs(np.diff(ep.step_plan.footsteps[:ep.walk.walked + 1, 2]))
+    assert rise.max() > cfg.safety_limits().dz_safe and rise.max() <= 0.06 + 1e-9
+
+
+def test_where_a_foot_stood_its_measurement_outranks_the_look(pocket):
+    from bipednav_cli.experiment.navigation import Look
+    from bipednav_cli.sensing import RangeSensor, SensorConfig
+
+    # The look sees 0.3 m on the trail 0.3 to 0.7 m behind the robot, where its feet measured
+    # flat ground: the walk back goes over it (a robot without footholds stops there, above).
+    z = pocket.elevation_m.copy()
+    xx, yy = np.meshgrid(X, X)
+    z[(xx >= -0.7) & (xx <= -0.3) & (np.abs(yy) <= 0.5)] = 0.3
+    sensor = RangeSensor(Terrain("seen", z), SensorConfig(), rng(0, "sensor"), rng(0, "look"))
+    cfg = NavigationConfig()
+    trail = _cornered_robot(cfg).trail
+    feet, stance = _trail_feet(cfg, pocket, trail)
+    walker = SimulatorWalker(make_simulator("pipm", ZeroModelError()), pocket, cfg.safety_limits(), 0,
+                             cfg.locomotion, walks_backward=True)
+    nav = Navigator(cfg, np.asarray(pocket.default_goal, float), walker, global_rng=rng(0, "global_rrt"),
+                    local_rng=rng(0, "local_rrt"), model_error=ZeroModelError(), max_steps=600,
+                    look=Look(sensor.look, sensor.look_std_m))
+    robot = RobotState(trail[-1], cfg.locomotion.nominal_apex_velocity_m_s, stance, len(trail) - 1, trail, feet)
+    ep = nav.epoch(0, robot, _world(pocket, cfg))
+    assert ep.recovery == "retrace" and ep.failure is None and not ep.walk.stopped
+    assert min(s.foothold_m[0] for s in ep.walk.execution.steps) < -0.7

@@ -50,7 +50,7 @@ from . import recoveries
 from .mapping import SamplingConfig
 from .verdicts import status_category, verdict
 from .walk import Look, RobotState, Walk, Walker
-from .world import MapInForce, TraversabilityConfig, measured_heights
+from .world import MapInForce, TraversabilityConfig, measured_heights, stood_or_looked
 
 MAX_IDLE_EPOCHS = 5
 """Epochs in a row whose local plan's first step the phase-space plan rejects before the robot is
@@ -329,6 +329,8 @@ class Navigator:
         looked = None if self.look is None else self.look.samples(ahead[:, :2])
         z_look = None if looked is None else world.looked_heights(ahead[:, :2], *looked)
         std = 0.0 if self.look is None else self.look.std_m
+        if z_look is not None:
+            z_look, std = stood_or_looked(z_look, std, robot.footholds, ahead[:, :2], lim.foothold_radius_m)
         walk = self.walker.walk(path, sp, n_walk, index, robot,
                                 lambda planned, measured: world.walkable_steps(planned, measured, lim.z_safe,
                                                                                z_look, std, lim.dz_safe))
@@ -347,7 +349,7 @@ class Navigator:
         its first) with a reachable local waypoint, and LDA-L-RRT*, on 1 / `recoveries.RETRACE_CHECK_DIVISOR` of its iterations, an
         EXACT plan to it (a global path may turn round where the feet cannot). The robot stops,
         walks `recoveries.backward_path` (set off at the nominal apex velocity, its stance foot's
-        name swapped) and, back there, faces the way it faced then and sets off again at the
+        name swapped, height changes up to `recoveries.walked_height_change`'s) and, back there, faces the way it faced then and sets off again at the
         nominal velocity."""
         cfg, lim, loc = self.config, self.limits, self.config.locomotion
         if self.retraces >= cfg.max_retraces or not self.walker.walks_backward or len(robot.trail) < 2:
@@ -384,8 +386,10 @@ class Navigator:
         k, _ = found
         path = recoveries.backward_path(robot.trail, k)
         t0 = time.perf_counter()
+        walked_dz = recoveries.walked_height_change(robot.footholds, last - k)
         sp = plan_steps(path, measured_heights(world.belief, robot.footholds, lim.foothold_radius_m), loc,
-                        limits=lim, initial_apex_velocity_m_s=loc.nominal_apex_velocity_m_s,
+                        limits=dataclasses.replace(lim, dz_safe=max(lim.dz_safe, walked_dz)),
+                        initial_apex_velocity_m_s=loc.nominal_apex_velocity_m_s,
                         first_stance=recoveries.other_foot(robot.stance))
         timings["psp_s"] += time.perf_counter() - t0
         n_walk = len(path) - 1 if sp.first_infeasible is None else sp.first_infeasible

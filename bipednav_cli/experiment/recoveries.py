@@ -26,7 +26,10 @@
   locomotion limit: it is the forward walk's steps in reverse order (the same lengths, turns
   and height changes), walked facing the way the robot came from behind; its phase-space plan
   reads the heights its feet measured where they land near a foothold stood on
-  (`world.measured_heights`).
+  (`world.measured_heights`), and its height-change limit is dz_safe or the largest change the
+  feet measured on that stretch (`walked_height_change`), whichever is larger: the forward walk
+  checked dz_safe on the map's heights, and a step it took over a change the map made smaller
+  is walked back, not refused.
 """
 
 from __future__ import annotations
@@ -218,6 +221,16 @@ def retrace_target(trail: np.ndarray, leave_from: Callable[[int], GlobalPlan | N
         if gplan is not None:
             return last - back, gplan
     return None
+
+
+def walked_height_change(footholds: np.ndarray, steps: int) -> float:
+    """max |z_{i+1} - z_i| over the last `steps` + 1 footholds walked ((f, 3) x, y, measured z,
+    oldest first; unmeasured heights skipped), 0 when there is no such pair: the largest height
+    change the robot's feet measured on the stretch a walk back retraces."""
+    z = np.asarray(footholds, np.float64).reshape(-1, 3)[-(steps + 1):, 2] if steps > 0 else np.zeros(0)
+    rise = np.abs(np.diff(z))
+    rise = rise[np.isfinite(rise)]
+    return float(rise.max()) if len(rise) else 0.0
 
 
 def turned(pose: np.ndarray) -> np.ndarray:

@@ -171,7 +171,7 @@ class MapInForce:
         return out
 
     def walkable_steps(self, planned: np.ndarray, measured: np.ndarray, z_safe: float,
-                       looked: np.ndarray | None = None, looked_std_m: float = 0.0,
+                       looked: np.ndarray | None = None, looked_std_m: float | np.ndarray = 0.0,
                        plan_tolerance_m: float = math.inf) -> int:
         """How many of a walk's steps the robot takes before a planned foothold that the walk's
         own footholds, or a look at it, show to be too high, or a look shows to lie far from the
@@ -184,9 +184,9 @@ class MapInForce:
         p_k, z_k the k-th planned foothold and its planned height (`planned` (n, 2) or (n, 3); the
         last test needs the height), f_j, r_j the walk's measured footholds (n, 3) and their
         residuals on this map, c the map's own correction, z_look the height a look gave p_k
-        (`looked_heights`, (n,), NaN: not looked at; a look sees the spot itself, so it is tested
-        on ground a foot stood on nearby as well: on a slope, 5 cm from a foothold can be 1 cm
-        higher); n when there is none. Step 0 has no new foothold before it, so only a look can
+        (`looked_heights`, (n,), NaN: not looked at) and looked_std_m its std (a scalar or (n,));
+        a look sees the spot itself, so it is tested on ground a foot stood on nearby as well: on
+        a slope, 5 cm from a foothold can be 1 cm higher; n when there is none. Step 0 has no new foothold before it, so only a look can
         refuse it."""
         planned = np.asarray(planned, np.float64)
         planned = planned.reshape(-1, planned.shape[-1] if planned.ndim > 1 else 2)
@@ -198,8 +198,10 @@ class MapInForce:
         too_high = np.zeros(n, bool)
         if looked is not None:
             z_look = np.asarray(looked, np.float64).reshape(-1)[:n]
+            std = np.asarray(looked_std_m, np.float64)
+            std = std.reshape(-1)[:len(z_look)] if std.ndim else std
             with np.errstate(invalid="ignore"):
-                wrong = z_look + self.traversability.foot_kappa * looked_std_m > z_safe
+                wrong = z_look + self.traversability.foot_kappa * std > z_safe
                 if planned.shape[1] > 2:
                     wrong |= np.abs(z_look - planned[:, 2]) > plan_tolerance_m
                 too_high = inside & wrong
@@ -242,25 +244,42 @@ def _with_means(footholds: np.ndarray | None) -> np.ndarray:
     return f if f.shape[1] == 4 else np.column_stack([f[:, :3], np.full(len(f), np.nan)])
 
 
-def measured_heights(base: GridMap, footholds: np.ndarray,
-                     radius_m: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """Heights (xs, ys) -> z: z = z_k of the nearest foothold k stood on (x_k, y_k, z_k measured
-    by the foot) when ||(x, y) - (x_k, y_k)|| <= radius_m, else `base`'s height there. A foot
-    that lands again where it landed before stands on ground it has measured, whatever a refit
-    made of the map there."""
+def foothold_heights(footholds: np.ndarray, points_xy: np.ndarray, radius_m: float) -> np.ndarray:
+    """At each point p (n, 2): z_k of the nearest foothold k stood on ((f, 3) x_k, y_k, z_k
+    measured by the foot; unmeasured ones skipped) when ||p - (x_k, y_k)|| <= radius_m, else NaN."""
     footholds = np.asarray(footholds, np.float64).reshape(-1, 3)
     known = footholds[np.isfinite(footholds[:, 2])]
-    index = cKDTree(known[:, :2]) if len(known) else None
+    xy = np.asarray(points_xy, np.float64).reshape(-1, 2)
+    z = np.full(len(xy), np.nan)
+    finite = np.isfinite(xy).all(axis=-1)  # a point of NaN has no foothold near it
+    if len(known) and finite.any():
+        dist, k = cKDTree(known[:, :2]).query(xy[finite], distance_upper_bound=radius_m)
+        near = np.isfinite(dist)
+        z[np.flatnonzero(finite)[near]] = known[k[near], 2]
+    return z
+
+
+def stood_or_looked(z_look: np.ndarray, looked_std_m: float, footholds: np.ndarray, points_xy: np.ndarray,
+                    radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(z, std) at each point (n, 2): where a foothold stood on lies within radius_m, the height
+    the foot measured there with std 0 (`foothold_heights`: a foot's contact outranks a look),
+    else the look's height `z_look` (n,) with its std."""
+    stood = foothold_heights(footholds, points_xy, radius_m)
+    known = np.isfinite(stood)
+    return np.where(known, stood, z_look), np.where(known, 0.0, looked_std_m)
+
+
+def measured_heights(base: GridMap, footholds: np.ndarray,
+                     radius_m: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Heights (xs, ys) -> z: `foothold_heights` where a foothold stood on lies within
+    radius_m, else `base`'s height there. A foot that lands again where it landed before stands
+    on ground it has measured, whatever a refit made of the map there."""
 
     def height(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         xy = np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], axis=-1)
         z = np.asarray(base.height(xy), np.float64).copy()
-        finite = np.isfinite(xy).all(axis=-1)  # a point of NaN has no foothold near it
-        if index is not None and finite.any():
-            dist, k = index.query(xy[finite], distance_upper_bound=radius_m)
-            near = np.isfinite(dist)
-            z[np.flatnonzero(finite.reshape(-1))[near]] = known[k[near], 2]
-        return z
+        stood = foothold_heights(footholds, xy, radius_m).reshape(z.shape)
+        return np.where(np.isfinite(stood), stood, z)
 
     return height
 
