@@ -1,4 +1,5 @@
-"""`bipednav report`: the paper's Table I and Fig. 9 from a sweep folder's records."""
+"""`bipednav report`: the paper's Table I and Fig. 9 from a sweep folder's records, as text or
+one web page, or two sweeps side by side."""
 
 from __future__ import annotations
 
@@ -9,32 +10,67 @@ import typer
 
 
 def report_command(
-    folder: Annotated[Path, typer.Argument(help="A `bipednav benchmark --out` folder.", show_default=False)],
+    folders: Annotated[list[Path], typer.Argument(help="A `bipednav benchmark --out` folder, or two to compare (A then B).", show_default=False)],
     *,
-    fmt: Annotated[str, typer.Option("--format", help="md, csv or latex.")] = "md",
-    out: Annotated[Optional[Path], typer.Option("--out", help="Write the table here (default: stdout); Fig. 9 goes beside it as <stem>_fig9.png.", dir_okay=False)] = None,
+    fmt: Annotated[str, typer.Option("--format", help="md, csv, latex or html (two folders: md, csv or html).")] = "md",
+    out: Annotated[Optional[Path], typer.Option("--out", help="Write the report here (default: stdout); with md, csv or latex Fig. 9 goes beside it as <stem>_fig9.png.", dir_okay=False)] = None,
+    assets: Annotated[Optional[Path], typer.Option("--assets", help="html: copy each run's figure into this folder and link it, instead of embedding it.", file_okay=False)] = None,
 ) -> None:
-    """Aggregate a sweep's run records into Table I (ours beside the paper's) and Fig. 9."""
+    """Aggregate a sweep's run records into Table I (ours beside the paper's) and Fig. 9, or
+    compare two sweeps run by run."""
+    from ..errors import BipednavError
     from ..outputs import atomic_file, check_writable
-    from ..records import FIG9_PNG
-    from ..report.epoch_figure import epoch_figure, fig9_data
-    from ..report.table import FORMATS, load_sweep, render
+    from ..report.table import FORMATS, load_sweep
 
     FORMATS.get(fmt)
-    records = load_sweep(folder)
+    if len(folders) > 2:
+        raise BipednavError(f"report takes one sweep folder, or two to compare; got {len(folders)}")
+    if fmt != "html" and assets is not None:
+        raise BipednavError("--assets goes with --format html")
     if out is not None:
         check_writable(out.parent)
-    text = render(records, fmt)
-    fig_path = folder / FIG9_PNG if out is None else out.with_name(f"{out.stem}_{FIG9_PNG}")
-    fig = fig9_data(records)
-    if fig is not None:
-        with atomic_file(fig_path) as tmp:
-            epoch_figure(fig, tmp)
+    if len(folders) == 2:
+        from ..report.compare import COMPARISON_FORMATS, render_comparison
+
+        if fmt not in COMPARISON_FORMATS:
+            raise BipednavError(f"two sweeps compare as {', '.join(COMPARISON_FORMATS)}, not {fmt!r}")
+        if assets is not None:
+            raise BipednavError("--assets goes with the report of one sweep")
+        text = render_comparison(load_sweep(folders[0]), load_sweep(folders[1]), fmt)
+        _emit(text, out, atomic_file)
+        return
+    folder = folders[0]
+    if fmt == "html":
+        from ..report.html import render_html
+
+        records = load_sweep(folder)
+        if assets is not None:
+            check_writable(assets)
+        page_dir = Path.cwd() if out is None else out.parent
+        _emit(render_html(records, assets, page_dir), out, atomic_file)
+        return
+    records = load_sweep(folder)
+    _emit(FORMATS.get(fmt)(records), out, atomic_file)
+    _fig9(records, folder, out, atomic_file)
+
+
+def _emit(text: str, out: Path | None, atomic_file) -> None:
     if out is None:
         typer.echo(text, nl=False)
-    else:
-        with atomic_file(out) as tmp:
-            tmp.write_text(text)
-        typer.echo(f"wrote {out}")
-    if fig is not None:
-        typer.echo(f"wrote {fig_path}", err=out is None)
+        return
+    with atomic_file(out) as tmp:
+        tmp.write_text(text)
+    typer.echo(f"wrote {out}")
+
+
+def _fig9(records, folder: Path, out: Path | None, atomic_file) -> None:
+    from ..records import FIG9_PNG
+    from ..report.epoch_figure import epoch_figure, fig9_data
+
+    fig = fig9_data(records)
+    if fig is None:
+        return
+    fig_path = folder / FIG9_PNG if out is None else out.with_name(f"{out.stem}_{FIG9_PNG}")
+    with atomic_file(fig_path) as tmp:
+        epoch_figure(fig, tmp)
+    typer.echo(f"wrote {fig_path}", err=out is None)

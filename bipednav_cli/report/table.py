@@ -256,7 +256,8 @@ def success_table(records: SweepRecords) -> pd.DataFrame:
 # Rendering.
 
 
-def _fmt(x: float) -> str:
+def fmt_number(x: float) -> str:
+    """A table number: 4 significant digits, scientific outside [1e-2, 1e4), "-" for none."""
     if x is None or not np.isfinite(x):
         return "-"
     if x == 0:
@@ -266,15 +267,17 @@ def _fmt(x: float) -> str:
     return f"{x:.4g}"
 
 
-def _cell(row: pd.Series) -> str:
+def fmt_stat(row: pd.Series) -> str:
+    """A Table I cell: "mean [ci_low, ci_high]", "mean (n=1)" or "-" (`kernel_table` row)."""
     if row["n"] == 0:
         return "-"
     if not np.isfinite(row["ci_low"]):
-        return f"{_fmt(row['mean'])} (n=1)"
-    return f"{_fmt(row['mean'])} [{_fmt(row['ci_low'])}, {_fmt(row['ci_high'])}]"
+        return f"{fmt_number(row['mean'])} (n=1)"
+    return f"{fmt_number(row['mean'])} [{fmt_number(row['ci_low'])}, {fmt_number(row['ci_high'])}]"
 
 
-def _scope_grid(table: pd.DataFrame, scope: str, with_paper: bool) -> tuple[list[str], list[list[str]]]:
+def scope_grid(table: pd.DataFrame, scope: str, with_paper: bool) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of Table I for one scope of `kernel_table` (with the paper's columns)."""
     part = table[table["scope"] == scope]
     kernels = list(dict.fromkeys(part["kernel"]))
     header = ["metric"]
@@ -291,14 +294,15 @@ def _scope_grid(table: pd.DataFrame, scope: str, with_paper: bool) -> tuple[list
         line = [row.label]
         for k in kernels:
             r = part[(part["kernel"] == k) & (part["metric"] == row.column)].iloc[0]
-            line.append(_cell(r))
+            line.append(fmt_stat(r))
             if with_paper:
-                line.append(_fmt(r["paper"]))
+                line.append(fmt_number(r["paper"]))
         body.append(line)
     return header, body
 
 
-def _success_grid(success: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+def success_grid(success: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the success rates (`success_table`): reached / runs (rate [Wilson])."""
     terrains = list(dict.fromkeys(success["terrain"]))
     header = ["kernel"] + terrains
     body = []
@@ -314,11 +318,13 @@ def _success_grid(success: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     return header, body
 
 
-def _failure_grid(records: SweepRecords) -> tuple[list[str], list[list[str]]]:
+def outcome_grid(records: SweepRecords) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the failure table (`outcomes.failure_grid` of the sweep's runs)."""
     return failure_grid(outcome_table(records.runs, kernels_of(records.runs)), kernel_label)
 
 
-def _cadence_grid(cadences: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+def cadence_grid(cadences: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the retrain cadence per kernel and terrain (cadences.csv)."""
     header = ["kernel", "terrain", "reached", "retrain every # steps", "successes", "levels tried", "attempts"]
     body = [[kernel_label(r.kernel), r.terrain, "yes" if r.reached else "no",
              str(r.retrain_every_steps), f"{r.successes}/{r.runs_at_cadence}", str(r.levels_tried), str(r.attempts)]
@@ -326,7 +332,8 @@ def _cadence_grid(cadences: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     return header, body
 
 
-def _md_table(header: list[str], body: list[list[str]]) -> str:
+def md_table(header: list[str], body: list[list[str]]) -> str:
+    """A markdown table of `header` and `body`."""
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in body]
     return "\n".join(lines)
@@ -343,7 +350,8 @@ _NOTES = (
 )
 
 
-def _notes(records: SweepRecords) -> str:
+def table_notes(records: SweepRecords) -> str:
+    """What a Table I cell means, for the sweep's protocol."""
     paper_part = (" at the cadence its (kernel, terrain) reached (paper protocol)"
                   if records.protocol == "paper" else "")
     return _NOTES.format(paper_part=paper_part)
@@ -353,27 +361,27 @@ def render_markdown(records: SweepRecords) -> str:
     """Markdown: Table I overall (ours and paper), per terrain, success rates and cadences."""
     table = kernel_table(records)
     parts = [f"# Benchmark report: {records.folder}", "",
-             f"protocol: {records.protocol}; {len(records.runs)} runs; {_notes(records)}", "",
-             "## Table I, all terrains", "", _md_table(*_scope_grid(table, "overall", True))]
+             f"protocol: {records.protocol}; {len(records.runs)} runs; {table_notes(records)}", "",
+             "## Table I, all terrains", "", md_table(*scope_grid(table, "overall", True))]
     for scope in dict.fromkeys(table["scope"]):
         if scope != "overall":
-            parts += ["", f"## Table I, {scope}", "", _md_table(*_scope_grid(table, scope, False))]
+            parts += ["", f"## Table I, {scope}", "", md_table(*scope_grid(table, scope, False))]
     parts += ["", "## Runs that reached the goal", "", "Reached / runs (success rate [95 % Wilson interval]).", "",
-              _md_table(*_success_grid(success_table(records)))]
+              md_table(*success_grid(success_table(records)))]
     parts += ["", "## How the other runs ended", "", f"Unsafe ends apart from safe stops. {outcome_legend()}.", "",
-              _md_table(*_failure_grid(records))]
+              md_table(*outcome_grid(records))]
     if records.cadences is not None and len(records.cadences):
-        parts += ["", "## Retrain cadence per kernel and terrain", "", _md_table(*_cadence_grid(records.cadences))]
+        parts += ["", "## Retrain cadence per kernel and terrain", "", md_table(*cadence_grid(records.cadences))]
     values = variant_values(records.runs)
     if values:
         parts += ["", "## Against the varied values", "",
                   "Reached / runs [95 % Wilson interval], unsafe ends; mean steps and time of the runs that reached.",
-                  "", _md_table(*compact_grid(records.runs, kernels_of(records.runs), kernel_label))]
+                  "", md_table(*compact_grid(records.runs, kernels_of(records.runs), kernel_label))]
         for value in values:
             subset = records._replace(runs=runs_with(records.runs, value))
-            parts += ["", f"## Table I, {value}", "", _md_table(*_scope_grid(kernel_table(subset), "overall", True)),
+            parts += ["", f"## Table I, {value}", "", md_table(*scope_grid(kernel_table(subset), "overall", True)),
                       "", f"## Runs that reached the goal, {value}", "",
-                      _md_table(*_success_grid(success_table(subset)))]
+                      md_table(*success_grid(success_table(subset)))]
     return "\n".join(parts) + "\n"
 
 
@@ -416,13 +424,13 @@ def render_latex(records: SweepRecords) -> str:
     """LaTeX tabulars in the paper's Table I layout: overall with the paper's column, per terrain,
     and the success rates."""
     table = kernel_table(records)
-    parts = [f"% bipednav report of {records.folder}; protocol {records.protocol}", f"% {_notes(records)}",
-             _latex_table(*_scope_grid(table, "overall", True), "Benchmarking of the GP kernels, all terrains (ours and the paper's Table I)")]
+    parts = [f"% bipednav report of {records.folder}; protocol {records.protocol}", f"% {table_notes(records)}",
+             _latex_table(*scope_grid(table, "overall", True), "Benchmarking of the GP kernels, all terrains (ours and the paper's Table I)")]
     for scope in dict.fromkeys(table["scope"]):
         if scope != "overall":
-            parts.append(_latex_table(*_scope_grid(table, scope, False), f"Benchmarking of the GP kernels, {scope}"))
-    parts.append(_latex_table(*_success_grid(success_table(records)), "Runs that reached the goal"))
-    parts.append(_latex_table(*_failure_grid(records), "How the other runs ended"))
+            parts.append(_latex_table(*scope_grid(table, scope, False), f"Benchmarking of the GP kernels, {scope}"))
+    parts.append(_latex_table(*success_grid(success_table(records)), "Runs that reached the goal"))
+    parts.append(_latex_table(*outcome_grid(records), "How the other runs ended"))
     return "\n\n".join(parts) + "\n"
 
 
@@ -430,6 +438,16 @@ FORMATS: Registry[Callable[[SweepRecords], str]] = Registry("format")
 FORMATS.register("md", render_markdown)
 FORMATS.register("csv", render_csv)
 FORMATS.register("latex", render_latex)
+
+
+def render_page(records: SweepRecords) -> str:
+    """HTML: the sweep as one self-contained page (`report.html.render_html`, figures embedded)."""
+    from .html import render_html  # the page module builds on this one
+
+    return render_html(records)
+
+
+FORMATS.register("html", render_page)
 
 
 def render(records: SweepRecords, fmt: str) -> str:
