@@ -454,3 +454,14 @@ def test_bad_input_is_one_line_error(argv, message, tmp_path, capsys):
     assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1, err
     assert "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_expected_remaining_time_comes_after_a_few_runs():
+    from bipednav_cli.commands.benchmark_cmd import ETA_AFTER_RUNS, time_left
+
+    assert time_left(100.0, ETA_AFTER_RUNS - 1, 50, 10) == ""
+    assert time_left(100.0, 5, None, 5) == ""
+    # 5 runs of this invocation in 100 s, 40 of 50 left (5 more resumed): 40 x 20 s
+    assert time_left(100.0, 5, 50, 10) == "about 13 min left"
+    assert time_left(30.0, 3, 6, 3) == "about 30 s left"
+    assert time_left(30.0, 3, 3, 3) == "about 0 s left"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -57,15 +58,20 @@ def benchmark_command(
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TimeElapsedColumn(), TextColumn("{task.fields[last]}"), console=Console(stderr=True)) as progress:
             task = progress.add_task(f"{protocol} sweep", total=None, last="")
+            started, ran_now, total = time.monotonic(), [0], [None]
 
             def on_event(event) -> None:
                 if isinstance(event, Scheduled):
+                    total[0] = event.total
                     progress.update(task, total=event.total, completed=event.done)
                 elif isinstance(event, RunFinished):
                     run = RunRow.from_csv(event.row)
                     verdict = "goal" if run.reached_goal else (run.reason or "")
                     tag = "resumed " if event.resumed else ""
-                    progress.update(task, completed=event.done, last=f"{tag}{event.run_id}: {verdict}"[:90])
+                    ran_now[0] += 0 if event.resumed else 1
+                    left = time_left(time.monotonic() - started, ran_now[0], total[0], event.done)
+                    progress.update(task, completed=event.done,
+                                    last=f"{left + '; ' if left else ''}{tag}{event.run_id}: {verdict}"[:100])
 
             summary = run_sweep(sweep, out, pool, done, on_event=on_event)
     finally:
@@ -78,3 +84,17 @@ def benchmark_command(
     typer.echo(f"{summary.total} runs ({summary.ran} run now, {summary.resumed} resumed): "
                f"{summary.reached_goal} reached the goal, {summary.errors} raised")
     typer.echo(f"wrote {Path(out) / RUNS_CSV}")
+
+
+ETA_AFTER_RUNS = 3
+"""Runs of this invocation that must end before `benchmark` says how long the rest will take."""
+
+
+def time_left(elapsed_s: float, ran: int, total: int | None, done: int) -> str:
+    """The expected remaining time, "about N min left": (total - done) runs at the pace of the
+    `ran` runs this invocation has finished in `elapsed_s` (elapsed_s / ran a run, the workers'
+    parallelism included); '' before `ETA_AFTER_RUNS` runs or without a known total."""
+    if total is None or ran < ETA_AFTER_RUNS:
+        return ""
+    left_s = max(0, total - done) * elapsed_s / ran
+    return f"about {left_s / 60:.0f} min left" if left_s >= 90 else f"about {left_s:.0f} s left"

@@ -64,7 +64,7 @@ dl.facts dt { font-weight: 600; } dl.facts dd { margin: 0; overflow-wrap: anywhe
 code { font-size: 0.85rem; }
 img { max-width: 100%; height: auto; }
 figure { margin: 1rem 0; } figcaption { font-size: 0.85rem; color: #444; }
-.pair { display: grid; grid-template-columns: repeat(auto-fit, minmax(22rem, 1fr)); gap: 1rem; }
+.pair { display: grid; grid-template-columns: repeat(auto-fit, minmax(48rem, 1fr)); gap: 1rem; }
 @media print { body { max-width: none; font-size: 11px; } a { color: inherit; text-decoration: none; }
   figure, table { break-inside: avoid; } h2 { break-after: avoid; } }
 """
