@@ -46,12 +46,25 @@ def _cornered_robot(config: NavigationConfig) -> RobotState:
     return RobotState(trail[-1], config.locomotion.nominal_apex_velocity_m_s, "left", len(trail) - 1, trail)
 
 
-def _navigator(config: NavigationConfig, terrain: Terrain, walker=None, seed: int = 0) -> Navigator:
+def _navigator(config: NavigationConfig, terrain: Terrain, walker=None, seed: int = 0, look=None) -> Navigator:
     if walker is None:
         walker = SimulatorWalker(make_simulator("pipm", ZeroModelError()), terrain, config.safety_limits(), seed,
                                  config.locomotion, walks_backward=True)
     return Navigator(config, np.asarray(terrain.default_goal, float), walker, global_rng=rng(seed, "global_rrt"),
-                     local_rng=rng(seed, "local_rrt"), model_error=ZeroModelError(), max_steps=600)
+                     local_rng=rng(seed, "local_rrt"), model_error=ZeroModelError(), max_steps=600, look=look)
+
+
+def _look_seeing_a_bump_behind(pocket: Terrain):
+    """A look whose sensor sees 0.3 m on the trail 0.3 to 0.7 m behind the cornered robot (a
+    made-up sensor terrain: the walk itself is on the pocket, whose trail is flat)."""
+    from bipednav_cli.experiment.navigation import Look
+    from bipednav_cli.sensing import RangeSensor, SensorConfig
+
+    z = pocket.elevation_m.copy()
+    xx, yy = np.meshgrid(X, X)
+    z[(xx >= -0.7) & (xx <= -0.3) & (np.abs(yy) <= 0.5)] = 0.3
+    sensor = RangeSensor(Terrain("seen", z), SensorConfig(), rng(0, "sensor"), rng(0, "look"))
+    return Look(sensor.look, sensor.look_std_m)
 
 
 @pytest.fixture(scope="module")
@@ -224,21 +237,9 @@ def test_a_walk_records_where_the_feet_landed(pocket):
 
 
 def test_the_walk_back_looks_before_each_foot_too(pocket):
-    from bipednav_cli.experiment.navigation import Look
-    from bipednav_cli.sensing import RangeSensor, SensorConfig
-
-    # The look sees ground above z_safe on the trail 0.3 to 0.7 m behind the robot (a made-up
-    # sensor terrain: the walk itself is on the pocket, whose trail is flat).
-    z = pocket.elevation_m.copy()
-    xx, yy = np.meshgrid(X, X)
-    z[(xx >= -0.7) & (xx <= -0.3) & (np.abs(yy) <= 0.5)] = 0.3
-    sensor = RangeSensor(Terrain("seen", z), SensorConfig(), rng(0, "sensor"), rng(0, "look"))
+    # The look sees ground above z_safe on the trail behind a robot that has no footholds.
     cfg = NavigationConfig()
-    walker = SimulatorWalker(make_simulator("pipm", ZeroModelError()), pocket, cfg.safety_limits(), 0,
-                             cfg.locomotion, walks_backward=True)
-    nav = Navigator(cfg, np.asarray(pocket.default_goal, float), walker, global_rng=rng(0, "global_rrt"),
-                    local_rng=rng(0, "local_rrt"), model_error=ZeroModelError(), max_steps=600,
-                    look=Look(sensor.look, sensor.look_std_m))
+    nav = _navigator(cfg, pocket, look=_look_seeing_a_bump_behind(pocket))
     ep = nav.epoch(0, _cornered_robot(cfg), _world(pocket, cfg))
     assert ep.recovery == "retrace" and ep.failure is None and ep.walk.stopped
     assert all(s.foothold_m[0] > -0.3 for s in ep.walk.execution.steps)
@@ -280,23 +281,12 @@ def test_the_walk_back_walks_a_height_change_it_walked_even_above_dz_safe(pocket
 
 
 def test_where_a_foot_stood_its_measurement_outranks_the_look(pocket):
-    from bipednav_cli.experiment.navigation import Look
-    from bipednav_cli.sensing import RangeSensor, SensorConfig
-
-    # The look sees 0.3 m on the trail 0.3 to 0.7 m behind the robot, where its feet measured
-    # flat ground: the walk back goes over it (a robot without footholds stops there, above).
-    z = pocket.elevation_m.copy()
-    xx, yy = np.meshgrid(X, X)
-    z[(xx >= -0.7) & (xx <= -0.3) & (np.abs(yy) <= 0.5)] = 0.3
-    sensor = RangeSensor(Terrain("seen", z), SensorConfig(), rng(0, "sensor"), rng(0, "look"))
+    # The look sees 0.3 m on the trail behind the robot, where its feet measured flat ground:
+    # the walk back goes over it (a robot without footholds stops there, above).
     cfg = NavigationConfig()
     trail = _cornered_robot(cfg).trail
     feet, stance = _trail_feet(cfg, pocket, trail)
-    walker = SimulatorWalker(make_simulator("pipm", ZeroModelError()), pocket, cfg.safety_limits(), 0,
-                             cfg.locomotion, walks_backward=True)
-    nav = Navigator(cfg, np.asarray(pocket.default_goal, float), walker, global_rng=rng(0, "global_rrt"),
-                    local_rng=rng(0, "local_rrt"), model_error=ZeroModelError(), max_steps=600,
-                    look=Look(sensor.look, sensor.look_std_m))
+    nav = _navigator(cfg, pocket, look=_look_seeing_a_bump_behind(pocket))
     robot = RobotState(trail[-1], cfg.locomotion.nominal_apex_velocity_m_s, stance, len(trail) - 1, trail, feet)
     ep = nav.epoch(0, robot, _world(pocket, cfg))
     assert ep.recovery == "retrace" and ep.failure is None and not ep.walk.stopped
