@@ -164,6 +164,8 @@ def test_wilson_interval_matches_its_formula_and_stays_in_range():
     low, high = wilson_interval(5, 5)
     assert 0.4 < low < 1 and high == 1.0
     assert all(math.isnan(v) for v in wilson_interval(0, 0))
+    for n in (1, 3, 10, 37):  # exact at the ends, where rounding would leave 1e-17 off
+        assert wilson_interval(0, n)[0] == 0.0 and wilson_interval(n, n)[1] == 1.0
 
 
 def test_outcomes_table_separates_unsafe_ends_from_safe_stops(tmp_path):

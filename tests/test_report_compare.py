@@ -83,3 +83,49 @@ def test_two_sweeps_without_a_shared_run_are_refused_in_one_line(tmp_path, capsy
     assert code != 0 and "share no run" in err and len(err.strip().splitlines()) == 1 and not out.exists()
     code, _, err = run_cli(["report", str(a), str(a), "--format", "latex"], capsys)
     assert code != 0 and "md, csv, html" in err
+
+
+def _paper_rows(outcomes: dict[int, bool]) -> list[dict]:
+    """A paper-protocol sweep of ak on a: each seed at cadence 40, then 30 (reached or not)."""
+    rows = []
+    for cadence in (40, 30):
+        for seed in (0, 1, 2):
+            r = run_row("ak", "a", seed, steps=100 + cadence + seed, ok=outcomes[cadence])
+            rows.append({**r, "run_id": f"{r['run_id']}__r{cadence}", "protocol": "paper",
+                         "retrain_every_steps": cadence})
+    return rows
+
+
+def test_a_paper_sweep_matches_each_cadence_and_averages_its_table_runs(tmp_path):
+    a = make_sweep(tmp_path / "a", _paper_rows({40: False, 30: True}), figures=False)
+    b = make_sweep(tmp_path / "b", _paper_rows({40: False, 30: True}), figures=False)
+    for folder in (a, b):
+        pd.DataFrame([{"kernel": "ak", "terrain": "a", "varied": "", "protocol": "paper", "reached": True,
+                       "retrain_every_steps": 30, "successes": 3, "runs_at_cadence": 3, "required_successes": 3,
+                       "levels_tried": 2, "attempts": 6}]).to_csv(folder / "cadences.csv", index=False)
+    (b / "runs.csv").unlink()  # B read from its row.json files
+    for r in _paper_rows({40: False, 30: True}):
+        (b / "runs" / r["run_id"]).mkdir(parents=True, exist_ok=True)
+        (b / "runs" / r["run_id"] / "row.json").write_text(pd.Series(r).to_json())
+    ma, mb, unmatched = matched_runs(load_sweep(a), load_sweep(b))
+    assert len(ma) == len(mb) == 6 and unmatched.empty
+    t = compare_table(load_sweep(a), load_sweep(b))[0].set_index(["scope", "kernel", "metric"])
+    assert t.loc[("overall", "ak", "success_rate"), "a_mean"] == pytest.approx(0.5)
+    steps = t.loc[("overall", "ak", "steps")]
+    assert steps["a_n"] == steps["b_n"] == 3 and steps["a_mean"] == pytest.approx(131.0) and steps["difference"] == 0
+
+
+def test_a_sweep_with_a_run_twice_is_refused(tmp_path, capsys):
+    rows = default_rows()
+    a = make_sweep(tmp_path / "a", rows, figures=False)
+    b = make_sweep(tmp_path / "b", rows + [{**rows[0], "run_id": "copy", "steps": 999}], figures=False)
+    code, _, err = run_cli(["report", str(a), str(b)], capsys)
+    assert code != 0 and "sweep B" in err and "holds 2 runs of one key" in err
+
+
+def test_the_csv_lists_the_unmatched_runs(two, capsys):
+    code, out, _ = run_cli(["report", str(two[0]), str(two[1]), "--format", "csv"], capsys)
+    frame = pd.read_csv(io.StringIO(out))
+    unmatched = frame[frame["table"] == "unmatched"]
+    assert sorted(zip(unmatched["sweep"], unmatched["scope"])) == [("A", "b"), ("B", "c")]
+

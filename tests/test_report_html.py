@@ -11,8 +11,9 @@ import pytest
 from typer.testing import CliRunner
 
 from bipednav_cli.commands.app import app
-from bipednav_cli.report.html import best_and_worst, render_html
-from bipednav_cli.report.table import fmt_number, load_sweep, render_csv
+from bipednav_cli.report.html import best_and_worst, html_table, render_html
+from bipednav_cli.report.table import (fmt_number, kernel_table, load_sweep, outcome_grid, render_csv, scope_grid,
+                                       success_grid, success_table)
 
 from browser_helpers import Browser, find_browser
 from cli_helpers import run_cli
@@ -50,6 +51,25 @@ def test_the_page_holds_the_sweep_and_the_csv_numbers(sweep):
     for r in means.itertuples():
         assert fmt_number(r.mean) in page, (r.scope, r.kernel, r.metric)
     assert "Table I, a" in page and "Table I, b" in page and "How the other runs ended" in page
+    records = load_sweep(sweep)
+    table = kernel_table(records)
+    for grid in (scope_grid(table, "overall", True), scope_grid(table, "a", False), scope_grid(table, "b", False),
+                 success_grid(success_table(records)), outcome_grid(records)):
+        assert html_table(*grid) in page  # the markdown's grids, cell for cell
+
+
+@pytest.mark.parametrize("reached", [True, False])
+def test_a_sweep_where_every_run_or_none_reached_the_goal_has_its_page(tmp_path, reached):
+    rows = [run_row(k, t, s, steps=100 + s, ok=reached) for k in ("ak", "rbf") for t in ("a", "b") for s in range(3)]
+    page = render_html(load_sweep(make_sweep(tmp_path / "all", rows, figures=False)))
+    assert ("3/3 (100 % [44, 100])" if reached else "0/3 (0 % [0, 56])") in page
+
+
+def test_a_run_id_of_any_characters_links_to_its_figure(tmp_path):
+    rows = [run_row("ak", "a b", 0, steps=10), run_row("ak", "a#b?c%20", 1, steps=20)]
+    page = render_html(load_sweep(make_sweep(tmp_path / "odd", rows)))
+    links = re.findall(r'<a href="#([^"]+)">run.png</a>', page)
+    assert len(links) == 2 and all(re.fullmatch(r"fig-\d+", a) and f'id="{a}"' in page for a in links)
 
 
 def test_every_run_is_a_row_linking_to_its_figure(sweep):

@@ -50,8 +50,9 @@ def report_command(
         _emit(render_html(records, assets, page_dir), out, atomic_file)
         return
     records = load_sweep(folder)
-    _emit(FORMATS.get(fmt)(records), out, atomic_file)
+    text = FORMATS.get(fmt)(records)
     _fig9(records, folder, out, atomic_file)
+    _emit(text, out, atomic_file)
 
 
 def _emit(text: str, out: Path | None, atomic_file) -> None:

@@ -1,11 +1,14 @@
 """`bipednav report DIR_A DIR_B`: two sweeps side by side.
 
-Runs are matched by (kernel, terrain, seed, varied values); only matched runs are compared, and
-the unmatched ones are listed. Per kernel and scope (each terrain, and overall), for the
-success rate and each Table I metric: A's and B's value with its 95 % interval (the success
-rate's Wilson interval, `outcomes.wilson_interval`; a metric's t-interval over the matched runs
-that reached the goal, `table.t_interval`), the difference B - A, and whether the two intervals
-overlap ([a_low, a_high] and [b_low, b_high] share a point; unknown where either is missing).
+Runs are matched by (kernel, terrain, seed, varied values, retrain cadence: under the paper
+protocol a seed runs at each cadence); only matched runs are compared, and the unmatched ones
+are listed; a sweep holding one key twice is refused. Per kernel and scope (each terrain, and
+overall), for the success rate and each Table I metric: A's and B's value with its 95 % interval
+(the success rate's Wilson interval over the matched runs, `outcomes.wilson_interval`; a metric's
+t-interval, `table.t_interval`, over the matched runs that Table I averages, `table.table_runs`:
+those that reached the goal, at the cadence reached under the paper protocol), the difference
+B - A, and whether the two intervals overlap ([a_low, a_high] and [b_low, b_high] share a point;
+unknown where either is missing).
 """
 
 from __future__ import annotations
@@ -19,25 +22,36 @@ import pandas as pd
 
 from .html import STYLE, html_table
 from .outcomes import wilson_interval
-from .table import TABLE_ROWS, ReportError, SweepRecords, fmt_number, kernel_label, kernels_of, md_table, t_interval
+from .table import (TABLE_ROWS, ReportError, SweepRecords, fmt_number, kernel_label, kernels_of, md_table,
+                    t_interval, table_runs)
 
-MATCH_KEYS = ("kernel", "terrain", "seed", "varied")
+MATCH_KEYS = ("kernel", "terrain", "seed", "varied", "retrain_every_steps")
 """What makes two runs the same run of two sweeps."""
 
 
-def _keyed(runs: pd.DataFrame) -> pd.DataFrame:
-    out = runs.copy()
+def _keyed(records: SweepRecords, name: str) -> pd.DataFrame:
+    """The runs with typed match keys and `in_table` (Table I averages them); a key held twice
+    raises ReportError."""
+    out = records.runs.copy()
+    out["in_table"] = out.index.isin(table_runs(records).index)
     out["varied"] = out["varied"].fillna("").astype(str)
     out["seed"] = pd.to_numeric(out["seed"], errors="coerce")
+    out["retrain_every_steps"] = pd.to_numeric(out["retrain_every_steps"], errors="coerce")
     out["kernel"], out["terrain"] = out["kernel"].astype(str), out["terrain"].astype(str)
-    return out.drop_duplicates(list(MATCH_KEYS), keep="last")
+    twice = out[out.duplicated(list(MATCH_KEYS), keep=False)]
+    if len(twice):
+        r = twice.iloc[0]
+        raise ReportError(f"sweep {name} ({records.folder}) holds {len(twice)} runs of one key, e.g. {r.kernel} on "
+                          f"{r.terrain}, seed {r.seed}: each (kernel, terrain, seed, varied values, cadence) must "
+                          "be one run")
+    return out
 
 
 def matched_runs(a: SweepRecords, b: SweepRecords) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """(A's matched runs, B's matched runs, the unmatched runs with a `sweep` column 'A' or 'B').
 
     Two sweeps that share no run raise ReportError."""
-    ra, rb = _keyed(a.runs), _keyed(b.runs)
+    ra, rb = _keyed(a, "A"), _keyed(b, "B")
     keys = list(MATCH_KEYS)
     both = ra[keys].merge(rb[keys], on=keys)
     if both.empty:
@@ -62,8 +76,8 @@ def _stats(part: pd.DataFrame, metric: str) -> tuple[int, float, float, float]:
         n, k = int(len(part)), int(part["reached_goal"].astype(bool).sum())
         low, high = wilson_interval(k, n)
         return n, (k / n if n else math.nan), low, high
-    reached = part[part["reached_goal"].astype(bool)]
-    st = t_interval(reached[metric] if metric in reached else [])
+    included = part[part["in_table"]]
+    st = t_interval(included[metric] if metric in included else [])
     return st.n, st.mean, st.low, st.high
 
 
@@ -115,10 +129,10 @@ def comparison_grids(table: pd.DataFrame) -> list[tuple[str, list[str], list[lis
 
 def _unmatched_rows(unmatched: pd.DataFrame) -> list[list[str]]:
     return [[r.sweep, kernel_label(r.kernel), r.terrain, str(int(r.seed)) if pd.notna(r.seed) else "-",
-             r.varied or "-"] for r in unmatched.itertuples()]
+             r.varied or "-", fmt_number(r.retrain_every_steps)] for r in unmatched.itertuples()]
 
 
-UNMATCHED_HEADER = ["only in", "kernel", "terrain", "seed", "varied"]
+UNMATCHED_HEADER = ["only in", "kernel", "terrain", "seed", "varied", "retrain every # steps"]
 
 
 def _intro(a: SweepRecords, b: SweepRecords, table: pd.DataFrame, unmatched: pd.DataFrame) -> str:
@@ -132,8 +146,11 @@ def render_comparison(a: SweepRecords, b: SweepRecords, fmt: str) -> str:
     """The comparison of sweeps `a` and `b` as 'md', 'csv' or 'html'."""
     table, unmatched = compare_table(a, b)
     if fmt == "csv":
+        rows = pd.concat([table.assign(table="comparison"),
+                          unmatched.rename(columns={"terrain": "scope"}).assign(table="unmatched")], ignore_index=True)
+        cols = ["table", *table.columns, "sweep", "seed", "varied", "retrain_every_steps"]
         buf = io.StringIO()
-        table.to_csv(buf, index=False, quoting=csv.QUOTE_MINIMAL, lineterminator="\n")
+        rows.reindex(columns=cols).to_csv(buf, index=False, quoting=csv.QUOTE_MINIMAL, lineterminator="\n")
         return buf.getvalue()
     intro = _intro(a, b, table, unmatched)
     grids = comparison_grids(table)

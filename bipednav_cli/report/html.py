@@ -24,6 +24,7 @@ import math
 import os
 import shutil
 import tempfile
+import urllib.parse
 from pathlib import Path
 from typing import NamedTuple
 
@@ -64,7 +65,7 @@ dl.facts dt { font-weight: 600; } dl.facts dd { margin: 0; overflow-wrap: anywhe
 code { font-size: 0.85rem; }
 img { max-width: 100%; height: auto; }
 figure { margin: 1rem 0; } figcaption { font-size: 0.85rem; color: #444; }
-.pair { display: grid; grid-template-columns: repeat(auto-fit, minmax(48rem, 1fr)); gap: 1rem; }
+.pair { display: grid; grid-template-columns: repeat(auto-fit, minmax(min(48rem, 100%), 1fr)); gap: 1rem; }
 @media print { body { max-width: none; font-size: 11px; } a { color: inherit; text-decoration: none; }
   figure, table { break-inside: avoid; } h2 { break-after: avoid; } }
 """
@@ -188,16 +189,16 @@ def run_figures(records: SweepRecords, assets: Path | None = None, page_dir: Pat
     anchor of the page, src a data URI), or, with `assets`, copied to assets/<run_id>.png and
     linked by its path relative to `page_dir` (the page's folder; default the current one)."""
     out: dict[str, RunFigure] = {}
-    for run_id in records.runs["run_id"].dropna().astype(str):
+    for i, run_id in enumerate(records.runs["run_id"].dropna().astype(str)):
         png = records.folder / RUNS_DIR / run_id / RUN_PNG
         if not png.is_file():
             continue
         if assets is None:
-            out[run_id] = RunFigure(f"#fig-{run_id}", _png_uri(_embedded_copy(png), "image/jpeg"))
+            out[run_id] = RunFigure(f"#fig-{i}", _png_uri(_embedded_copy(png), "image/jpeg"))
             continue
         with atomic_file(Path(assets) / f"{run_id}.png") as tmp:
             shutil.copyfile(png, tmp)
-        rel = Path(os.path.relpath(Path(assets) / f"{run_id}.png", page_dir or Path.cwd())).as_posix()
+        rel = urllib.parse.quote(Path(os.path.relpath(Path(assets) / f"{run_id}.png", page_dir or Path.cwd())).as_posix())
         out[run_id] = RunFigure(rel, rel)
     return out
 
@@ -210,22 +211,25 @@ def best_and_worst(runs: pd.DataFrame) -> dict[str, tuple[pd.Series, pd.Series]]
     for kernel in kernels_of(runs):
         part = runs[runs["kernel"] == kernel].assign(
             _outcome=lambda d: [outcome_of(r) for _, r in d.iterrows()],
-            _steps=lambda d: pd.to_numeric(d["steps"], errors="coerce").fillna(0.0),
-            _time=lambda d: pd.to_numeric(d["total_time_s"], errors="coerce").fillna(math.inf))
+            _steps=lambda d: pd.to_numeric(d["steps"], errors="coerce"),
+            _time=lambda d: pd.to_numeric(d["total_time_s"], errors="coerce"))
         reached = part[part["reached_goal"].astype(bool)]
-        best = reached.sort_values(["_steps", "_time"]).iloc[0] if len(reached) else \
-            part.sort_values("_steps", ascending=False).iloc[0]
+        # a run without a step count is neither the fewest nor the most steps
+        best = reached.sort_values(["_steps", "_time"], na_position="last").iloc[0] if len(reached) else \
+            part.sort_values("_steps", ascending=False, na_position="last").iloc[0]
         failed = part[~part["reached_goal"].astype(bool)]
         pool = failed if len(failed) else reached
         pool = pool.assign(_unsafe=pool["_outcome"].isin(UNSAFE_OUTCOMES))
-        worst = pool.sort_values(["_unsafe", "_steps"], ascending=False).iloc[0]
+        worst = pool.sort_values(["_unsafe", "_steps"], ascending=False, na_position="last").iloc[0]
         out[kernel] = (best, worst)
     return out
 
 
 def _run_label(run: pd.Series) -> str:
     ended = "reached the goal" if bool(run["reached_goal"]) else OUTCOMES.get(outcome_of(run), "failed")
-    return f"{kernel_label(str(run['kernel']))} / {run['terrain']} / seed {run['seed']}: {ended}, {run['steps']} steps"
+    steps = pd.to_numeric(pd.Series([run["steps"]]), errors="coerce").iloc[0]
+    count = "steps not recorded" if pd.isna(steps) else f"{int(steps)} steps"
+    return f"{kernel_label(str(run['kernel']))} / {run['terrain']} / seed {run['seed']}: {ended}, {count}"
 
 
 def _cell(column: str, value) -> str:
@@ -329,7 +333,7 @@ def render_html(records: SweepRecords, assets: Path | None = None, page_dir: Pat
                           runs_table(runs, figures)))
     if assets is None and figures:
         parts.append(_section("Run figures", *(
-            f'<figure id="fig-{html.escape(run_id)}"><img loading="lazy" alt="{html.escape(run_id)}" '
+            f'<figure id="{html.escape(fig.href[1:])}"><img loading="lazy" alt="{html.escape(run_id)}" '
             f'src="{fig.src}"><figcaption>{html.escape(run_id)}</figcaption></figure>'
             for run_id, fig in figures.items())))
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"

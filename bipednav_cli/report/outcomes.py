@@ -21,7 +21,8 @@ CONFIDENCE = 0.95
 
 
 def wilson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
-    """(low, high) of the Wilson score interval for k successes in n trials; NaN for n = 0."""
+    """(low, high) of the Wilson score interval for k successes in n trials (low = 0 at k = 0,
+    high = 1 at k = n, and low <= k / n <= high); NaN for n = 0."""
     from scipy import stats
 
     if n <= 0:
@@ -31,7 +32,10 @@ def wilson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[flo
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # exact at the ends (k = 0: low = 0; k = n: high = 1), where rounding would leave 1e-17
+    low = 0.0 if k <= 0 else min(p, max(0.0, centre - half))
+    high = 1.0 if k >= n else max(p, min(1.0, centre + half))
+    return low, high
 
 
 def outcome_of(row: pd.Series) -> str:

@@ -36,8 +36,8 @@ def success_figure(records: SweepRecords, out_path: Path) -> Path:
     for i, kernel in enumerate(kernels):
         part = success[success["kernel"] == kernel].set_index("terrain").reindex(terrains)
         rate = part["success_rate"].to_numpy(np.float64)
-        low = np.nan_to_num(rate - part["rate_low"].to_numpy(np.float64))
-        high = np.nan_to_num(part["rate_high"].to_numpy(np.float64) - rate)
+        low = np.clip(np.nan_to_num(rate - part["rate_low"].to_numpy(np.float64)), 0.0, None)
+        high = np.clip(np.nan_to_num(part["rate_high"].to_numpy(np.float64) - rate), 0.0, None)
         offset = x - 0.4 + width * (i + 0.5)
         ax.bar(offset, np.nan_to_num(rate), width * 0.9, yerr=[low, high], capsize=2, label=kernel_label(kernel))
         unsafe = [int(outcomes.loc[(kernel, t), "unsafe"]) if (kernel, t) in outcomes.index else 0 for t in terrains]
