@@ -43,6 +43,33 @@ class _Plan:
         self.result = type("R", (), {"terminated_by": terminated_by, "status": status})()
 
 
+def test_a_local_waypoint_without_room_gives_way_to_the_next_with_room():
+    z = np.zeros((50, 50))
+    xx, yy = np.meshgrid(X, X)
+    z[np.hypot(xx - 2.0, yy) <= 1.2] = 0.3  # a wide bump round the first waypoint
+    foot = FootprintMap(GridMap.true_map(_terrain(z), 0.015), 0.135)
+    waypoints = np.array([[2.0, 0.0], [4.5, 0.0], [7.0, 0.0]])
+    waypoint, target, room = recoveries.local_target(waypoints, 0.15, 0.5, foot)
+    assert np.array_equal(waypoint, waypoints[1]) and room is foot and float(foot.height(target)) <= 0.15
+    waypoint, target, room = recoveries.local_target(waypoints[:1], 0.15, 0.5, foot)
+    assert room is None and np.array_equal(waypoint, waypoints[0]) and np.array_equal(target, waypoints[0])
+
+
+def test_reachable_local_waypoints_are_those_beyond_the_turning_circles_in_path_order():
+    from bipednav_cli.planning import plan_global
+
+    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=1000"])
+    lim = cfg.safety_limits()
+    gplan = plan_global(GridMap.true_map(_flat(), 0.015), np.array([-6.0, 0.0, 0.0]), np.array([6.0, 0.0]),
+                        cfg.global_planner, lim, rng=rng(0, "global_rrt"))
+    points = gplan.reachable_local_waypoints(np.array([-6.0, 0.0, 0.0]), lim.d_safe, lim.dtheta_safe)
+    later = gplan.result.path[gplan.local_waypoint_indices[gplan.local_waypoint_indices > 0]]
+    assert len(points) >= 2 and all(any(np.array_equal(p, q) for q in later) for p in points)
+    assert np.all(np.diff(points[:, 0]) > 0)  # along the path, west to east
+    np.testing.assert_array_equal(gplan.reachable_local_waypoint(np.array([-6.0, 0.0, 0.0]), lim.d_safe,
+                                                                 lim.dtheta_safe), points[0])
+
+
 def test_goal_with_foot_room_moves_a_goal_off_a_bump_and_keeps_a_clear_one():
     z = np.zeros((50, 50))
     iy, ix = np.argmin(np.abs(X - 3.0)), np.argmin(np.abs(X - 0.0))

@@ -7,9 +7,9 @@ Each planning epoch, from the robot's state (`RobotState`) and the map in force 
 2. LDA-G-RRT* from the robot to it, with its recoveries (a bigger budget, wider barriers), or
    the last epoch's route, joined to the robot, where it keeps the planner's rules on the map in
    force (`keep_route`);
-3. the first local waypoint the robot can reach without looping round
-   (`GlobalPlan.reachable_local_waypoint`), moved to the nearest point with room for the feet; a
-   robot already standing there ends the run (`recoveries.at_local_target`);
+3. the first local waypoint the robot can reach without looping round that has room for the
+   feet nearby (`GlobalPlan.reachable_local_waypoints`, `recoveries.local_target`), moved to the
+   nearest such point; a robot already standing there ends the run (`recoveries.at_local_target`);
 4. LDA-L-RRT* (m candidates, j* = argmax -alpha error + beta info) on the footprint map, or on
    the centre-line map when the robot's own footprint is marked untraversable;
 5. the phase-space plan (PIPM) from the robot's apex velocity and stance foot;
@@ -47,6 +47,7 @@ from ..locomotion.features import ModelErrorPredictor
 from ..planning import (GlobalPlan, GlobalPlannerConfig, LocalPlan, LocalPlannerConfig, PlannerStatus, follow_route,
                         plan_global, plan_local)
 from . import recoveries
+from .epoch_plan import EpochPlan, epoch_fields
 from .mapping import SamplingConfig
 from .verdicts import status_category, verdict
 from .walk import Look, RobotState, Walk, Walker
@@ -55,6 +56,10 @@ from .world import MapInForce, TraversabilityConfig, measured_heights, stood_or_
 MAX_IDLE_EPOCHS = 5
 """Epochs in a row whose local plan's first step the phase-space plan rejects before the robot is
 cornered: each retry draws a new local plan from the same pose."""
+
+IDLE_EPOCHS_BEFORE_RETRACE = 2
+"""Epochs in a row without a walkable first step after which the robot walks back over its trail
+(`Navigator.retrace`) if it can: the first looks at the foot it could not take and retrains."""
 
 SAFETY_NET_S = 120.0
 """The planners' wall-clock budgets: a safety net only, so that their iteration budgets bind and
@@ -154,46 +159,6 @@ def ineffective_rules(config: NavigationConfig) -> dict[str, str]:
     return rules
 
 
-class EpochPlan(NamedTuple):
-    """Everything one planning epoch made and did."""
-
-    index: int
-    goal_seen: np.ndarray
-    """The goal as the map allows the feet."""
-    global_plan: GlobalPlan
-    cone_factor: float
-    """By how much the safety barriers were widened (1: not at all)."""
-    waypoint: np.ndarray | None
-    """The reachable local waypoint of the global plan."""
-    target: np.ndarray | None
-    """The local target: the waypoint moved to room for the feet."""
-    local_plan: LocalPlan | None
-    local_map: str | None
-    """The map LDA-L-RRT* planned on: 'footprint', 'plain footprint' (without the feet's caution) or 'centre line'."""
-    step_plan: StepPlan | None
-    walk: Walk | None
-    failure: str | None
-    """Why the epoch ended the run before walking (or the walk's failure); `recoveries.AT_GOAL`
-    when the robot stands at the goal's foot-room point."""
-    timings: dict[str, float]
-    """global_plan_s, local_plan_s, psp_s, sim_s."""
-    category: str | None = None
-    """The failure's category (a key of `records.OUTCOMES`), or None."""
-    global_map: str = "mean"
-    """The map LDA-G-RRT* planned on: 'risk-aware' (mu + kappa sigma) or 'mean'."""
-    recovery: str | None = None
-    """'retrace' when the robot, cornered, walked back over its trail this epoch (`global_plan`
-    and the statuses are then the cornered plan's, `target` the pose walked back to)."""
-    looked: tuple[np.ndarray, np.ndarray] | None = None
-    """The look's samples ((k, 2), (k,)) at the foothold the robot stopped before, or at the first
-    foothold of a plan it could not start: data for the map (`Look`)."""
-    goal_approach: bool = False
-    """`goal_seen` is not the goal but a point near it with room for the feet: the map leaves the
-    goal none, and the robot is farther than `goal_approach_m` from it (`recoveries.goal_to_plan_to`);
-    standing there is no success."""
-
-
-
 class Navigator:
     """One run's planners, limits, random streams and walker; `epoch` plans and walks once."""
 
@@ -237,20 +202,20 @@ class Navigator:
         timings["global_plan_s"] = time.perf_counter() - t0
 
         def ended(failure: str, category: str, waypoint=None, target=None, lplan=None, local_map=None,
-                  looked=None) -> EpochPlan:
+                  looked=None, retrace_only: bool = False) -> EpochPlan | None:
             cornered = EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, None, None,
                                  failure, timings, category, global_map, looked=looked, goal_approach=approach)
             if category != "cornered":
                 return cornered
-            return self.retrace(cornered, robot, world) or cornered
+            return self.retrace(cornered, robot, world) or (None if retrace_only else cornered)
 
         if gplan.status is not PlannerStatus.EXACT:
             return ended(gplan.failure_message(), status_category(gplan.status, first=index == 0))
-        waypoint = gplan.reachable_local_waypoint(pose, lim.d_safe, lim.dtheta_safe)
-        if waypoint is None:
+        waypoints = gplan.reachable_local_waypoints(pose, lim.d_safe, lim.dtheta_safe)
+        if not len(waypoints):
             return ended("the global plan has no local waypoint beyond the robot", "cornered")
-        target, room = recoveries.clear_point(waypoint, lim.z_safe, cfg.target_shift_max_m, world.foot,
-                                              world.plain_foot)
+        waypoint, target, room = recoveries.local_target(waypoints, lim.z_safe, cfg.target_shift_max_m, world.foot,
+                                                         world.plain_foot)
         if room is None:
             return ended(f"local target ({waypoint[0]:.2f}, {waypoint[1]:.2f}) has no room for the feet", "cornered",
                          waypoint)
@@ -287,10 +252,12 @@ class Navigator:
             if infeasible == 0:
                 self.idle += 1
                 self.route = None  # the next try searches for another route as well
-                if self.idle >= MAX_IDLE_EPOCHS:
-                    return ended(f"no walkable plan in {self.idle} epochs in a row: the first step of each local "
+                if self.idle >= IDLE_EPOCHS_BEFORE_RETRACE:  # the look did not help: walk back (or end)
+                    back = ended(f"no walkable plan in {self.idle} epochs in a row: the first step of each local "
                                  f"plan was infeasible, the last {sp.status[0].name.lower()} ({sp.reason[0]})",
-                                 "cornered", waypoint, target, lplan, local_map)
+                                 "cornered", waypoint, target, lplan, local_map, retrace_only=self.idle < MAX_IDLE_EPOCHS)
+                    if back is not None:
+                        return back
                 # It stands, and looks at where its first foot was to go (the map learns from it).
                 seen = None
                 if self.look is not None and np.isfinite(sp.footsteps[1, :2]).all():
@@ -485,16 +452,3 @@ def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, lear
     else:
         reason, category = f"epoch budget of {cfg.max_epochs} planning epochs ran out", "budget_spent"
     return NavigationResult(robot, epochs, reached, reason, world, category)
-
-
-def epoch_fields(ep: EpochPlan) -> dict[str, Any]:
-    """The loop's part of an epoch's record: timings, statuses, the barrier factor, the local
-    map and the steps walked."""
-    return {**ep.timings, "global_status": ep.global_plan.status.name,
-            "global_kept": ep.global_plan.result.terminated_by == "kept", "global_cone_factor": ep.cone_factor,
-            "local_status": None if ep.local_plan is None else ep.local_plan.status.name,
-            "local_map": ep.local_map, "global_map": ep.global_map, "recovery": ep.recovery,
-            "steps_walked": 0 if ep.walk is None else ep.walk.walked,
-            "foothold_stop": ep.walk is not None and ep.walk.stopped,
-            "looked": 0 if ep.looked is None else int(np.isfinite(ep.looked[1]).sum()),
-            "goal_approach": ep.goal_approach}

@@ -17,6 +17,8 @@
   z_safe within a foot's offset of where the robot stands) plans on the centre-line map;
 - `steps_to_leave`: a walk is cut at the last pose from which the next global plan can leave
   (`can_leave`), so the robot never stops facing an obstacle nearer than d_step;
+- `local_target`: a local waypoint without room for the feet gives way to the next one along
+  the global path that has room;
 - `at_local_target`: a robot already standing at its local target either stands at the goal's
   own foot-room point (the run reached the goal) or has no waypoint ahead (a failure);
 - `retrace_target` and `backward_path`: a cornered robot (the map in force leaves it no way
@@ -103,6 +105,18 @@ def clear_point(xy: np.ndarray, z_safe: float, max_shift_m: float, foot: Footpri
         if seen is not None:
             return seen, room
     return np.asarray(xy, np.float64), None
+
+
+def local_target(waypoints: np.ndarray, z_safe: float, max_shift_m: float, foot: FootprintMap,
+                 plain: FootprintMap | None = None) -> tuple[np.ndarray, np.ndarray, FootprintMap | None]:
+    """(waypoint, target, map with room) for the first of `waypoints` ((k, 2), in path order)
+    that `clear_point` finds room for the feet near; (the first waypoint, itself, None) when
+    none has room."""
+    for waypoint in waypoints:
+        target, room = clear_point(waypoint, z_safe, max_shift_m, foot, plain)
+        if room is not None:
+            return waypoint, target, room
+    return waypoints[0], waypoints[0], None
 
 
 def retry_with_bigger_budget(plan: GlobalPlanner, config: GlobalPlannerConfig, limits: SafetyLimits,

@@ -296,8 +296,15 @@ class GlobalPlan:
 
     def reachable_local_waypoint(self, pose: np.ndarray, d_safe: float, dtheta_safe: float,
                                  margin: float = TURN_MARGIN) -> np.ndarray | None:
-        """The first local waypoint beyond v_0 that the robot at pose (x, y, theta) can walk to
-        without looping round, or the last one (the path's end) if none is; None without any.
+        """The first of `reachable_local_waypoints`, or None without any."""
+        points = self.reachable_local_waypoints(pose, d_safe, dtheta_safe, margin)
+        return points[0].copy() if len(points) else None
+
+    def reachable_local_waypoints(self, pose: np.ndarray, d_safe: float, dtheta_safe: float,
+                                  margin: float = TURN_MARGIN) -> np.ndarray:
+        """The local waypoints beyond v_0 that the robot at pose (x, y, theta) can walk to
+        without looping round, in path order, or the last one (the path's end) if none is;
+        (k, 2), empty without any.
 
         Steps of d_safe turning by at most dtheta_safe trace arcs of radius at least
         R = d_safe / (2 sin(dtheta_safe / 2)); a point inside either circle of radius R tangent
@@ -306,7 +313,7 @@ class GlobalPlan:
         should not walk. A waypoint qualifies when it is at least `margin` R from both centres."""
         later = self.local_waypoint_indices[self.local_waypoint_indices > 0]
         if not later.size:
-            return None
+            return np.zeros((0, 2))
         points = self.result.path[later]
         radius = d_safe / (2.0 * np.sin(dtheta_safe / 2.0))
         pose = np.asarray(pose, dtype=np.float64)
@@ -314,7 +321,7 @@ class GlobalPlan:
         centres = np.stack([pose[:2] + radius * left, pose[:2] - radius * left])
         dist = np.linalg.norm(points[:, None, :] - centres[None], axis=-1)
         ok = np.all(dist >= margin * radius, axis=1)
-        return points[int(np.argmax(ok)) if ok.any() else len(points) - 1].copy()
+        return (points[ok] if ok.any() else points[-1:]).copy()
 
 
 ROUTE_JOINS = 4
