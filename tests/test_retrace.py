@@ -291,32 +291,3 @@ def test_where_a_foot_stood_its_measurement_outranks_the_look(pocket):
     ep = nav.epoch(0, robot, _world(pocket, cfg))
     assert ep.recovery == "retrace" and ep.failure is None and not ep.walk.stopped
     assert min(s.foothold_m[0] for s in ep.walk.execution.steps) < -0.7
-
-
-def test_a_robot_that_cannot_start_twice_walks_back_at_once(monkeypatch):
-    # Flat ground and a clear way ahead, but every forward phase-space plan's first step is
-    # infeasible (a stand-in for ground the map makes the robot's own stance awkward on): the
-    # first idle epoch stands (and would look), the second walks back over the trail.
-    from bipednav_cli.experiment import navigation
-    from bipednav_cli.locomotion import StepStatus
-
-    real = navigation.plan_steps
-
-    def forward_unwalkable(*args, **kwargs):
-        if "safety_heights" not in kwargs:  # the walk back's plan
-            return real(*args, **kwargs)
-        return type("Unwalkable", (), {"first_infeasible": 0, "status": (StepStatus.NO_SWITCH,),
-                                       "reason": ("no switch",), "footsteps": np.full((2, 3), np.nan)})()
-
-    monkeypatch.setattr(navigation, "plan_steps", forward_unwalkable)
-    flat = Terrain("flat", np.zeros((50, 50)), default_start=(-6.0, 0.0, 0.0), default_goal=(6.0, 0.0))
-    cfg = NavigationConfig()
-    xs = np.arange(-6.0, -3.0 + 1e-9, STEP_M)
-    trail = np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
-    robot = RobotState(trail[-1], cfg.locomotion.nominal_apex_velocity_m_s, "left", len(trail) - 1, trail)
-    nav, world = _navigator(cfg, flat), _world(flat, cfg)
-    first = nav.epoch(0, robot, world)
-    assert first.walk is None and first.failure is None and nav.idle == 1
-    second = nav.epoch(1, robot, world)
-    assert second.recovery == "retrace" and second.failure is None and second.walk.walked >= 4
-    assert second.walk.robot.pose[0] < robot.pose[0] - 0.5 and nav.idle == 0

@@ -57,10 +57,6 @@ MAX_IDLE_EPOCHS = 5
 """Epochs in a row whose local plan's first step the phase-space plan rejects before the robot is
 cornered: each retry draws a new local plan from the same pose."""
 
-IDLE_EPOCHS_BEFORE_RETRACE = 2
-"""Epochs in a row without a walkable first step after which the robot walks back over its trail
-(`Navigator.retrace`) if it can: the first looks at the foot it could not take and retrains."""
-
 SAFETY_NET_S = 120.0
 """The planners' wall-clock budgets: a safety net only, so that their iteration budgets bind and
 a run is the same on a loaded machine as on an idle one."""
@@ -202,12 +198,12 @@ class Navigator:
         timings["global_plan_s"] = time.perf_counter() - t0
 
         def ended(failure: str, category: str, waypoint=None, target=None, lplan=None, local_map=None,
-                  looked=None, retrace_only: bool = False) -> EpochPlan | None:
+                  looked=None) -> EpochPlan:
             cornered = EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, None, None,
                                  failure, timings, category, global_map, looked=looked, goal_approach=approach)
             if category != "cornered":
                 return cornered
-            return self.retrace(cornered, robot, world) or (None if retrace_only else cornered)
+            return self.retrace(cornered, robot, world) or cornered
 
         if gplan.status is not PlannerStatus.EXACT:
             return ended(gplan.failure_message(), status_category(gplan.status, first=index == 0))
@@ -252,12 +248,10 @@ class Navigator:
             if infeasible == 0:
                 self.idle += 1
                 self.route = None  # the next try searches for another route as well
-                if self.idle >= IDLE_EPOCHS_BEFORE_RETRACE:  # the look did not help: walk back (or end)
-                    back = ended(f"no walkable plan in {self.idle} epochs in a row: the first step of each local "
+                if self.idle >= MAX_IDLE_EPOCHS:
+                    return ended(f"no walkable plan in {self.idle} epochs in a row: the first step of each local "
                                  f"plan was infeasible, the last {sp.status[0].name.lower()} ({sp.reason[0]})",
-                                 "cornered", waypoint, target, lplan, local_map, retrace_only=self.idle < MAX_IDLE_EPOCHS)
-                    if back is not None:
-                        return back
+                                 "cornered", waypoint, target, lplan, local_map)
                 # It stands, and looks at where its first foot was to go (the map learns from it).
                 seen = None
                 if self.look is not None and np.isfinite(sp.footsteps[1, :2]).all():
