@@ -7,9 +7,9 @@ Each planning epoch, from the robot's state (`RobotState`) and the map in force 
 2. LDA-G-RRT* from the robot to it, with its recoveries (a bigger budget, wider barriers), or
    the last epoch's route, joined to the robot, where it keeps the planner's rules on the map in
    force (`keep_route`);
-3. the first local waypoint the robot can reach without looping round
-   (`GlobalPlan.reachable_local_waypoint`), moved to the nearest point with room for the feet; a
-   robot already standing there ends the run (`recoveries.at_local_target`);
+3. the first local waypoint the robot can reach without looping round that has room for the
+   feet nearby (`GlobalPlan.reachable_local_waypoints`, `recoveries.local_target`), moved to the
+   nearest such point; a robot already standing there ends the run (`recoveries.at_local_target`);
 4. LDA-L-RRT* (m candidates, j* = argmax -alpha error + beta info) on the footprint map, or on
    the centre-line map when the robot's own footprint is marked untraversable;
 5. the phase-space plan (PIPM) from the robot's apex velocity and stance foot;
@@ -47,6 +47,7 @@ from ..locomotion.features import ModelErrorPredictor
 from ..planning import (GlobalPlan, GlobalPlannerConfig, LocalPlan, LocalPlannerConfig, PlannerStatus, follow_route,
                         plan_global, plan_local)
 from . import recoveries
+from .epoch_plan import EpochPlan, epoch_fields
 from .mapping import SamplingConfig
 from .verdicts import status_category, verdict
 from .walk import Look, RobotState, Walk, Walker
@@ -154,46 +155,6 @@ def ineffective_rules(config: NavigationConfig) -> dict[str, str]:
     return rules
 
 
-class EpochPlan(NamedTuple):
-    """Everything one planning epoch made and did."""
-
-    index: int
-    goal_seen: np.ndarray
-    """The goal as the map allows the feet."""
-    global_plan: GlobalPlan
-    cone_factor: float
-    """By how much the safety barriers were widened (1: not at all)."""
-    waypoint: np.ndarray | None
-    """The reachable local waypoint of the global plan."""
-    target: np.ndarray | None
-    """The local target: the waypoint moved to room for the feet."""
-    local_plan: LocalPlan | None
-    local_map: str | None
-    """The map LDA-L-RRT* planned on: 'footprint', 'plain footprint' (without the feet's caution) or 'centre line'."""
-    step_plan: StepPlan | None
-    walk: Walk | None
-    failure: str | None
-    """Why the epoch ended the run before walking (or the walk's failure); `recoveries.AT_GOAL`
-    when the robot stands at the goal's foot-room point."""
-    timings: dict[str, float]
-    """global_plan_s, local_plan_s, psp_s, sim_s."""
-    category: str | None = None
-    """The failure's category (a key of `records.OUTCOMES`), or None."""
-    global_map: str = "mean"
-    """The map LDA-G-RRT* planned on: 'risk-aware' (mu + kappa sigma) or 'mean'."""
-    recovery: str | None = None
-    """'retrace' when the robot, cornered, walked back over its trail this epoch (`global_plan`
-    and the statuses are then the cornered plan's, `target` the pose walked back to)."""
-    looked: tuple[np.ndarray, np.ndarray] | None = None
-    """The look's samples ((k, 2), (k,)) at the foothold the robot stopped before, or at the first
-    foothold of a plan it could not start: data for the map (`Look`)."""
-    goal_approach: bool = False
-    """`goal_seen` is not the goal but a point near it with room for the feet: the map leaves the
-    goal none, and the robot is farther than `goal_approach_m` from it (`recoveries.goal_to_plan_to`);
-    standing there is no success."""
-
-
-
 class Navigator:
     """One run's planners, limits, random streams and walker; `epoch` plans and walks once."""
 
@@ -246,11 +207,11 @@ class Navigator:
 
         if gplan.status is not PlannerStatus.EXACT:
             return ended(gplan.failure_message(), status_category(gplan.status, first=index == 0))
-        waypoint = gplan.reachable_local_waypoint(pose, lim.d_safe, lim.dtheta_safe)
-        if waypoint is None:
+        waypoints = gplan.reachable_local_waypoints(pose, lim.d_safe, lim.dtheta_safe)
+        if not len(waypoints):
             return ended("the global plan has no local waypoint beyond the robot", "cornered")
-        target, room = recoveries.clear_point(waypoint, lim.z_safe, cfg.target_shift_max_m, world.foot,
-                                              world.plain_foot)
+        waypoint, target, room = recoveries.local_target(waypoints, lim.z_safe, cfg.target_shift_max_m, world.foot,
+                                                         world.plain_foot)
         if room is None:
             return ended(f"local target ({waypoint[0]:.2f}, {waypoint[1]:.2f}) has no room for the feet", "cornered",
                          waypoint)
@@ -485,16 +446,3 @@ def navigate(navigator: Navigator, robot: RobotState, world: MapInForce, *, lear
     else:
         reason, category = f"epoch budget of {cfg.max_epochs} planning epochs ran out", "budget_spent"
     return NavigationResult(robot, epochs, reached, reason, world, category)
-
-
-def epoch_fields(ep: EpochPlan) -> dict[str, Any]:
-    """The loop's part of an epoch's record: timings, statuses, the barrier factor, the local
-    map and the steps walked."""
-    return {**ep.timings, "global_status": ep.global_plan.status.name,
-            "global_kept": ep.global_plan.result.terminated_by == "kept", "global_cone_factor": ep.cone_factor,
-            "local_status": None if ep.local_plan is None else ep.local_plan.status.name,
-            "local_map": ep.local_map, "global_map": ep.global_map, "recovery": ep.recovery,
-            "steps_walked": 0 if ep.walk is None else ep.walk.walked,
-            "foothold_stop": ep.walk is not None and ep.walk.stopped,
-            "looked": 0 if ep.looked is None else int(np.isfinite(ep.looked[1]).sum()),
-            "goal_approach": ep.goal_approach}
