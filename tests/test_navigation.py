@@ -422,6 +422,8 @@ def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypa
     assert all(ep.walk is None for ep in nav.epochs) and nav.robot.steps == 0
     assert not nav.reached_goal and nav.category == "cornered" and "no walkable plan" in nav.reason
     assert "the last no_switch (no switch for every admissible v2)" in nav.reason
+    blocked = [navigation.epoch_fields(ep)["blocked_by"] for ep in nav.epochs]
+    assert blocked[0] == "first step no_switch: no switch for every admissible v2" and "no walkable plan" in blocked[-1]
 
 
 def test_a_margin_keeps_predicted_ground_below_z_safe_but_not_measured_ground():

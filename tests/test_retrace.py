@@ -124,6 +124,7 @@ def test_a_cornered_robot_walks_back_over_its_trail_within_the_limits(pocket, re
     cfg, robot, ep = retraced
     lim = cfg.safety_limits()
     assert ep.recovery == "retrace" and ep.failure is None and ep.walk is not None and ep.walk.walked >= 4
+    assert ep.blocked_by  # what cornered it, kept beside the walk back
     after = ep.walk.robot
     back = ep.walk.walked
     # back where it stood `back` steps ago, facing the way it faced then, its trail cut there

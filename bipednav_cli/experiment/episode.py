@@ -93,7 +93,7 @@ EPOCH_COLUMNS = (
     "local_plan_s", "psp_s", "sim_s", "env_error_sum_m", "env_error_mean_m", "env_std_m",
     "path_error_m2", "path_error_mean_abs_m", "path_std_m", "steps_walked", "global_status",
     "global_kept", "global_cone_factor", "global_map", "local_status", "local_map", "recovery", "foothold_stop",
-    "looked", "goal_approach",
+    "looked", "goal_approach", "blocked_by",
 )
 """Columns of epochs.csv, one row per planning epoch. The map of the epoch is the one measured;
 `retrained` says it was fitted for this epoch (the first fit for epoch 0), and `fit_time_s` /
@@ -105,7 +105,9 @@ could not confirm below z_safe, which makes a retrain due; `looked` how many of 
 samples at the foothold it stopped before (or, standing, at the first foothold of a plan it could
 not start) enter the map, which makes a retrain due as well; `goal_approach` that the epoch
 planned to a point near the goal, the map leaving the goal itself no room for the feet
-(`goal_approach_m`)."""
+(`goal_approach_m`); `blocked_by` why the robot could not go on as planned (what cornered it, also
+in an epoch that walked back, or the reason its plan's first step was infeasible), empty when it
+did."""
 
 
 class EpisodeResult(NamedTuple):

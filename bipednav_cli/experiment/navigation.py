@@ -258,7 +258,8 @@ class Navigator:
                     X, z = self.look.samples(sp.footsteps[1:2, :2])
                     seen = (X[0], z[0])
                 return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, None,
-                                 None, timings, None, global_map, looked=seen, goal_approach=approach)
+                                 None, timings, None, global_map, looked=seen, goal_approach=approach,
+                                 blocked_by=f"first step {sp.status[0].name.lower()}: {sp.reason[0]}")
             n_walk = infeasible
         if budget is not None:
             n_walk = min(n_walk, budget)
@@ -376,7 +377,8 @@ class Navigator:
                                                   recoveries.other_foot(back.stance), back.steps, trail,
                                                   back.footholds))
         return cornered._replace(target=robot.trail[k, :2], step_plan=sp, walk=walk, failure=walk.failure,
-                                 timings=timings, category=walk.category, recovery="retrace", looked=seen)
+                                 timings=timings, category=walk.category, recovery="retrace", looked=seen,
+                                 blocked_by=cornered.failure)
 
 
 class Learner(Protocol):
