@@ -12,7 +12,6 @@ from functools import partial
 from typing import NamedTuple, Optional
 
 import jax
-import jax.numpy as jnp
 import optax
 
 from .exact import negative_log_likelihood
