@@ -39,7 +39,7 @@ from .table import (SweepRecords, cadence_grid, fmt_number, kernel_label, kernel
                     scope_grid, success_grid, success_table, table_notes)
 from .variants import compact_grid, runs_with, variant_values
 
-EMBEDDED_WIDTH_PX = 1000
+EMBEDDED_WIDTH_PX = 800
 """The widest an embedded run figure is (a JPEG copy of run.png; the assets folder keeps the PNG)."""
 
 RUN_COLUMNS = (("kernel", "kernel"), ("terrain", "terrain"), ("seed", "seed"), ("reached_goal", "reached"),
@@ -59,7 +59,7 @@ th { background: #f2f2f2; }
 table.sortable th { cursor: pointer; user-select: none; }
 table.sortable th[aria-sort=ascending]::after { content: " \\25B2"; }
 table.sortable th[aria-sort=descending]::after { content: " \\25BC"; }
-tr.unsafe td { background: #fde8e8; } tr.reached td:nth-child(4) { color: #0a6b0a; }
+tr.unsafe td { background: #fde8e8; } tr.stopped td { background: #fff6db; } tr.reached td:nth-child(4) { color: #0a6b0a; }
 dl.facts { display: grid; grid-template-columns: max-content 1fr; gap: 0.15rem 1rem; }
 dl.facts dt { font-weight: 600; } dl.facts dd { margin: 0; overflow-wrap: anywhere; }
 code { font-size: 0.85rem; }
@@ -179,7 +179,7 @@ def _embedded_copy(path: Path) -> bytes:
         if im.width > EMBEDDED_WIDTH_PX:
             im = im.resize((EMBEDDED_WIDTH_PX, round(im.height * EMBEDDED_WIDTH_PX / im.width)), Image.LANCZOS)
         buf = io.BytesIO()
-        im.save(buf, format="JPEG", quality=80, optimize=True)
+        im.save(buf, format="JPEG", quality=75, optimize=True)
     return buf.getvalue()
 
 
