@@ -443,7 +443,7 @@ def test_more_seeds_extend_a_fixed_sweep_and_keep_its_runs(baseline, tmp_path, c
     (["benchmark", "--set", "gp.kernal=ak"], "unknown config key 'gp.kernal'"),
     (["report", "{tmp}/missing"], "no such folder"),
     (["report", "{tmp}"], "holds no run records"),
-    (["report", "{tmp}", "--format", "html"], "unknown format 'html'"),
+    (["report", "{tmp}", "--format", "docx"], "unknown format 'docx'"),
 ])
 def test_bad_input_is_one_line_error(argv, message, tmp_path, capsys):
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
