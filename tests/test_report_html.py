@@ -11,7 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from bipednav_cli.commands.app import app
-from bipednav_cli.report.html import best_and_worst, html_table, render_html
+from bipednav_cli.report.html import best_and_worst, html_table, render_html, sweep_command
 from bipednav_cli.report.table import (fmt_number, kernel_table, load_sweep, outcome_grid, render_csv, scope_grid,
                                        success_grid, success_table)
 
@@ -163,3 +163,16 @@ def test_the_page_in_a_browser_loads_sorts_and_links(browser, sweep, tmp_path):
                               " return [e.getBoundingClientRect().top, i.complete && i.naturalWidth > 0]; })()")
     assert abs(target[0]) < 5 and target[1], "the link scrolls to a loaded figure"
     assert browser.errors == []
+
+
+def test_the_sweep_command_is_quoted_for_a_shell():
+    import shlex
+
+    manifest = {"arguments": {"kernels": ["ak"], "terrains": {"my terrain.npy": "0"}, "seeds": 2,
+                              "protocol": "fixed", "overrides": ["gp.kernel=rbf", "sensor.note=a b"],
+                              "vary": [["traversability.kappa", [0, 1]]]}, "config_file": None}
+    words = shlex.split(sweep_command(manifest))
+    assert words[:4] == ["bipednav", "benchmark", "--kernel", "ak"]
+    assert words[words.index("--terrain") + 1] == "my terrain.npy"
+    assert "sensor.note=a b" in words and "traversability.kappa=0,1" in words
+

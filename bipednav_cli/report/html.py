@@ -22,6 +22,7 @@ import io
 import json
 import math
 import os
+import shlex
 import shutil
 import tempfile
 import urllib.parse
@@ -119,19 +120,21 @@ def manifest_of(folder: Path) -> dict:
 
 
 def sweep_command(manifest: dict) -> str:
-    """The `bipednav benchmark` command line that makes the sweep (from its arguments), or ''."""
+    """The `bipednav benchmark` command line that makes the sweep (from its arguments, each quoted
+    for a POSIX shell), or ''."""
     args = manifest.get("arguments")
     if not isinstance(args, dict):
         return ""
+    q = shlex.quote
     parts = ["bipednav benchmark"]
-    parts += [f"--kernel {k}" for k in args.get("kernels", [])]
-    parts += [f"--terrain {t}" for t in args.get("terrains", {})]
+    parts += [f"--kernel {q(str(k))}" for k in args.get("kernels", [])]
+    parts += [f"--terrain {q(str(t))}" for t in args.get("terrains", {})]
     parts.append(f"--seeds {args.get('seeds')}")
-    parts.append(f"--protocol {args.get('protocol')}")
+    parts.append(f"--protocol {q(str(args.get('protocol')))}")
     if manifest.get("config_file"):
-        parts.append(f"--config {manifest['config_file']}")
-    parts += [f"--set {o}" for o in args.get("overrides", [])]
-    parts += [f"--vary {key}={','.join(map(str, values))}" for key, values in args.get("vary", [])]
+        parts.append(f"--config {q(str(manifest['config_file']))}")
+    parts += [f"--set {q(str(o))}" for o in args.get("overrides", [])]
+    parts += [f"--vary {q(key + '=' + ','.join(map(str, values)))}" for key, values in args.get("vary", [])]
     return " ".join(parts)
 
 
