@@ -129,8 +129,10 @@ def browser():
 
 
 def _steps(browser) -> list[int]:
-    col = browser.evaluate("Array.from(document.querySelectorAll('#runs thead th')).findIndex(th => th.textContent.startsWith('steps'))")
-    return browser.evaluate(f"Array.from(document.querySelectorAll('#runs tbody tr')).map(r => Number(r.cells[{col}].textContent))")
+    col = browser.evaluate("Array.from(document.querySelectorAll('#runs thead th'))"
+                           ".findIndex(th => th.textContent.startsWith('steps'))")
+    return browser.evaluate("Array.from(document.querySelectorAll('#runs tbody tr'))"
+                            f".map(r => Number(r.cells[{col}].textContent))")
 
 
 def test_the_page_in_a_browser_loads_sorts_and_links(browser, sweep, tmp_path):
@@ -143,7 +145,8 @@ def test_the_page_in_a_browser_loads_sorts_and_links(browser, sweep, tmp_path):
     assert browser.errors == []
     assert browser.evaluate("document.querySelectorAll('table').length") >= 6
     visible = browser.evaluate("Array.from(document.querySelectorAll('table, h2, img:not([loading=lazy])'))"
-                               ".every(e => e.getBoundingClientRect().width > 0 && e.getBoundingClientRect().height > 0)")
+                               ".every(e => e.getBoundingClientRect().width > 0"
+                               " && e.getBoundingClientRect().height > 0)")
     assert visible
     assert browser.evaluate("Array.from(document.images).filter(i => i.loading !== 'lazy')"
                             ".every(i => i.complete && i.naturalWidth > 0)")
@@ -159,7 +162,8 @@ def test_the_page_in_a_browser_loads_sorts_and_links(browser, sweep, tmp_path):
     href = browser.evaluate("document.querySelector('#runs tbody a').getAttribute('href')")
     browser.click("#runs tbody a")
     assert browser.evaluate("location.hash") == href
-    target = browser.evaluate(f"(() => {{ const e = document.getElementById({href[1:]!r}); const i = e.querySelector('img');"
+    target = browser.evaluate(f"(() => {{ const e = document.getElementById({href[1:]!r});"
+                              " const i = e.querySelector('img');"
                               " return [e.getBoundingClientRect().top, i.complete && i.naturalWidth > 0]; })()")
     assert abs(target[0]) < 5 and target[1], "the link scrolls to a loaded figure"
     assert browser.errors == []

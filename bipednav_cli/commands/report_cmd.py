@@ -19,7 +19,7 @@ def report_command(
     """Aggregate a sweep's run records into Table I (ours beside the paper's) and Fig. 9, or
     compare two sweeps run by run."""
     from ..errors import BipednavError
-    from ..outputs import atomic_file, check_writable
+    from ..outputs import check_writable
     from ..report.table import FORMATS, load_sweep
 
     FORMATS.get(fmt)
@@ -37,7 +37,7 @@ def report_command(
         if assets is not None:
             raise BipednavError("--assets goes with the report of one sweep")
         text = render_comparison(load_sweep(folders[0]), load_sweep(folders[1]), fmt)
-        _emit(text, out, atomic_file)
+        _emit(text, out)
         return
     folder = folders[0]
     if fmt == "html":
@@ -47,15 +47,18 @@ def report_command(
         if assets is not None:
             check_writable(assets)
         page_dir = Path.cwd() if out is None else out.parent
-        _emit(render_html(records, assets, page_dir), out, atomic_file)
+        _emit(render_html(records, assets, page_dir), out)
         return
     records = load_sweep(folder)
     text = FORMATS.get(fmt)(records)
-    _fig9(records, folder, out, atomic_file)
-    _emit(text, out, atomic_file)
+    _fig9(records, folder, out)
+    _emit(text, out)
 
 
-def _emit(text: str, out: Path | None, atomic_file) -> None:
+def _emit(text: str, out: Path | None) -> None:
+    """The report on stdout, or written whole to `out`."""
+    from ..outputs import atomic_file
+
     if out is None:
         typer.echo(text, nl=False)
         return
@@ -64,7 +67,9 @@ def _emit(text: str, out: Path | None, atomic_file) -> None:
     typer.echo(f"wrote {out}")
 
 
-def _fig9(records, folder: Path, out: Path | None, atomic_file) -> None:
+def _fig9(records, folder: Path, out: Path | None) -> None:
+    """Fig. 9 into the sweep folder, or beside `out`, when the runs have epoch records."""
+    from ..outputs import atomic_file
     from ..records import FIG9_PNG
     from ..report.epoch_figure import epoch_figure, fig9_data
 

@@ -50,8 +50,8 @@ class EpochPlan(NamedTuple):
     goal none, and the robot is farther than `goal_approach_m` from it (`recoveries.goal_to_plan_to`);
     standing there is no success."""
     blocked_by: str | None = None
-    """Why the robot could not go on as planned this epoch: what cornered it (for a walk back,
-    the cornered plan's failure, which `failure` no longer holds) or, standing because the first
+    """Why the robot could not go on as planned this epoch: what cornered it (the cornered plan's
+    failure, kept by a walk back, whose `failure` is the walk's) or, standing because the first
     step of its plan was infeasible, that step's reason; None when it walked on as planned."""
 
 
@@ -66,5 +66,4 @@ def epoch_fields(ep: EpochPlan) -> dict[str, Any]:
             "foothold_stop": ep.walk is not None and ep.walk.stopped,
             "looked": 0 if ep.looked is None else int(np.isfinite(ep.looked[1]).sum()),
             "goal_approach": ep.goal_approach,
-            "blocked_by": ep.blocked_by if ep.blocked_by is not None
-            else (ep.failure if ep.category == "cornered" else None)}
+            "blocked_by": ep.blocked_by}

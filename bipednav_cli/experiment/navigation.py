@@ -200,7 +200,8 @@ class Navigator:
         def ended(failure: str, category: str, waypoint=None, target=None, lplan=None, local_map=None,
                   looked=None) -> EpochPlan:
             cornered = EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, None, None,
-                                 failure, timings, category, global_map, looked=looked, goal_approach=approach)
+                                 failure, timings, category, global_map, looked=looked, goal_approach=approach,
+                                 blocked_by=failure if category == "cornered" else None)
             if category != "cornered":
                 return cornered
             return self.retrace(cornered, robot, world) or cornered
@@ -308,11 +309,12 @@ class Navigator:
         left, a walker that cannot walk backward, no pose to leave from, or a backward plan whose
         first step is infeasible or refused by the look). The pose walked back to is
         `recoveries.retrace_target`'s: one from which LDA-G-RRT* finds a route (EXACT, stopping at
-        its first) with a reachable local waypoint, and LDA-L-RRT*, on 1 / `recoveries.RETRACE_CHECK_DIVISOR` of its iterations, an
-        EXACT plan to it (a global path may turn round where the feet cannot). The robot stops,
-        walks `recoveries.backward_path` (set off at the nominal apex velocity, its stance foot's
-        name swapped, height changes up to `recoveries.walked_height_change`'s) and, back there, faces the way it faced then and sets off again at the
-        nominal velocity."""
+        its first) with a reachable local waypoint, and LDA-L-RRT*, on 1 /
+        `recoveries.RETRACE_CHECK_DIVISOR` of its iterations, an EXACT plan to it (a global path may
+        turn round where the feet cannot). The robot stops, walks `recoveries.backward_path` (set
+        off at the nominal apex velocity, its stance foot's name swapped, height changes up to
+        `recoveries.walked_height_change`'s) and, back there, faces the way it faced then and sets
+        off again at the nominal velocity."""
         cfg, lim, loc = self.config, self.limits, self.config.locomotion
         if self.retraces >= cfg.max_retraces or not self.walker.walks_backward or len(robot.trail) < 2:
             return None
@@ -377,8 +379,7 @@ class Navigator:
                                                   recoveries.other_foot(back.stance), back.steps, trail,
                                                   back.footholds))
         return cornered._replace(target=robot.trail[k, :2], step_plan=sp, walk=walk, failure=walk.failure,
-                                 timings=timings, category=walk.category, recovery="retrace", looked=seen,
-                                 blocked_by=cornered.failure)
+                                 timings=timings, category=walk.category, recovery="retrace", looked=seen)
 
 
 class Learner(Protocol):

@@ -186,8 +186,8 @@ class MapInForce:
         residuals on this map, c the map's own correction, z_look the height a look gave p_k
         (`looked_heights`, (n,), NaN: not looked at) and looked_std_m its std (a scalar or (n,));
         a look sees the spot itself, so it is tested on ground a foot stood on nearby as well: on
-        a slope, 5 cm from a foothold can be 1 cm higher; n when there is none. Step 0 has no new foothold before it, so only a look can
-        refuse it."""
+        a slope, 5 cm from a foothold can be 1 cm higher; n when there is none. Step 0 has no new
+        foothold before it, so only a look can refuse it."""
         planned = np.asarray(planned, np.float64)
         planned = planned.reshape(-1, planned.shape[-1] if planned.ndim > 1 else 2)
         planned_xy = planned[:, :2]

@@ -55,8 +55,8 @@ def matched_runs(a: SweepRecords, b: SweepRecords) -> tuple[pd.DataFrame, pd.Dat
     keys = list(MATCH_KEYS)
     both = ra[keys].merge(rb[keys], on=keys)
     if both.empty:
-        raise ReportError(f"{a.folder} and {b.folder} share no run (runs match by kernel, terrain, seed and "
-                          "varied values)")
+        raise ReportError(f"{a.folder} and {b.folder} share no run (runs match by kernel, terrain, seed, "
+                          "varied values and cadence)")
     ma = ra.merge(both, on=keys)
     mb = rb.merge(both, on=keys)
     only_a = ra.merge(both, on=keys, how="left", indicator=True).query("_merge == 'left_only'")
@@ -137,9 +137,9 @@ UNMATCHED_HEADER = ["only in", "kernel", "terrain", "seed", "varied", "retrain e
 
 def _intro(a: SweepRecords, b: SweepRecords, table: pd.DataFrame, unmatched: pd.DataFrame) -> str:
     matched = int(table[(table["scope"] == "overall") & (table["metric"] == "success_rate")]["a_n"].sum())
-    return (f"A: {a.folder}; B: {b.folder}. {matched} runs matched by kernel, terrain, seed and varied values, "
-            f"{len(unmatched)} unmatched. Each value: over the matched runs, the mean (metrics: of the runs that "
-            "reached the goal) with its 95 % interval (success: Wilson; metrics: t) and n.")
+    return (f"A: {a.folder}; B: {b.folder}. {matched} runs matched by kernel, terrain, seed, varied values and "
+            f"cadence, {len(unmatched)} unmatched. Each value: over the matched runs, the mean (metrics: of the "
+            "runs that reached the goal) with its 95 % interval (success: Wilson; metrics: t) and n.")
 
 
 def render_comparison(a: SweepRecords, b: SweepRecords, fmt: str) -> str:

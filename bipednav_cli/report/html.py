@@ -60,7 +60,8 @@ th { background: #f2f2f2; }
 table.sortable th { cursor: pointer; user-select: none; }
 table.sortable th[aria-sort=ascending]::after { content: " \\25B2"; }
 table.sortable th[aria-sort=descending]::after { content: " \\25BC"; }
-tr.unsafe td { background: #fde8e8; } tr.stopped td { background: #fff6db; } tr.reached td:nth-child(4) { color: #0a6b0a; }
+tr.unsafe td { background: #fde8e8; } tr.stopped td { background: #fff6db; }
+tr.reached td:nth-child(4) { color: #0a6b0a; }
 dl.facts { display: grid; grid-template-columns: max-content 1fr; gap: 0.15rem 1rem; }
 dl.facts dt { font-weight: 600; } dl.facts dd { margin: 0; overflow-wrap: anywhere; }
 code { font-size: 0.85rem; }
@@ -96,7 +97,9 @@ SORT_SCRIPT = """
       th.tabIndex = 0;
       function go() { sortBy(table, i, th.getAttribute("aria-sort") === "ascending" ? -1 : 1); }
       th.addEventListener("click", go);
-      th.addEventListener("keydown", function (e) { if (e.key === "Enter" || e.key === " ") { e.preventDefault(); go(); } });
+      th.addEventListener("keydown", function (e) {
+        if (e.key === "Enter" || e.key === " ") { e.preventDefault(); go(); }
+      });
     });
   });
 })();
@@ -201,7 +204,8 @@ def run_figures(records: SweepRecords, assets: Path | None = None, page_dir: Pat
             continue
         with atomic_file(Path(assets) / f"{run_id}.png") as tmp:
             shutil.copyfile(png, tmp)
-        rel = urllib.parse.quote(Path(os.path.relpath(Path(assets) / f"{run_id}.png", page_dir or Path.cwd())).as_posix())
+        rel = Path(os.path.relpath(Path(assets) / f"{run_id}.png", page_dir or Path.cwd())).as_posix()
+        rel = urllib.parse.quote(rel)
         out[run_id] = RunFigure(rel, rel)
     return out
 
@@ -275,6 +279,10 @@ def _figure_png(draw) -> bytes:
         return path.read_bytes()
 
 
+def _fact(label: str, value: str) -> str:
+    return f"<code>{html.escape(value)}</code>" if label == "command" else html.escape(value)
+
+
 def _section(title: str, *body: str) -> str:
     return f"<section><h2>{html.escape(title)}</h2>{''.join(body)}</section>"
 
@@ -288,11 +296,11 @@ def render_html(records: SweepRecords, assets: Path | None = None, page_dir: Pat
     manifest = manifest_of(records.folder)
     runs = records.runs
     table = kernel_table(records)
-    facts = "".join(f"<dt>{html.escape(k)}</dt><dd>{'<code>' + html.escape(v) + '</code>' if k == 'command' else html.escape(v)}</dd>"
-                    for k, v in sweep_facts(records, manifest))
+    facts = "".join(f"<dt>{html.escape(k)}</dt><dd>{_fact(k, v)}</dd>" for k, v in sweep_facts(records, manifest))
     parts = [f"<h1>bipednav benchmark report: {html.escape(records.folder.name or str(records.folder))}</h1>",
              _section("The sweep", f'<dl class="facts">{facts}</dl>'),
-             _section("Table I, all terrains", _p(table_notes(records)), html_table(*scope_grid(table, "overall", True)))]
+             _section("Table I, all terrains", _p(table_notes(records)),
+                      html_table(*scope_grid(table, "overall", True)))]
     for scope in dict.fromkeys(table["scope"]):
         if scope != "overall":
             parts.append(_section(f"Table I, {scope}", html_table(*scope_grid(table, scope, False))))
@@ -320,7 +328,8 @@ def render_html(records: SweepRecords, assets: Path | None = None, page_dir: Pat
                     f"<figcaption>{html.escape(fig9.caption)}</figcaption></figure>")
     figs.append(f'<figure><img alt="success and unsafe ends" '
                 f'src="{_png_uri(_figure_png(lambda p: success_figure(records, p)))}"><figcaption>Success rate '
-                "(bars, 95 % Wilson intervals) and unsafe ends (red marks) per kernel and terrain.</figcaption></figure>")
+                "(bars, 95 % Wilson intervals) and unsafe ends (red marks) per kernel and terrain."
+                "</figcaption></figure>")
     parts.append(_section("Figures", *figs))
     figures = run_figures(records, assets, page_dir)
     extremes = []
