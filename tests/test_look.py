@@ -11,7 +11,8 @@ from bipednav_cli.config import merge
 from bipednav_cli.experiment import navigation
 from bipednav_cli.experiment.navigation import Look, NavigationConfig, Navigator, RobotState, epoch_fields
 from bipednav_cli.experiment.walkers import PlanWalker, SimulatorWalker
-from bipednav_cli.experiment.world import MapInForce, TraversabilityConfig
+from bipednav_cli.experiment.maps import GridMap
+from bipednav_cli.experiment.world import MapInForce, TraversabilityConfig, map_slope, stood_or_looked
 from bipednav_cli.locomotion import LocomotionConfig, default_limits
 from bipednav_cli.locomotion.features import ZeroModelError
 from bipednav_cli.seeding import rng
@@ -64,15 +65,41 @@ def test_a_look_refuses_a_foot_even_the_first_and_beside_a_foothold():
     terrain = _terrain(np.zeros((50, 50)))
     planned = np.array([[0.0, 0.0], [0.3, 0.0], [0.6, 0.0]])
     nothing = np.zeros((0, 3))
-    world = MapInForce.from_prediction(terrain, np.full(2500, 0.13), NO_STD, 0.135, TraversabilityConfig())
-    assert world.walkable_steps(planned, nothing, 0.15, np.array([0.14, 0.16, 0.14]), 0.005) == 1
-    assert world.walkable_steps(planned, nothing, 0.15, np.array([0.148, 0.14, 0.14]), 0.005) == 0  # + 1 std
-    assert world.walkable_steps(planned, nothing, 0.15, np.array([0.148, 0.14, 0.14]), 0.0) == 3
-    assert world.walkable_steps(planned, nothing, 0.15, np.array([np.nan, 0.14, 0.14]), 0.005) == 3
-    stood = MapInForce.from_prediction(terrain, np.full(2500, 0.13), NO_STD, 0.135, TraversabilityConfig(),
-                                       known_safe=np.array([[0.0, 0.0, 0.13]]))
+    world = MapInForce.from_prediction(terrain, np.full(2500, 0.12), NO_STD, 0.135, TraversabilityConfig())
+    assert world.walkable_steps(planned, nothing, 0.15, np.array([0.13, 0.16, 0.13]), 0.005) == 1
+    assert world.walkable_steps(planned, nothing, 0.15, np.array([0.14, 0.13, 0.13]), 0.005) == 0  # + 3 std
+    assert world.walkable_steps(planned, nothing, 0.15, np.array([0.148, 0.13, 0.13]), 0.0) == 3
+    assert world.walkable_steps(planned, nothing, 0.15, np.array([np.nan, 0.13, 0.13]), 0.005) == 3
+    stood = MapInForce.from_prediction(terrain, np.full(2500, 0.12), NO_STD, 0.135, TraversabilityConfig(),
+                                       known_safe=np.array([[0.0, 0.0, 0.12]]))
     # a look sees the spot itself: on a slope, a foot beside one stood on can be higher
-    assert stood.walkable_steps(planned, nothing, 0.15, np.array([0.16, 0.14, 0.14]), 0.005) == 0
+    assert stood.walkable_steps(planned, nothing, 0.15, np.array([0.16, 0.13, 0.13]), 0.005) == 0
+
+
+def test_the_look_is_tested_at_look_kappa_std_of_its_own():
+    terrain = _terrain(np.zeros((50, 50)))
+    planned = np.array([[0.0, 0.0], [0.3, 0.0]])
+    nothing = np.zeros((0, 3))
+    seen = np.array([0.14, 0.13])  # 2 std below z_safe: through at 1 std, refused at 3
+    for look_kappa, walked in ((1.0, 2), (3.0, 0)):
+        world = MapInForce.from_prediction(terrain, np.full(2500, 0.12), NO_STD, 0.135,
+                                           TraversabilityConfig(look_kappa=look_kappa, foot_kappa=0.0))
+        assert world.walkable_steps(planned, nothing, 0.15, seen, 0.005) == walked
+
+
+def test_a_foot_measured_nearby_outranks_a_look_but_carries_along_the_slope():
+    x = np.linspace(-10.0, 10.0, 50)
+    ramp = _terrain(np.tile(0.2 * x, (50, 1)))  # rises 0.2 m a metre in x
+    belief = GridMap.true_map(ramp, 0.0)
+    stood = np.array([[0.0, 0.0, 0.0]])
+    points = np.array([[0.04, 0.0], [-0.04, 0.0], [0.3, 0.0]])
+    z, std = stood_or_looked(np.array([0.05, 0.05, 0.07]), 0.005, stood, points, 0.05, belief)
+    # 4 cm up a 0.2 slope is 8 mm above the foot; the look at 30 cm is kept with its std
+    np.testing.assert_allclose(z, [0.008, 0.008, 0.07], atol=1e-9)
+    np.testing.assert_allclose(std, [0.0, 0.0, 0.005])
+    flat, _ = stood_or_looked(np.array([0.05, 0.05, 0.07]), 0.005, stood, points, 0.05)
+    np.testing.assert_allclose(flat[:2], [0.0, 0.0])
+    assert map_slope(belief, points, 0.05) == pytest.approx([0.2, 0.2, 0.2])
 
 
 def test_a_look_refuses_a_foot_far_from_the_height_the_plan_gave_it():
@@ -117,9 +144,9 @@ def test_a_walk_stops_before_a_foot_its_look_shows_too_high_where_the_map_is_sur
     assert max((s.terrain_height_m for s in ep.walk.execution.steps), default=0.0) <= LIMITS.z_safe
     X_seen, z_seen = ep.looked
     foot = ep.step_plan.footsteps[ep.walk.walked + 1, :2]
-    assert len(z_seen) == 8 and np.all(np.hypot(*(X_seen - foot).T) <= 0.05 + 1e-12)
+    assert len(z_seen) == SensorConfig().look_samples and np.all(np.hypot(*(X_seen - foot).T) <= 0.05 + 1e-12)
     assert float(np.mean(z_seen)) > LIMITS.z_safe
-    assert epoch_fields(ep)["looked"] == 8 and epoch_fields(ep)["foothold_stop"] is True
+    assert epoch_fields(ep)["looked"] == SensorConfig().look_samples and epoch_fields(ep)["foothold_stop"] is True
 
 
 def test_a_robot_that_cannot_start_looks_at_its_first_foot_and_the_episode_retrains(monkeypatch):
@@ -154,4 +181,4 @@ def test_a_robot_that_cannot_start_looks_at_its_first_foot_and_the_episode_retra
     row = {**epoch_fields(ep)}
     learner.observe(ep, row)
     n_before = gp.n_train
-    assert learner.finish(row, False) is not None and gp.n_train == n_before + 8
+    assert learner.finish(row, False) is not None and gp.n_train == n_before + SensorConfig().look_samples

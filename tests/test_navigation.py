@@ -462,3 +462,55 @@ def test_the_phase_space_plan_keeps_the_margin(monkeypatch):
     assert z_safe == cfg.safety_limits().z_safe
     xs, ys = np.array([1.0, -2.0]), np.array([0.5, 1.5])
     np.testing.assert_allclose(np.asarray(safety(xs, ys)) - np.asarray(mean(xs, ys)), 0.02)
+
+
+def test_global_for_feet_keeps_a_route_with_room_for_the_feet_and_else_plans_for_the_com():
+    grid = object()
+    calls = []
+
+    def plan_on(m):
+        calls.append(m)
+        return _Plan(PlannerStatus.EXACT), 1.0
+
+    ok = _Plan(PlannerStatus.EXACT)
+    assert recoveries.global_for_feet(ok, 2.0, True, grid, plan_on) == (ok, 2.0, "feet") and not calls
+    assert recoveries.global_for_feet(ok, 1.0, False, grid, plan_on) == (ok, 1.0, "risk-aware") and not calls
+    plan, _, which = recoveries.global_for_feet(_Plan(PlannerStatus.INFEASIBLE), 1.0, True, grid, plan_on)
+    assert which == "risk-aware" and calls == [grid] and plan.status is PlannerStatus.EXACT
+
+
+def test_no_room_on_route_is_a_flood_fill_proof_on_the_footprint_maps_only():
+    def local(status, terminated_by):
+        candidate = type("C", (), {"result": type("R", (), {"terminated_by": terminated_by})()})()
+        return type("L", (), {"status": status, "candidates": (candidate,)})()
+
+    proved = local(PlannerStatus.INFEASIBLE, "precheck")
+    assert recoveries.no_room_on_route(proved, "footprint")
+    assert recoveries.no_room_on_route(proved, "plain footprint")
+    assert not recoveries.no_room_on_route(proved, "centre line")
+    assert not recoveries.no_room_on_route(local(PlannerStatus.INFEASIBLE, "stall"), "footprint")
+    assert not recoveries.no_room_on_route(local(PlannerStatus.TIMEOUT, "precheck"), "footprint")
+
+
+def test_a_route_without_room_for_the_feet_is_planned_again_on_the_feet_map(monkeypatch):
+    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=1000"])
+    navigator = _navigator(cfg, (3.0, 0.0))
+    world = MapInForce.true_map(_flat(), 0.015, 0.135)
+    maps, proofs = [], []
+    real_global = navigation.plan_global
+
+    def recording(height_map, *args, **kwargs):
+        maps.append(height_map)
+        return real_global(height_map, *args, **kwargs)
+
+    def first_proves(lplan, local_map):
+        proofs.append(local_map)
+        return len(proofs) == 1
+
+    monkeypatch.setattr(navigation, "plan_global", recording)
+    monkeypatch.setattr(recoveries, "no_room_on_route", first_proves)
+    ep = navigator.epoch(0, RobotState.at_start(np.array([-3.0, 0.0, 0.0]), cfg.locomotion), world)
+    assert maps[0] is world.grid and maps[-1] is world.foot and len(proofs) == 1
+    assert ep.global_map == "feet" and ep.walk is not None and ep.walk.walked > 0
+    navigator.epoch(1, ep.walk.robot, world)
+    assert maps[-1] is world.foot and len(proofs) == 1  # from then on, and never asked again

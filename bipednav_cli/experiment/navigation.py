@@ -53,9 +53,11 @@ from .verdicts import status_category, verdict
 from .walk import Look, RobotState, Walk, Walker
 from .world import MapInForce, TraversabilityConfig, measured_heights, stood_or_looked
 
-MAX_IDLE_EPOCHS = 5
+MAX_IDLE_EPOCHS = 2
 """Epochs in a row whose local plan's first step the phase-space plan rejects before the robot is
-cornered: each retry draws a new local plan from the same pose."""
+cornered: each retry draws a new local plan from the same pose, on a map that has learned from
+the look at the refused foot. In the 10-seed study at 5, a robot refused twice walked on at
+the third to fifth try in 5 of 86 such stands; 75 stood five times and walked back."""
 
 SAFETY_NET_S = 120.0
 """The planners' wall-clock budgets: a safety net only, so that their iteration budgets bind and
@@ -172,6 +174,7 @@ class Navigator:
         self.retraces = 0
         self.route: np.ndarray | None = None  # the last EXACT global path, for `keep_route`
         self.idle = 0  # epochs in a row that walked no step (the first step rejected or refused)
+        self.feet_route = False  # global plans on the feet's map (`recoveries.no_room_on_route`)
 
     def epoch(self, index: int, robot: RobotState, world: MapInForce, budget: int | None = None) -> EpochPlan:
         """Plan and walk one epoch (see the module docstring); `budget` caps the steps walked."""
@@ -188,12 +191,16 @@ class Navigator:
 
             return recoveries.plan_global_with_recoveries(plan, cfg.global_planner, lim)
 
+        route_map = world.foot if self.feet_route else world.grid
         kept = None
         if cfg.keep_route and self.route is not None:
-            kept = follow_route(world.grid, pose, goal_seen, self.route, cfg.global_planner, lim)
-        gplan, factor = (kept, 1.0) if kept is not None else global_plan_on(world.grid)
-        gplan, factor, global_map = recoveries.global_on_mean_map(gplan, factor, world.grid, world.mean_grid,
-                                                                 global_plan_on)
+            kept = follow_route(route_map, pose, goal_seen, self.route, cfg.global_planner, lim)
+        gplan, factor = (kept, 1.0) if kept is not None else global_plan_on(route_map)
+        gplan, factor, global_map = recoveries.global_for_feet(gplan, factor, route_map is world.foot, world.grid,
+                                                               global_plan_on)
+        if global_map != "feet":
+            gplan, factor, global_map = recoveries.global_on_mean_map(gplan, factor, world.grid, world.mean_grid,
+                                                                     global_plan_on)
         self.route = gplan.path if gplan.status is PlannerStatus.EXACT and factor == 1.0 else None
         timings["global_plan_s"] = time.perf_counter() - t0
 
@@ -233,6 +240,9 @@ class Navigator:
         lplan, local_map = recoveries.plan_on_centre_line(local_plan, world.foot if room is world.foot else None,
                                                           world.grid, world.plain_foot)
         timings["local_plan_s"] = time.perf_counter() - t0
+        if not self.feet_route and recoveries.no_room_on_route(lplan, local_map):
+            self.feet_route, self.route = True, None
+            return self.epoch(index, robot, world, budget)
         if lplan.chosen_index is None or lplan.status not in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE) \
                 or len(lplan.path) < 2:
             return ended(f"local plan to ({target[0]:.2f}, {target[1]:.2f}) ended {lplan.status.name}",
@@ -293,7 +303,8 @@ class Navigator:
         z_look = None if looked is None else world.looked_heights(ahead[:, :2], *looked)
         std = 0.0 if self.look is None else self.look.std_m
         if z_look is not None:
-            z_look, std = stood_or_looked(z_look, std, robot.footholds, ahead[:, :2], lim.foothold_radius_m)
+            z_look, std = stood_or_looked(z_look, std, robot.footholds, ahead[:, :2], lim.foothold_radius_m,
+                                          world.belief)
         walk = self.walker.walk(path, sp, n_walk, index, robot,
                                 lambda planned, measured: world.walkable_steps(planned, measured, lim.z_safe,
                                                                                z_look, std, lim.dz_safe))

@@ -41,6 +41,9 @@ class TraversabilityConfig:
     foot_kappa: float = 1.0
     """Standard deviations of the GP added at each planned foothold by the phase-space plan's foot
     choice and the walk's check (kappa applies to the planners' maps; this to the feet alone)."""
+    look_kappa: float = 3.0
+    """Standard deviations of a look's height estimate added before its z_safe test, the last
+    test before a foot lands (at 3, a spot exactly at z_safe passes 0.13 % of looks)."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.kappa) and self.kappa >= 0):
@@ -53,6 +56,8 @@ class TraversabilityConfig:
             raise ConfigError(f"traversability.residual_reach_m must be non-negative, got {self.residual_reach_m!r}")
         if not (math.isfinite(self.foot_kappa) and self.foot_kappa >= 0):
             raise ConfigError(f"traversability.foot_kappa must be non-negative, got {self.foot_kappa!r}")
+        if not (math.isfinite(self.look_kappa) and self.look_kappa >= 0):
+            raise ConfigError(f"traversability.look_kappa must be non-negative, got {self.look_kappa!r}")
 
 
 class MapInForce:
@@ -120,7 +125,7 @@ class MapInForce:
         self.grid = FootprintMap(upper, clearance) if clearance > 0 else upper
         self.feet = GridMap.from_prediction(terrain, raised + max(kappa, traversability.foot_kappa) * std + margin,
                                             self.var)
-        self._foot_height = measured_heights(self.feet, known, foothold_radius_m)
+        self._foot_height = measured_heights(self.feet, known, foothold_radius_m, belief)
         self._correction_map = GridMap.from_prediction(terrain, self.correction, np.zeros_like(self.correction))
         reach_m = foot_offset_m + clearance
         self.foot = FootprintMap(upper, reach_m, tested=self.feet)
@@ -178,7 +183,7 @@ class MapInForce:
         height the plan gave it: the first k with
 
             feet(p_k) + max(0, max_{j < k, |f_j - p_k| <= reach} r_j - c(p_k)) > z_safe   or
-            z_look(p_k) + foot_kappa * looked_std_m > z_safe                              or
+            z_look(p_k) + look_kappa * looked_std_m > z_safe                              or
             |z_look(p_k) - z_k| > plan_tolerance_m,
 
         p_k, z_k the k-th planned foothold and its planned height (`planned` (n, 2) or (n, 3); the
@@ -201,7 +206,7 @@ class MapInForce:
             std = np.asarray(looked_std_m, np.float64)
             std = std.reshape(-1)[:len(z_look)] if std.ndim else std
             with np.errstate(invalid="ignore"):
-                wrong = z_look + self.traversability.foot_kappa * std > z_safe
+                wrong = z_look + self.traversability.look_kappa * std > z_safe
                 if planned.shape[1] > 2:
                     wrong |= np.abs(z_look - planned[:, 2]) > plan_tolerance_m
                 too_high = inside & wrong
@@ -244,9 +249,12 @@ def _with_means(footholds: np.ndarray | None) -> np.ndarray:
     return f if f.shape[1] == 4 else np.column_stack([f[:, :3], np.full(len(f), np.nan)])
 
 
-def foothold_heights(footholds: np.ndarray, points_xy: np.ndarray, radius_m: float) -> np.ndarray:
-    """At each point p (n, 2): z_k of the nearest foothold k stood on ((f, 3) x_k, y_k, z_k
-    measured by the foot; unmeasured ones skipped) when ||p - (x_k, y_k)|| <= radius_m, else NaN."""
+def foothold_heights(footholds: np.ndarray, points_xy: np.ndarray, radius_m: float,
+                     slope: GridMap | None = None) -> np.ndarray:
+    """At each point p (n, 2): the height the nearest foothold k stood on ((f, 3) x_k, y_k, z_k
+    measured by the foot; unmeasured ones skipped) carries to p when d = ||p - (x_k, y_k)|| <=
+    radius_m, else NaN: z_k + |grad mu(p)| d, mu the heights of `slope` (the ground between rises
+    at most as the map does; without a map, z_k itself)."""
     footholds = np.asarray(footholds, np.float64).reshape(-1, 3)
     known = footholds[np.isfinite(footholds[:, 2])]
     xy = np.asarray(points_xy, np.float64).reshape(-1, 2)
@@ -255,30 +263,52 @@ def foothold_heights(footholds: np.ndarray, points_xy: np.ndarray, radius_m: flo
     if len(known) and finite.any():
         dist, k = cKDTree(known[:, :2]).query(xy[finite], distance_upper_bound=radius_m)
         near = np.isfinite(dist)
-        z[np.flatnonzero(finite)[near]] = known[k[near], 2]
+        rows = np.flatnonzero(finite)[near]
+        z[rows] = known[k[near], 2]
+        if slope is not None and len(rows):
+            z[rows] += map_slope(slope, xy[rows], radius_m) * dist[near]
     return z
 
 
+def map_slope(height_map: GridMap, points_xy: np.ndarray, step_m: float) -> np.ndarray:
+    """|grad mu| at each point (n, 2) by central differences over +-step_m in x and y, each
+    difference taken where both ends lie on the map (0 where neither does)."""
+    xy = np.asarray(points_xy, np.float64).reshape(-1, 2)
+    grads = []
+    for axis in (0, 1):
+        shift = np.zeros(2)
+        shift[axis] = step_m
+        lo, hi = xy - shift, xy + shift
+        on = height_map.contains(lo) & height_map.contains(hi)
+        dz = np.zeros(len(xy))
+        if on.any():
+            dz[on] = (height_map.height(hi[on]) - height_map.height(lo[on])) / (2.0 * step_m)
+        grads.append(dz)
+    return np.hypot(*grads)
+
+
 def stood_or_looked(z_look: np.ndarray, looked_std_m: float, footholds: np.ndarray, points_xy: np.ndarray,
-                    radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+                    radius_m: float, slope: GridMap | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(z, std) at each point (n, 2): where a foothold stood on lies within radius_m, the height
-    the foot measured there with std 0 (`foothold_heights`: a foot's contact outranks a look),
-    else the look's height `z_look` (n,) with its std."""
-    stood = foothold_heights(footholds, points_xy, radius_m)
+    the foot measured there carried to the point along the map's slope, with std 0
+    (`foothold_heights`: a foot's contact outranks a look), else the look's height `z_look` (n,)
+    with its std."""
+    stood = foothold_heights(footholds, points_xy, radius_m, slope)
     known = np.isfinite(stood)
     return np.where(known, stood, z_look), np.where(known, 0.0, looked_std_m)
 
 
-def measured_heights(base: GridMap, footholds: np.ndarray,
-                     radius_m: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """Heights (xs, ys) -> z: `foothold_heights` where a foothold stood on lies within
-    radius_m, else `base`'s height there. A foot that lands again where it landed before stands
-    on ground it has measured, whatever a refit made of the map there."""
+def measured_heights(base: GridMap, footholds: np.ndarray, radius_m: float,
+                     slope: GridMap | None = None) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Heights (xs, ys) -> z: `foothold_heights` (carried along `slope`'s heights) where a
+    foothold stood on lies within radius_m, else `base`'s height there. A foot that lands again
+    near where it landed before stands on ground it has measured, whatever a refit made of the
+    map there."""
 
     def height(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         xy = np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], axis=-1)
         z = np.asarray(base.height(xy), np.float64).copy()
-        stood = foothold_heights(footholds, xy, radius_m).reshape(z.shape)
+        stood = foothold_heights(footholds, xy, radius_m, slope).reshape(z.shape)
         return np.where(np.isfinite(stood), stood, z)
 
     return height

@@ -30,7 +30,7 @@ class SensorConfig:
     samples_per_step: int = 10
     radius_m: float = 3.0
     noise_std_m: float = 0.015
-    look_samples: int = 8
+    look_samples: int = 32
     """Points looked at around each planned foothold before the foot lands there (`look`); 0: no
     look, as in the paper."""
     look_radius_m: float = 0.05
