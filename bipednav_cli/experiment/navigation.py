@@ -174,7 +174,6 @@ class Navigator:
         self.retraces = 0
         self.route: np.ndarray | None = None  # the last EXACT global path, for `keep_route`
         self.idle = 0  # epochs in a row that walked no step (the first step rejected or refused)
-        self.feet_route = False  # global plans on the feet's map (`recoveries.no_room_on_route`)
 
     def epoch(self, index: int, robot: RobotState, world: MapInForce, budget: int | None = None) -> EpochPlan:
         """Plan and walk one epoch (see the module docstring); `budget` caps the steps walked."""
@@ -191,16 +190,12 @@ class Navigator:
 
             return recoveries.plan_global_with_recoveries(plan, cfg.global_planner, lim)
 
-        route_map = world.foot if self.feet_route else world.grid
         kept = None
         if cfg.keep_route and self.route is not None:
-            kept = follow_route(route_map, pose, goal_seen, self.route, cfg.global_planner, lim)
-        gplan, factor = (kept, 1.0) if kept is not None else global_plan_on(route_map)
-        gplan, factor, global_map = recoveries.global_for_feet(gplan, factor, route_map is world.foot, world.grid,
-                                                               global_plan_on)
-        if global_map != "feet":
-            gplan, factor, global_map = recoveries.global_on_mean_map(gplan, factor, world.grid, world.mean_grid,
-                                                                     global_plan_on)
+            kept = follow_route(world.grid, pose, goal_seen, self.route, cfg.global_planner, lim)
+        gplan, factor = (kept, 1.0) if kept is not None else global_plan_on(world.grid)
+        gplan, factor, global_map = recoveries.global_on_mean_map(gplan, factor, world.grid, world.mean_grid,
+                                                                 global_plan_on)
         self.route = gplan.path if gplan.status is PlannerStatus.EXACT and factor == 1.0 else None
         timings["global_plan_s"] = time.perf_counter() - t0
 
@@ -240,9 +235,6 @@ class Navigator:
         lplan, local_map = recoveries.plan_on_centre_line(local_plan, world.foot if room is world.foot else None,
                                                           world.grid, world.plain_foot)
         timings["local_plan_s"] = time.perf_counter() - t0
-        if not self.feet_route and recoveries.no_room_on_route(lplan, local_map):
-            self.feet_route, self.route = True, None
-            return self.epoch(index, robot, world, budget)
         if lplan.chosen_index is None or lplan.status not in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE) \
                 or len(lplan.path) < 2:
             return ended(f"local plan to ({target[0]:.2f}, {target[1]:.2f}) ended {lplan.status.name}",

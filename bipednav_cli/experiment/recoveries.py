@@ -13,10 +13,6 @@
   kappa > 0: far from the robot, where the GP knows little, the upper bound blocks everything)
   plans its coarse path on the GP mean instead; the local planner, which plans where the robot
   has sensed, keeps the risk-aware map;
-- `no_room_on_route` and `global_for_feet`: a local plan whose target the feet's footprint map
-  proves unreachable by flood fill (the global route passes where the CoM fits and the feet do
-  not) makes the global planner plan on the feet's map from then on, back on the CoM's map for a
-  plan that finds no route there;
 - `plan_on_centre_line`: LDA-L-RRT* whose start is invalid on the footprint map (ground above
   z_safe within a foot's offset of where the robot stands) plans on the centre-line map;
 - `steps_to_leave`: a walk is cut at the last pose from which the next global plan can leave
@@ -174,27 +170,6 @@ def global_on_mean_map(gplan: GlobalPlan, factor: float, risky: object, mean: ob
         return gplan, factor, "risk-aware" if risky is not mean else "mean"
     again, again_factor = plan_on(mean)
     return again, again_factor, "mean"
-
-
-def no_room_on_route(lplan: LocalPlan, local_map: str) -> bool:
-    """Whether LDA-L-RRT* on the footprint maps proved its target unreachable before searching
-    (INFEASIBLE by flood fill): the global route passes where the CoM fits and the feet do not."""
-    return (lplan.status is PlannerStatus.INFEASIBLE and local_map != "centre line" and len(lplan.candidates) > 0
-            and lplan.candidates[0].result.terminated_by == "precheck")
-
-
-def global_for_feet(gplan: GlobalPlan, factor: float, on_feet: bool, grid: object,
-                    plan_on: Callable[[object], tuple[GlobalPlan, float]]) -> tuple[GlobalPlan, float, str]:
-    """A global plan made on the feet's footprint map (`on_feet`: since `no_room_on_route`, the
-    global planner tests each point's footprint, the highest ground within a foot's offset):
-    kept when EXACT, else made again on `grid`, the CoM's map. Returns (plan, factor, "feet" or
-    "risk-aware")."""
-    if on_feet and gplan.status is PlannerStatus.EXACT:
-        return gplan, factor, "feet"
-    if not on_feet:
-        return gplan, factor, "risk-aware"
-    again, again_factor = plan_on(grid)
-    return again, again_factor, "risk-aware"
 
 
 def plan_on_centre_line(plan: Callable[[object], LocalPlan], foot: FootprintMap | None,
