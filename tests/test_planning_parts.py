@@ -270,7 +270,8 @@ def test_point_lookups_equal_the_vectorised_ones():
 @pytest.mark.parametrize("check_edges", [False, True])
 def test_lda_l_fast_paths_plan_what_the_vectorised_lookups_plan(check_edges):
     terrain = load_named("hills")
-    cfg = with_search(LocalPlannerConfig(check_edges=check_edges), iterations=400, stop_on_goal=False)
+    cfg = with_search(LocalPlannerConfig(check_edges=check_edges), iterations=400, stop_on_goal=False,
+                      time_budget_s=3600.0)  # iterations, not seconds, end both runs, on a loaded machine too
     start, goal = (-5.0, -6.0, math.pi / 4), (-3.0, -3.8)
     for seed in (1, 2):
         fast = plan_lda_l_rrt(terrain, start, goal, cfg, LIMITS, rng=seed)
