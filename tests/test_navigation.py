@@ -405,8 +405,9 @@ def test_the_start_is_known_ground():
     np.testing.assert_allclose(feet, [[0.0, 0.135, 0.05], [0.0, -0.135, 0.05]], atol=1e-12)
 
 
-def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypatch):
-    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=1000"])
+@pytest.mark.parametrize("idle", [2, 3])
+def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypatch, idle):
+    cfg = merge(NavigationConfig(), None, ["global_planner.search.iterations=1000", f"max_idle_epochs={idle}"])
     navigator = _navigator(cfg, (3.0, 0.0))
     calls = []
 
@@ -418,7 +419,7 @@ def test_a_robot_without_a_walkable_first_step_retries_then_is_cornered(monkeypa
     monkeypatch.setattr(navigation, "plan_steps", no_first_step)
     world = MapInForce.true_map(_flat(), 0.015, 0.135)
     nav = navigate(navigator, RobotState.at_start(np.array([-3.0, 0.0, 0.0]), cfg.locomotion), world)
-    assert len(calls) == len(nav.epochs) == navigation.MAX_IDLE_EPOCHS
+    assert len(calls) == len(nav.epochs) == cfg.max_idle_epochs == idle
     assert all(ep.walk is None for ep in nav.epochs) and nav.robot.steps == 0
     assert not nav.reached_goal and nav.category == "cornered" and "no walkable plan" in nav.reason
     assert "the last no_switch (no switch for every admissible v2)" in nav.reason
@@ -463,3 +464,10 @@ def test_the_phase_space_plan_keeps_the_margin(monkeypatch):
     xs, ys = np.array([1.0, -2.0]), np.array([0.5, 1.5])
     np.testing.assert_allclose(np.asarray(safety(xs, ys)) - np.asarray(mean(xs, ys)), 0.02)
 
+
+
+def test_max_idle_epochs_below_one_is_refused():
+    from bipednav_cli.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="max_idle_epochs"):
+        NavigationConfig(max_idle_epochs=0)

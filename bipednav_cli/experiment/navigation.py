@@ -16,7 +16,7 @@ Each planning epoch, from the robot's state (`RobotState`) and the map in force 
 6. the walk, by a `Walker` (a simulator on the true terrain, or the plan itself): at most the
    epoch's step budget, never onto a step the phase-space plan found infeasible (a plan whose
    first step is infeasible walks nothing and the next epoch plans again, at most
-   `MAX_IDLE_EPOCHS` times in a row), no further than the last pose from which the next
+   `max_idle_epochs` times in a row), no further than the last pose from which the next
    global plan can leave (`recoveries.steps_to_leave`), and never onto a planned foothold that
    the walk's own footholds, or the sensor's look at it (`Look`), show to be too high
    (`MapInForce.walkable_steps`: the walk stops there, and the learner retrains on the look's
@@ -53,11 +53,6 @@ from .verdicts import status_category, verdict
 from .walk import Look, RobotState, Walk, Walker
 from .world import MapInForce, TraversabilityConfig, measured_heights, stood_or_looked
 
-MAX_IDLE_EPOCHS = 2
-"""Epochs in a row whose local plan's first step the phase-space plan rejects before the robot is
-cornered: each retry draws a new local plan from the same pose, on a map that has learned from
-the look at the refused foot. In the 10-seed study at 5, a robot refused twice walked on at
-the third to fifth try in 5 of 86 such stands; 75 stood five times and walked back."""
 
 SAFETY_NET_S = 120.0
 """The planners' wall-clock budgets: a safety net only, so that their iteration budgets bind and
@@ -110,6 +105,12 @@ class NavigationConfig:
     goal_radius_m: float = 0.3
     """The goal is reached when the robot's waypoint is this near it (the global planner's goal
     radius: nearer than that, LDA-G-RRT* has no waypoint left to give)."""
+    max_idle_epochs: int = 2
+    """Epochs in a row whose local plan's first step the phase-space plan rejects (or the look
+    refuses) before the robot is cornered: each retry draws a new local plan from the same pose,
+    on a map that has learned from the look at the refused foot. In the 10-seed study at 5, a
+    robot refused twice walked on at the third to fifth try in 5 of 86 such stands; 75 stood
+    five times and walked back."""
     max_retraces: int = 5
     """How many times a cornered robot may walk back over its trail in one run
     (`recoveries.retrace_target`); 0 ends the run cornered, as the paper's loop does."""
@@ -128,6 +129,8 @@ class NavigationConfig:
             raise ConfigError("max_epochs must be at least 1")
         if self.max_retraces < 0:
             raise ConfigError("max_retraces must be non-negative")
+        if self.max_idle_epochs < 1:
+            raise ConfigError("max_idle_epochs must be at least 1")
         if self.target_shift_max_m < 0:
             raise ConfigError("target_shift_max_m must be non-negative")
         if not self.goal_approach_m >= 0:
@@ -251,7 +254,7 @@ class Navigator:
             if infeasible == 0:
                 self.idle += 1
                 self.route = None  # the next try searches for another route as well
-                if self.idle >= MAX_IDLE_EPOCHS:
+                if self.idle >= cfg.max_idle_epochs:
                     return ended(f"no walkable plan in {self.idle} epochs in a row: the first step of each local "
                                  f"plan was infeasible, the last {sp.status[0].name.lower()} ({sp.reason[0]})",
                                  "cornered", waypoint, target, lplan, local_map)
@@ -277,7 +280,7 @@ class Navigator:
         if walk.execution is not None:
             timings["sim_s"] = walk.execution.wall_s
         self.idle = 0 if walk.walked > 0 or walk.robot is None else self.idle + 1
-        if self.idle >= MAX_IDLE_EPOCHS:
+        if self.idle >= cfg.max_idle_epochs:
             return ended(f"no walkable plan in {self.idle} epochs in a row: the last one's first foothold was "
                          f"refused", "cornered", waypoint, target, lplan, local_map, seen)
         return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, walk,
