@@ -272,7 +272,7 @@ def foothold_heights(footholds: np.ndarray, points_xy: np.ndarray, radius_m: flo
 
 def map_slope(height_map: GridMap, points_xy: np.ndarray, step_m: float) -> np.ndarray:
     """|grad mu| at each point (n, 2) by central differences over +-step_m in x and y, each
-    difference taken where both ends lie on the map (0 where neither does)."""
+    difference taken where both its ends lie on the map (0 along an axis where one does not)."""
     xy = np.asarray(points_xy, np.float64).reshape(-1, 2)
     grads = []
     for axis in (0, 1):
