@@ -465,7 +465,6 @@ def test_the_phase_space_plan_keeps_the_margin(monkeypatch):
     np.testing.assert_allclose(np.asarray(safety(xs, ys)) - np.asarray(mean(xs, ys)), 0.02)
 
 
-
 def test_max_idle_epochs_below_one_is_refused():
     from bipednav_cli.errors import ConfigError
 
