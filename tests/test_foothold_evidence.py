@@ -145,20 +145,21 @@ def test_walkable_steps_lets_the_first_step_go_and_uses_only_footholds_within_re
     assert world.walkable_steps(planned[:1], high[:1], 0.0) == 1
 
 
-def test_a_refit_that_smooths_a_bump_again_keeps_what_the_foot_saw():
+@pytest.mark.parametrize("from_landing", [False, True])
+def test_a_residual_is_taken_on_the_map_now_or_also_on_the_map_the_foot_landed_on(from_landing):
     terrain = _terrain(np.zeros((50, 50)))
     refit = np.full(2500, 0.12)  # the refit puts the ground 1 cm under the foot
-    foot = np.array([[0.0, 0.0, 0.13]])
     then = np.array([[0.0, 0.0, 0.13, 0.10]])  # the map it landed on said 0.10
-    forgetful = MapInForce.from_prediction(terrain, refit, NO_STD, 0.135, _plain(), known_safe=foot)
-    mindful = MapInForce.from_prediction(terrain, refit, NO_STD, 0.135, _plain(), known_safe=then)
-    np.testing.assert_allclose(forgetful.residuals(foot), [0.01])
-    np.testing.assert_allclose(mindful.residuals(then), [0.03])
+    world = MapInForce.from_prediction(terrain, refit, NO_STD, 0.135, _plain(residual_from_landing=from_landing),
+                                       known_safe=then)
+    np.testing.assert_allclose(world.residuals(then), [0.03 if from_landing else 0.01])
     near = (np.array([0.15]), np.array([0.1]))
-    assert float(forgetful.foot_height(*near)[0]) == pytest.approx(0.13, abs=1e-6)
-    assert float(mindful.foot_height(*near)[0]) == pytest.approx(0.15, abs=1e-6)
+    assert float(world.foot_height(*near)[0]) == pytest.approx(0.15 if from_landing else 0.13, abs=1e-6)
     # an unknown mean then (NaN) is the current residual
-    np.testing.assert_allclose(mindful.residuals(np.array([[0.0, 0.0, 0.13, np.nan]])), [0.01])
+    np.testing.assert_allclose(world.residuals(np.array([[0.0, 0.0, 0.13, np.nan]])), [0.01])
+    learned = MapInForce.from_prediction(terrain, np.full(2500, 0.14), NO_STD, 0.135,
+                                         _plain(residual_from_landing=from_landing), known_safe=then)
+    assert float(learned.foot_height(*near)[0]) == pytest.approx(0.17 if from_landing else 0.14, abs=1e-6)
 
 
 def test_a_residual_reaches_its_full_reach_through_the_grid():

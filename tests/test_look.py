@@ -182,3 +182,62 @@ def test_a_robot_that_cannot_start_looks_at_its_first_foot_and_the_episode_retra
     learner.observe(ep, row)
     n_before = gp.n_train
     assert learner.finish(row, False) is not None and gp.n_train == n_before + SensorConfig().look_samples
+
+
+def _unsure_beyond(x_m: float):
+    """plan_steps whose feet's test puts every foot beyond x_m at 0.2 m (the map cannot confirm it)."""
+    real = navigation.plan_steps
+
+    def plan(*args, safety_heights, **kwargs):
+        def heights(xs, ys):
+            xs = np.asarray(xs, np.float64)
+            return np.where(xs > x_m, 0.2, np.asarray(safety_heights(xs, ys), np.float64))
+
+        return real(*args, safety_heights=heights, **kwargs)
+
+    return plan
+
+
+@pytest.mark.parametrize("wall", [False, True])
+def test_a_first_foot_the_map_cannot_confirm_is_walked_when_the_look_confirms_it(monkeypatch, wall):
+    start = np.array([X[17], 0.0, 0.0])  # on a node column; the ground beyond the next one is the wall's
+    z = np.zeros((50, 50))
+    if wall:
+        z[:, X > start[0] + 0.1] = 0.3
+    truth = _terrain(z)
+    monkeypatch.setattr(navigation, "plan_steps", _unsure_beyond(start[0] + 0.1))
+    world = MapInForce.from_prediction(truth, np.zeros(2500), NO_STD, 0.135, TraversabilityConfig())
+    walker = SimulatorWalker(make_simulator("pipm", ZeroModelError()), truth, LIMITS, 0, LocomotionConfig())
+    sensor = RangeSensor(truth, SensorConfig(), rng(0, "sensor"), rng(0, "look"))
+    navigator, cfg = _navigator(walker, Look(sensor.look, sensor.look_std_m))
+    ep = navigator.epoch(0, RobotState.at_start(start, cfg.locomotion), world)
+    assert ep.step_plan.status[0].name == "FOOTHOLD_TOO_HIGH" and ep.failure is None
+    assert ep.step_plan.foothold_test_m[1] == 0.2 and ep.step_plan.foothold_test_m[0] <= LIMITS.z_safe
+    assert navigation.first_foot_unconfirmed(ep.step_plan, LIMITS)
+    assert ep.walk is not None and ep.walk.stopped  # the walk stops there, and the episode retrains
+    if wall:  # the look sees the wall: the robot stands, and the map learns from the look
+        assert ep.walk.walked == 0 and navigator.idle == 1 and "the look refused the foot" in ep.blocked_by
+        X_seen, _ = ep.looked
+        assert np.all(np.hypot(*(X_seen - ep.step_plan.footsteps[1, :2]).T) <= 0.05 + 1e-12)
+    else:  # the look confirms the foot the map could not: one step, onto ground below z_safe
+        assert ep.walk.walked == 1 and navigator.idle == 0 and ep.blocked_by is None
+        assert ep.walk.execution.steps[0].terrain_height_m <= LIMITS.z_safe
+
+    blind, _ = _navigator(walker, None)  # without a look the robot stands as before
+    ep = blind.epoch(0, RobotState.at_start(start, cfg.locomotion), world)
+    assert ep.walk is None and ep.step_plan.first_infeasible == 0 and blind.idle == 1
+
+
+def test_a_first_foot_is_left_to_the_look_only_when_its_height_alone_fails():
+    feet = np.array([[0.0, 0.1, 0.10], [0.3, -0.1, 0.12]])
+    plan = type("Plan", (), {"footsteps": feet, "status": (navigation.StepStatus.FOOTHOLD_TOO_HIGH,),
+                             "foothold_test_m": np.array([0.10, 0.16])})()
+    assert navigation.first_foot_unconfirmed(plan, LIMITS)
+    plan.foothold_test_m = np.array([0.16, 0.16])  # the stance foot fails too
+    assert not navigation.first_foot_unconfirmed(plan, LIMITS)
+    plan.foothold_test_m = np.array([0.10, 0.16])
+    plan.footsteps = np.array([[0.0, 0.1, 0.05], [0.3, -0.1, 0.12]])  # a rise beyond dz_safe
+    assert not navigation.first_foot_unconfirmed(plan, LIMITS)
+    plan.footsteps = feet
+    plan.status = (navigation.StepStatus.NO_SWITCH,)
+    assert not navigation.first_foot_unconfirmed(plan, LIMITS)

@@ -249,7 +249,10 @@ class Navigator:
         timings["psp_s"] = time.perf_counter() - t0
         n_walk = len(lplan.path) - 1
         infeasible = sp.first_infeasible
-        if infeasible is not None:
+        looks_first = infeasible == 0 and self.look is not None and first_foot_unconfirmed(sp, lim)
+        if looks_first:
+            n_walk = 1  # the look at the first foot decides (`walkable_steps`); the walk stops there
+        elif infeasible is not None:
             # The plan itself says that step has no safe foot switch: walk up to it, never onto it.
             if infeasible == 0:
                 self.idle += 1
@@ -274,8 +277,8 @@ class Navigator:
         n_walk = recoveries.steps_to_leave(world.grid, lplan.path, max(1, n_walk), cfg.global_planner.d_step, lim)
         # A walk up to a foot the map cannot confirm stops there: the map is to learn from what
         # the walk there sensed before the next plan.
-        unconfirmed = infeasible is not None and n_walk == infeasible \
-            and sp.status[infeasible] is StepStatus.FOOTHOLD_TOO_HIGH
+        unconfirmed = looks_first or (infeasible is not None and n_walk == infeasible
+                                      and sp.status[infeasible] is StepStatus.FOOTHOLD_TOO_HIGH)
         walk, seen = self._walk_looking(lplan.path, sp, n_walk, index, robot, world, unconfirmed)
         if walk.execution is not None:
             timings["sim_s"] = walk.execution.wall_s
@@ -283,8 +286,13 @@ class Navigator:
         if self.idle >= cfg.max_idle_epochs:
             return ended(f"no walkable plan in {self.idle} epochs in a row: the last one's first foothold was "
                          f"refused", "cornered", waypoint, target, lplan, local_map, seen)
+        blocked = None
+        if looks_first and walk.walked == 0 and walk.robot is not None:
+            self.route = None  # the next try searches for another route as well
+            blocked = f"first step {sp.status[0].name.lower()}, and the look refused the foot: {sp.reason[0]}"
         return EpochPlan(index, goal_seen, gplan, factor, waypoint, target, lplan, local_map, sp, walk,
-                         walk.failure, timings, walk.category, global_map, looked=seen, goal_approach=approach)
+                         walk.failure, timings, walk.category, global_map, looked=seen, goal_approach=approach,
+                         blocked_by=blocked)
 
     def _walk_looking(self, path: np.ndarray, sp: StepPlan, n_walk: int, index: int, robot: RobotState,
                       world: MapInForce, unconfirmed_next: bool = False) -> tuple[Walk, tuple | None]:
@@ -386,6 +394,20 @@ class Navigator:
                                                   back.footholds))
         return cornered._replace(target=robot.trail[k, :2], step_plan=sp, walk=walk, failure=walk.failure,
                                  timings=timings, category=walk.category, recovery="retrace", looked=seen)
+
+
+def first_foot_unconfirmed(sp: StepPlan, limits: SafetyLimits) -> bool:
+    """Whether the plan's first step fails on its new foot's height alone: step 0 is
+    FOOTHOLD_TOO_HIGH (no dynamic problem), the stance foot passed its own test
+    (`StepPlan.foothold_test_m`, z_0 <= z_safe), and the planned heights keep
+    |z_1 - z_0| <= dz_safe. Such a foot is one the map cannot confirm, not one it knows to be too
+    high: the look at it may."""
+    if not len(sp.status) or sp.status[0] is not StepStatus.FOOTHOLD_TOO_HIGH or sp.foothold_test_m is None:
+        return False
+    feet = sp.footsteps[:2]
+    if not np.isfinite(feet).all():
+        return False
+    return bool(sp.foothold_test_m[0] <= limits.z_safe) and abs(feet[1, 2] - feet[0, 2]) <= limits.dz_safe
 
 
 class Learner(Protocol):

@@ -38,6 +38,11 @@ class TraversabilityConfig:
     """How far from a foothold its residual (measured height minus the map's mean there, when
     positive) raises the map (`residual_correction`), for the planners, the phase-space plan's
     foot choice and the walk's check (`MapInForce.walkable_steps`); 0: footholds only clamp."""
+    residual_from_landing: bool = False
+    """Take each foothold's residual against the map the foot landed on as well, the larger of
+    the two (a refit that later learns the ground there leaves the correction as it was); False:
+    against the map in force only (a refit that learns the ground lowers it, one that smooths
+    the bump away again raises it again)."""
     foot_kappa: float = 1.0
     """Standard deviations of the GP added at each planned foothold by the phase-space plan's foot
     choice and the walk's check (kappa applies to the planners' maps; this to the feet alone)."""
@@ -67,7 +72,8 @@ class MapInForce:
       the std of the information term;
     - the footholds the robot has stood on (`known_safe`, x, y and the height each measured, and
       optionally the mean the map had there when the foot landed) and their residuals
-      r_i = z_i - mu(x_i, y_i) (`residuals`); the correction c at a point is the largest
+      r_i = z_i - mu(x_i, y_i) (`residuals`; with `residual_from_landing`, against the lower of mu
+      and the mean when the foot landed); the correction c at a point is the largest
       positive residual within `residual_reach_m` of it (`residual_correction`): ground beside a
       foothold that measured higher than the map is taken to be as much higher (carried at the
       grid's nodes, each taking the residuals up to a cell diagonal beyond the reach, so that a
@@ -138,16 +144,17 @@ class MapInForce:
             self.mean_grid = FootprintMap(lowered, clearance) if clearance > 0 else lowered
 
     def residuals(self, footholds: np.ndarray) -> np.ndarray:
-        """r_i = z_i - min(mu(x_i, y_i), m_i) for footholds (f, 3) or (f, 4) on the map (NaN off
-        it or unmeasured): m_i, the optional fourth column, is the mean of the map in force when
-        the foot landed (NaN: not known), so that a refit that smooths a bump away again does not
-        forget by how much the map there has been seen to be low."""
+        """r_i = z_i - mu(x_i, y_i) for footholds (f, 3) or (f, 4) on the map (NaN off it or
+        unmeasured); with `residual_from_landing`, r_i = z_i - min(mu(x_i, y_i), m_i), m_i the
+        optional fourth column, the mean of the map in force when the foot landed (NaN: not
+        known)."""
         stood = _with_means(footholds)
         inside = self.belief.contains(stood[:, :2]) & np.isfinite(stood[:, :3]).all(axis=1)
         out = np.full(len(stood), np.nan)
         if inside.any():
             mu = self.belief.height(stood[inside, :2])
-            out[inside] = stood[inside, 2] - np.fmin(mu, stood[inside, 3])
+            then = stood[inside, 3] if self.traversability.residual_from_landing else np.nan
+            out[inside] = stood[inside, 2] - np.fmin(mu, then)
         return out
 
     def mean_height(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:

@@ -315,4 +315,5 @@ def plan_steps(
         step_feasible=np.array([s is StepStatus.FEASIBLE for s in status], dtype=bool),
         status=tuple(status),
         reason=tuple(reasons),
+        foothold_test_m=z_test.copy(),
     )

@@ -78,6 +78,9 @@ class StepPlan:
     """(n - 1,) outcome of each step."""
     reason: tuple[str, ...]
     """(n - 1,) why a step is infeasible, '' where it is feasible."""
+    foothold_test_m: np.ndarray | None = None
+    """(n,) the height each footstep was tested at against z_safe (the plan's safety heights,
+    or its own heights); None: not recorded."""
 
     @property
     def feasible(self) -> bool:
