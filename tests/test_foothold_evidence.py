@@ -98,6 +98,22 @@ def test_the_phase_space_plan_places_feet_by_the_mean_and_tests_them_on_the_safe
     assert k is not None and tested.footsteps[k + 1, 0] > 0.8 and "above z_safe" in tested.reason[k]
 
 
+def test_a_foot_off_the_map_is_tested_as_unknown_and_refused_by_the_walk():
+    world = MapInForce.from_prediction(_terrain(np.zeros((50, 50))), np.full(2500, 0.05), NO_STD, 0.135, _plain())
+    z = world.foot_height(np.array([9.9, 9.9, 5.0]), np.array([9.9, 10.02, 5.0]))
+    assert z[0] == pytest.approx(0.05) and np.isnan(z[1]) and z[2] == pytest.approx(0.05)
+    path = np.column_stack([9.0 + np.arange(5) * 0.25, np.full(5, 9.9), np.zeros(5)])  # along the map's edge
+    plan = plan_steps(path, world.mean_height, LocomotionConfig(), limits=LIMITS, safety_heights=world.foot_height)
+    off = plan.footsteps[:, 1] > 10.0  # the left feet stand off the map
+    assert off.any() and not off.all() and np.array_equal(np.isnan(plan.foothold_test_m), off)
+    for j in np.flatnonzero(off):
+        step = max(j - 1, 0)  # step 0 answers for its stance foot as well
+        assert not plan.step_feasible[step] and f"foothold {j} height is not finite" in plan.reason[step]
+    planned = np.array([[0.0, 0.0], [0.3, 10.05], [0.6, 0.0]])
+    assert world.walkable_steps(planned, np.zeros((3, 3)), 0.15) == 1
+    assert world.walkable_steps(planned[[1, 0]], np.zeros((2, 3)), 0.15) == 0  # even the first step
+
+
 def _ramp(offset_m: float) -> np.ndarray:
     """z = 0.12 + 0.01 x (+ offset), on the 50 x 50 grid over [-10, 10]^2."""
     return np.tile(0.12 + 0.01 * X + offset_m, (50, 1))

@@ -470,3 +470,12 @@ def test_max_idle_epochs_below_one_is_refused():
 
     with pytest.raises(ConfigError, match="max_idle_epochs"):
         NavigationConfig(max_idle_epochs=0)
+
+
+def test_a_footprint_beside_the_map_edge_is_untraversable():
+    grid = GridMap.true_map(_flat(), 0.015)
+    foot = FootprintMap(grid, 0.135)
+    near, clear = np.array([[9.9, 0.0], [0.0, -9.9]]), np.array([[9.8, 0.0], [0.0, -9.8]])
+    assert np.all(np.isinf(foot.height(near))) and np.all(foot.height(clear) == 0.0)
+    assert foot.height_at(9.9, 0.0) == math.inf and foot.height_at(9.8, 0.0) == 0.0
+    assert foot.nearest_clear(np.array([9.95, 0.0]), 0.15, 0.5)[0] <= 10.0 - 0.135

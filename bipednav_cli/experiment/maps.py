@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import numpy as np
 
@@ -84,7 +85,8 @@ class FootprintMap:
 
     The local planner's waypoints are CoM apex positions, but the feet land the lateral foot
     offset beside them; planning on this map keeps the footholds of valid waypoints below z_safe.
-    height(p) = max(h(p), max_k h(p + radius_m (cos a_k, sin a_k))), a_k = k pi / 4."""
+    height(p) = max(h(p), max_k h(p + radius_m (cos a_k, sin a_k))), a_k = k pi / 4, with
+    h = +inf at a probe off the map (a foot there would stand on no ground)."""
 
     base: GridMap
     radius_m: float
@@ -110,10 +112,10 @@ class FootprintMap:
 
     def height(self, xy: np.ndarray) -> np.ndarray:
         xy = np.asarray(xy, np.float64)
-        x0, x1, y0, y1 = self.extent_m
-        probes = np.clip(xy[..., None, :] + self._ring(), [x0, y0], [x1, y1])
+        probes = xy[..., None, :] + self._ring()
         probed = self._probed
-        return np.maximum(probed.height(xy), probed.height(probes).max(axis=-1))
+        ring = np.where(probed.contains(probes), probed.height(probes), np.inf)
+        return np.maximum(probed.height(xy), ring.max(axis=-1))
 
     def height_at(self, x: float, y: float) -> float:
         """`height` at the one point (x, y), in Python floats: the same probes and the same result."""
@@ -121,7 +123,10 @@ class FootprintMap:
         base = self._probed.height_at
         z = base(x, y)
         for dx, dy in self._ring_offsets:
-            z = max(z, base(min(max(x + dx, x0), x1), min(max(y + dy, y0), y1)))
+            px, py = x + dx, y + dy
+            if not (x0 <= px <= x1 and y0 <= py <= y1):
+                return math.inf
+            z = max(z, base(px, py))
         return z
 
     def contains_at(self, x: float, y: float) -> bool:

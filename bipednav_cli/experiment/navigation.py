@@ -398,15 +398,15 @@ class Navigator:
 
 def first_foot_unconfirmed(sp: StepPlan, limits: SafetyLimits) -> bool:
     """Whether the plan's first step fails on its new foot's height alone: step 0 is
-    FOOTHOLD_TOO_HIGH (no dynamic problem), the stance foot passed its own test
-    (`StepPlan.foothold_test_m`, z_0 <= z_safe), and the planned heights keep
+    FOOTHOLD_TOO_HIGH (no dynamic problem) on a finite height (not off the map), the stance foot
+    passed its own test (`StepPlan.foothold_test_m`, z_0 <= z_safe), and the planned heights keep
     |z_1 - z_0| <= dz_safe. Such a foot is one the map cannot confirm, not one it knows to be too
     high: the look at it may."""
     if not len(sp.status) or sp.status[0] is not StepStatus.FOOTHOLD_TOO_HIGH or sp.foothold_test_m is None:
         return False
     feet = sp.footsteps[:2]
-    if not np.isfinite(feet).all():
-        return False
+    if not (np.isfinite(feet).all() and np.isfinite(sp.foothold_test_m[:2]).all()):
+        return False  # a foot off the map, or of no known height, is not for a look to decide
     return bool(sp.foothold_test_m[0] <= limits.z_safe) and abs(feet[1, 2] - feet[0, 2]) <= limits.dz_safe
 
 

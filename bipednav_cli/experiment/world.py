@@ -163,8 +163,10 @@ class MapInForce:
 
     def foot_height(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """The height the phase-space plan tests a foot at (x, y) with against z_safe: `feet`, or
-        what a foot measured there."""
-        return self._foot_height(xs, ys)
+        what a foot measured there; NaN off the map (a foot there has no ground the map knows)."""
+        z = np.asarray(self._foot_height(xs, ys), np.float64)
+        xy = np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], axis=-1)
+        return np.where(self.belief.contains(xy).reshape(z.shape), z, np.nan)
 
     def looked_heights(self, points_xy: np.ndarray, looked_xy: np.ndarray, looked_z: np.ndarray) -> np.ndarray:
         """The height a look gives each of the (n, 2) points from its samples (n, k, 2), (n, k):
@@ -198,8 +200,9 @@ class MapInForce:
         residuals on this map, c the map's own correction, z_look the height a look gave p_k
         (`looked_heights`, (n,), NaN: not looked at) and looked_std_m its std (a scalar or (n,));
         a look sees the spot itself, so it is tested on ground a foot stood on nearby as well: on
-        a slope, 5 cm from a foothold can be 1 cm higher; n when there is none. Step 0 has no new
-        foothold before it, so only a look can refuse it."""
+        a slope, 5 cm from a foothold can be 1 cm higher; a planned foothold off the map is
+        refused too; n when there is none. Step 0 has no new foothold before it, so only a look
+        or the map's edge can refuse it."""
         planned = np.asarray(planned, np.float64)
         planned = planned.reshape(-1, planned.shape[-1] if planned.ndim > 1 else 2)
         planned_xy = planned[:, :2]
@@ -207,7 +210,7 @@ class MapInForce:
         n, reach = len(planned_xy), self.traversability.residual_reach_m
         inside = self.belief.contains(planned_xy)
         safe_xy = np.where(inside[:, None], planned_xy, self.belief.extent_m[0::2])
-        too_high = np.zeros(n, bool)
+        too_high = ~inside
         if looked is not None:
             z_look = np.asarray(looked, np.float64).reshape(-1)[:n]
             std = np.asarray(looked_std_m, np.float64)
@@ -216,7 +219,7 @@ class MapInForce:
                 wrong = z_look + self.traversability.look_kappa * std > z_safe
                 if planned.shape[1] > 2:
                     wrong |= np.abs(z_look - planned[:, 2]) > plan_tolerance_m
-                too_high = inside & wrong
+                too_high |= inside & wrong
         if reach > 0 and n > 1:
             base = self._foot_height(safe_xy[:, 0], safe_xy[:, 1])
             old = self._correction_map.height(safe_xy)
