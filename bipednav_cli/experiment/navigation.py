@@ -16,7 +16,9 @@ Each planning epoch, from the robot's state (`RobotState`) and the map in force 
 6. the walk, by a `Walker` (a simulator on the true terrain, or the plan itself): at most the
    epoch's step budget, never onto a step the phase-space plan found infeasible (a plan whose
    first step is infeasible walks nothing and the next epoch plans again, at most
-   `max_idle_epochs` times in a row), no further than the last pose from which the next
+   `max_idle_epochs` times in a row; but a first step whose new foot fails on its height alone,
+   `first_foot_unconfirmed`, is walked when the look confirms that foot, and the walk stops
+   there), no further than the last pose from which the next
    global plan can leave (`recoveries.steps_to_leave`), and never onto a planned foothold that
    the walk's own footholds, or the sensor's look at it (`Look`), show to be too high
    (`MapInForce.walkable_steps`: the walk stops there, and the learner retrains on the look's
