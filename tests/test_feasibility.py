@@ -72,7 +72,9 @@ def test_a_point_off_the_terrain_has_no_route():
     flat = Terrain("flat", np.zeros((50, 50)))
     assert check_route(flat, (-10.3, 0.0), GOAL, **LIMITS).reason == "the start lies off the terrain"
     assert check_route(flat, START, (0.0, 11.0), **LIMITS).reason == "the goal lies off the terrain"
-    assert route_exists(flat, (-10.0, -10.0), (10.0, 10.0), **LIMITS)  # corners are on it
+    # corners are on it, but a foot beside them would stand off it
+    assert check_route(flat, (-10.0, -10.0), (10.0, 10.0), **LIMITS).reason.startswith("the start has no room")
+    assert route_exists(flat, (-9.5, -9.5), (9.5, 9.5), **LIMITS)
 
 
 def test_route_problem_is_one_line_naming_terrain_start_and_goal():
@@ -92,6 +94,9 @@ def test_footprint_grid_is_the_highest_height_around_each_node():
     assert np.all(foot.elevation_m >= z - 1e-12)  # bilinear at a node rounds in the last bits
     # the probe 0.5 m east of an interior node is the mean of it and its eastern neighbour
     assert foot.elevation_m[5, 5] >= 0.5 * (z[5, 5] + z[5, 6]) - 1e-15
+    border = np.ones(z.shape, bool)
+    border[1:-1, 1:-1] = False  # a foot 0.5 m beyond a border node stands off the map
+    assert np.all(foot.elevation_m[border] == foot.elevation_m[~border].max() + 1.0)
     np.testing.assert_allclose(footprint_grid(t, 0.0).elevation_m, z, rtol=0, atol=1e-12)
 
 

@@ -198,6 +198,23 @@ def _unsure_beyond(x_m: float):
     return plan
 
 
+def test_a_first_foot_the_look_gives_no_height_for_is_not_walked(monkeypatch):
+    start = np.array([X[17], 0.0, 0.0])
+    truth = _terrain(np.zeros((50, 50)))
+    monkeypatch.setattr(navigation, "plan_steps", _unsure_beyond(start[0] + 0.1))
+    world = MapInForce.from_prediction(truth, np.zeros(2500), NO_STD, 0.135, TraversabilityConfig())
+    walker = SimulatorWalker(make_simulator("pipm", ZeroModelError()), truth, LIMITS, 0, LocomotionConfig())
+
+    def unseen(points):  # a look whose samples all fall where the sensor has no return
+        points = np.asarray(points, np.float64).reshape(-1, 2)
+        return np.repeat(points[:, None, :], 4, axis=1), np.full((len(points), 4), np.nan)
+
+    navigator, cfg = _navigator(walker, Look(unseen, 0.003))
+    ep = navigator.epoch(0, RobotState.at_start(start, cfg.locomotion), world)
+    assert navigation.first_foot_unconfirmed(ep.step_plan, LIMITS)
+    assert ep.walk is not None and ep.walk.walked == 0 and navigator.idle == 1
+
+
 @pytest.mark.parametrize("wall", [False, True])
 def test_a_first_foot_the_map_cannot_confirm_is_walked_when_the_look_confirms_it(monkeypatch, wall):
     start = np.array([X[17], 0.0, 0.0])  # on a node column; the ground beyond the next one is the wall's

@@ -53,10 +53,14 @@ class RouteCheck:
 
 def footprint_grid(terrain: Terrain, foot_offset_m: float) -> Terrain:
     """The footprint height f(node) = max(h(node), max_k h(node + r (cos a_k, sin a_k))),
-    a_k = k pi / 4, r = foot_offset_m, h the bilinear true terrain (probes clamped to the
-    extent), at every node of `terrain`, as a Terrain over the same grid ("NAME:footprint")."""
+    a_k = k pi / 4, r = foot_offset_m, h the bilinear true terrain, at every node of `terrain`,
+    as a Terrain over the same grid ("NAME:footprint"); a node with a probe off the map (no room
+    for the feet, `FootprintMap`) is 1 m above the highest of the others."""
     foot = FootprintMap(GridMap.true_map(terrain, 0.0), float(foot_offset_m))
     heights = foot.height(terrain.grid_points()).reshape(terrain.shape)
+    edge = np.isinf(heights)
+    if edge.any():
+        heights = np.where(edge, (heights[~edge].max() if (~edge).any() else 0.0) + 1.0, heights)
     return dataclasses.replace(terrain, name=f"{terrain.name}:footprint", elevation_m=heights,
                                source=f"{terrain.source} (footprint {foot_offset_m:g} m)")
 

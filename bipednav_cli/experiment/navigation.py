@@ -281,7 +281,7 @@ class Navigator:
         # the walk there sensed before the next plan.
         unconfirmed = looks_first or (infeasible is not None and n_walk == infeasible
                                       and sp.status[infeasible] is StepStatus.FOOTHOLD_TOO_HIGH)
-        walk, seen = self._walk_looking(lplan.path, sp, n_walk, index, robot, world, unconfirmed)
+        walk, seen = self._walk_looking(lplan.path, sp, n_walk, index, robot, world, unconfirmed, looks_first)
         if walk.execution is not None:
             timings["sim_s"] = walk.execution.wall_s
         self.idle = 0 if walk.walked > 0 or walk.robot is None else self.idle + 1
@@ -297,11 +297,14 @@ class Navigator:
                          blocked_by=blocked)
 
     def _walk_looking(self, path: np.ndarray, sp: StepPlan, n_walk: int, index: int, robot: RobotState,
-                      world: MapInForce, unconfirmed_next: bool = False) -> tuple[Walk, tuple | None]:
+                      world: MapInForce, unconfirmed_next: bool = False,
+                      look_decides_first: bool = False) -> tuple[Walk, tuple | None]:
         """The walker's walk of `n_walk` steps of `sp`, looking at each foot before it lands
         (`Look`) and stopping before the first one `MapInForce.walkable_steps` refuses (or, with
         `unconfirmed_next`, before the foot after the last), and the look's samples of the foot
-        it stopped before (None: it did not stop, or there is no look)."""
+        it stopped before (None: it did not stop, or there is no look). With
+        `look_decides_first`, a first foot the look gives no height for is refused: only the
+        look can confirm it."""
         lim = self.limits
         ahead = sp.footsteps[1:n_walk + 2]  # the feet it may walk onto and the one after them
         looked = None if self.look is None else self.look.samples(ahead[:, :2])
@@ -310,6 +313,8 @@ class Navigator:
         if z_look is not None:
             z_look, std = stood_or_looked(z_look, std, robot.footholds, ahead[:, :2], lim.foothold_radius_m,
                                           world.belief)
+            if look_decides_first and not np.isfinite(z_look[0]):
+                z_look[0] = np.inf
         walk = self.walker.walk(path, sp, n_walk, index, robot,
                                 lambda planned, measured: world.walkable_steps(planned, measured, lim.z_safe,
                                                                                z_look, std, lim.dz_safe))
