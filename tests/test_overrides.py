@@ -54,6 +54,15 @@ def test_a_margin_that_derives_nothing_is_refused(tmp_path, capsys):
     assert code == 1 and "'locomotion.d_safe_margin_fraction' has no effect when limits.d_safe is set" in err
 
 
+def test_a_residual_rule_without_residuals_is_refused():
+    from bipednav_cli.config import merge
+    from bipednav_cli.experiment.navigation import NavigationConfig, ineffective_rules
+
+    off = merge(NavigationConfig(), None, ["traversability.residual_reach_m=0"])
+    assert "traversability.residual_from_landing" in ineffective_rules(off)
+    assert "traversability.residual_from_landing" not in ineffective_rules(NavigationConfig())
+
+
 @pytest.mark.parametrize("override, field, value", [
     ("limits.z_safe=0.12", "z_safe", 0.12),
     ("limits.d_safe=0.2", "d_safe", 0.2),

@@ -152,13 +152,17 @@ class NavigationConfig:
 
 def ineffective_rules(config: NavigationConfig) -> dict[str, str]:
     """Keys that would change nothing under `config` (for `config.refuse_ineffective`): what only
-    derives d_safe or dz_safe once that limit is set outright."""
+    derives d_safe or dz_safe once that limit is set outright, and how a residual is taken when
+    no residual raises the map."""
     rules: dict[str, str] = {}
     if config.limits.d_safe is not None:
         rules["locomotion.d_safe_margin_fraction"] = "when limits.d_safe is set (the margin only derives d_safe)"
     if config.limits.dz_safe is not None:
         rules["locomotion.dz_safe_margin_fraction"] = "when limits.dz_safe is set (the margin only derives dz_safe)"
         rules["locomotion.leg_length_range_m"] = "when limits.dz_safe is set (the leg only derives dz_safe)"
+    if config.traversability.residual_reach_m == 0:
+        rules["traversability.residual_from_landing"] = ("when traversability.residual_reach_m is 0 (no residual "
+                                                         "raises the map)")
     return rules
 
 
