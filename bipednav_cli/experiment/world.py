@@ -153,8 +153,9 @@ class MapInForce:
         out = np.full(len(stood), np.nan)
         if inside.any():
             mu = self.belief.height(stood[inside, :2])
-            then = stood[inside, 3] if self.traversability.residual_from_landing else np.nan
-            out[inside] = stood[inside, 2] - np.fmin(mu, then)
+            if self.traversability.residual_from_landing:
+                mu = np.fmin(mu, stood[inside, 3])
+            out[inside] = stood[inside, 2] - mu
         return out
 
     def mean_height(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
