@@ -155,8 +155,33 @@ def test_default_model_loads_and_predicts():
     x = np.array([[0.3, 0.0, 0.0, 0.3, 0.0, 0.0], [0.4, 0.09, 0.05, 0.3, -0.05, 0.0]])
     p = model.predict(x)
     assert p.shape == (2,) and np.all(p >= 0) and np.all(model.predict_var(x) > 0)
-    assert p[0] < 0.005 < p[1]
-    assert model.metadata["heldout_mae_m"] < 0.1 * model.metadata["mean_abs_perturbation_m"]
+    # Learnt from the full-order biped, as in the paper; the point mass's model is "pipm".
+    assert model.metadata["backend"] == "mujoco" and load_predictor("mujoco").metadata["backend"] == "mujoco"
+    assert load_predictor("pipm").metadata["backend"] == "pipm"
+    # Turning while stepping up deviates more than walking straight on the flat.
+    assert p[0] < p[1]
+
+
+@pytest.mark.parametrize("name", ["default", "pipm"])
+def test_a_shipped_model_loads_with_numpy_alone_and_predicts_its_json_on_its_heldout_set(name):
+    from bipednav_cli.model_error import shipped_model
+
+    meta = shipped_model(name).metadata
+    # The issue's targets for the shipped models: at most 10 % held-out error, under 2 % falls.
+    assert meta["heldout_ratio"] <= 0.10 and meta["fall_share"] < 0.02
+    assert len(meta["heldout"]["features"]) == meta["n_heldout"]
+    script = (
+        "import json, sys; sys.modules['jax'] = None\n"
+        "import numpy as np\n"
+        "from bipednav_cli.model_error import shipped_model\n"
+        f"m = shipped_model({name!r})\n"
+        "h = m.metadata['heldout']\n"
+        "mae = float(np.mean(np.abs(m.predict(np.array(h['features'])) - np.array(h['abs_deviation_m']))))\n"
+        "assert abs(mae - m.metadata['heldout_mae_m']) <= 1e-12 * m.metadata['heldout_mae_m'], mae\n"
+        "assert abs(mae / m.metadata['mean_abs_perturbation_m'] - m.metadata['heldout_ratio']) < 1e-12\n"
+        "assert 'jax' not in sys.modules or sys.modules['jax'] is None\n"
+    )
+    subprocess.run([sys.executable, "-c", script], check=True, cwd=Path(__file__).resolve().parents[1])
 
 
 def test_cli_tiny_run_writes_the_three_outputs(tmp_path, capsys):
@@ -285,3 +310,41 @@ def test_model_error_imports_no_experiment():
               "bad = [m for m in sys.modules if m.startswith('bipednav_cli.experiment')]\n"
               "assert not bad, bad\n")
     subprocess.run([sys.executable, "-c", script], check=True, cwd=Path(__file__).resolve().parents[1])
+
+
+class _StumblingSampler:
+    """The exact point mass, except that every step pair whose next step is short and high falls."""
+
+    def step_pair_deviations(self, samples, *, seed):
+        result = PointMassSampler().step_pair_deviations(samples, seed=seed)
+        fell = (samples[:, 3] < 0.22) & (np.abs(samples[:, 5]) > 0.03)
+        return type(result)(deviation_m=np.where(fell, np.nan, result.deviation_m), fell=fell)
+
+
+def test_falls_are_recorded_left_out_of_the_fit_and_learnt_by_the_fall_model(tmp_path):
+    from bipednav_cli.model_error.fit import FitConfig, fit_model_error
+
+    cfg = DatasetConfig(samples=200, seed=4, backend="pipm")
+    data = generate_dataset(cfg, tmp_path / "work", jobs=1, sampler=_StumblingSampler())
+    fell = data.fell
+    assert 10 < fell.sum() < 100
+    assert np.all(np.isnan(data.deviation_m[fell])) and np.all(np.isfinite(data.deviation_m[~fell]))
+    outcome = fit_model_error(data, FitConfig())
+    split = outcome.split
+    assert not (set(split.train) | set(split.heldout)) & set(np.flatnonzero(fell))
+    assert len(split.train) + len(split.heldout) == int((~fell).sum())
+    assert outcome.model.metadata["n_fell"] == int(fell.sum())
+    assert outcome.metrics["fall_share"] == pytest.approx(fell.mean())
+    good, bad = [0.3, 0.0, 0.0, 0.4, 0.0, 0.0], [0.3, 0.0, 0.0, 0.15, 0.0, 0.07]
+    p_good, p_bad = outcome.model.fall_probability(np.array([good, bad]))
+    assert p_bad > 0.5 > 0.05 > p_good
+    # The fall model is saved beside the GP and loads back with it.
+    outcome.model.save(tmp_path / "m")
+    loaded = load_model(tmp_path / "m")
+    np.testing.assert_array_equal(loaded.fall_probability(np.array([good, bad])), [p_good, p_bad])
+
+
+def test_a_dataset_without_falls_gives_a_small_constant_fall_probability(fitted):
+    _, outcome = fitted
+    p = outcome.model.fall_probability(design(DatasetConfig(samples=20, seed=3, backend="pipm")))
+    assert np.all(p == p[0]) and 0.0 < p[0] < 1.0 / 150

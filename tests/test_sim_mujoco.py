@@ -199,3 +199,52 @@ def test_video_writes_an_mp4(tmp_path):
 def test_unsupported_video_suffix_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match="unsupported video format"):
         make_simulator("mujoco", video=tmp_path / "walk.avi")
+
+
+def _second_plan(robot, n: int, step_m: float):
+    """A straight plan of `n` waypoints from the robot's pose, started as the navigation loop
+    starts its phase-space plans (the robot's velocity, stance foot and foot offset)."""
+    x, y, theta = robot.pose
+    wp = np.array([[x + i * step_m * math.cos(theta), y + i * step_m * math.sin(theta), theta] for i in range(n)])
+    return plan_steps(wp, lambda a, b: FLAT.height(np.stack([a, b], axis=-1)), limits=LIMITS,
+                      initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance,
+                      initial_foot_offset_m=robot.foot_offset_m)
+
+
+def test_the_second_plan_of_an_episode_starts_where_the_first_ended():
+    from bipednav_cli.experiment.walk import RobotState
+    from bipednav_cli.experiment.walkers import SimulatorWalker
+    from bipednav_cli.locomotion import LocomotionConfig
+
+    loc = LocomotionConfig()
+    walker = SimulatorWalker(MujocoSimulator(), FLAT, LIMITS, 3, loc)
+    first_plan = _plan(FLAT, 9, 0.146)
+    first = walker.walk(np.zeros((9, 3)), first_plan, 5, 0, RobotState.at_start(np.zeros(3), loc))
+    end = first.execution.steps[-1]
+    assert first.walked == 5 and first.robot.foot_offset_m is not None
+    second_plan = _second_plan(first.robot, 8, 0.146)
+    second = walker.walk(np.zeros((8, 3)), second_plan, 7, 1, first.robot)
+    assert second.walked == 7 and not second.execution.fell
+    start, velocity = np.array(second.execution.start_com_m), np.array(second.execution.start_com_velocity_m_s)
+    # Carried on: the CoM where the first walk's last apex left it (one control tick later) ...
+    assert np.linalg.norm(start[:2] - end.achieved_apex_m[:2]) < 0.003
+    theta = first.robot.pose[2]
+    assert abs(velocity[0] * math.cos(theta) + velocity[1] * math.sin(theta) - end.achieved_apex_velocity_m_s) < 0.02
+    # ... with its own velocity, not the one a fresh start at the second plan's apex 0 gives.
+    fresh = MujocoSimulator().execute(second_plan, FLAT, seed=0, limits=LIMITS, max_steps=2)
+    assert np.linalg.norm(np.array(fresh.start_com_m[:2]) - second_plan.apex_position[0, :2]) < 0.003
+    assert np.linalg.norm(np.array(fresh.start_com_velocity_m_s) - second.execution.start_com_velocity_m_s) > 0.005
+
+
+def test_stand_at_goes_on_from_an_earlier_apex_and_a_plain_execute_starts_afresh():
+    sim = MujocoSimulator()
+    plan = _plan(FLAT, 9, 0.146)
+    first = sim.execute(plan, FLAT, seed=0, limits=LIMITS, max_steps=6)
+    sim.stand_at(3)
+    again = sim.execute(plan, FLAT, seed=0, limits=LIMITS, max_steps=1)
+    assert np.linalg.norm(np.array(again.start_com_m[:2]) - first.steps[2].achieved_apex_m[:2]) < 0.003
+    with pytest.raises(ValueError):
+        sim.stand_at(2)
+    # Without stand_at, the same plan starts at its apex 0 again and walks the same steps.
+    fresh = sim.execute(plan, FLAT, seed=0, limits=LIMITS, max_steps=6)
+    assert fresh.records() == first.records()

@@ -48,8 +48,9 @@ Backend = Annotated[
 ]
 ModelError = Annotated[
     Optional[str],
-    typer.Option("--model-error", help="Model-error GP: default, zero or a model.json/model.npz path "
-                                       "(for a backend the model-error GP perturbs)."),
+    typer.Option("--model-error", help="Model-error GP: default (learnt from the MuJoCo biped), pipm (from the "
+                                       "point mass), zero, or a model.json/model.npz path (for a backend the "
+                                       "model-error GP perturbs)."),
 ]
 Kernel = Annotated[str, typer.Option("--kernel", help="Terrain GP kernel (an unknown name lists the registry's).")]
 Video = Annotated[

@@ -70,6 +70,7 @@ def train_model_error_command(
         table.add_row(key, f"{result.metrics[key]:.4g}")
     for key in ("n_train", "n_heldout", "n_fell"):
         table.add_row(key, str(meta[key]))
+    table.add_row("fall_share", f"{result.metrics['fall_share']:.2%}")
     table.add_row("gp", f"sparse, {meta['num_inducing']} inducing" if meta["sparse"] else "exact")
     table.add_row("dataset_s", f"{result.dataset_s:.1f}")
     table.add_row("fit_s", f"{result.fit_s:.1f}")

@@ -65,7 +65,8 @@ class EpisodeConfig(NavigationConfig):
     backend: str = "pipm"
     """Simulator backend: a name in `sim.SIMULATORS`."""
     model_error: str = "default"
-    """The model-error GP: "default" (the shipped model), "zero" (no deviation), or a path."""
+    """The model-error GP: "default" (the shipped one, learnt from the MuJoCo biped), "pipm" (the
+    shipped one learnt from the exact point mass), "zero" (no deviation), or a path."""
     retrain_every: int = 20
     """Steps between retrains of the terrain GP; 0 retrains at each local waypoint."""
     max_steps: int = 2000

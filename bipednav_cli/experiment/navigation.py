@@ -251,7 +251,7 @@ class Navigator:
         t0 = time.perf_counter()
         sp = plan_steps(lplan.path, world.mean_height, cfg.locomotion, limits=lim,
                         initial_apex_velocity_m_s=robot.velocity_m_s, first_stance=robot.stance,
-                        safety_heights=world.foot_height)
+                        initial_foot_offset_m=robot.foot_offset_m, safety_heights=world.foot_height)
         timings["psp_s"] = time.perf_counter() - t0
         n_walk = len(lplan.path) - 1
         infeasible = sp.first_infeasible

@@ -30,6 +30,10 @@ class RobotState:
     stood on (`recoveries.retrace_target`). None: `pose` alone."""
     footholds: np.ndarray | None = None
     """(f, 3) where its feet landed, (x, y) and the height each measured (`world.measured_heights`)."""
+    foot_offset_m: float | None = None
+    """Where its stance foot is, as a distance from `pose` towards the stance side, when a
+    walker that carries the robot from plan to plan measured it (the next phase-space plan
+    starts from that foot); None: the plan's nominal offset."""
 
     def __post_init__(self) -> None:
         self.pose = np.asarray(self.pose, np.float64)
@@ -38,13 +42,14 @@ class RobotState:
         self.footholds = np.zeros((0, 3)) if self.footholds is None else np.asarray(self.footholds, np.float64)
 
     def walked_to(self, poses: np.ndarray, velocity_m_s: float, stance: str,
-                  footholds: np.ndarray | None = None) -> "RobotState":
+                  footholds: np.ndarray | None = None, foot_offset_m: float | None = None) -> "RobotState":
         """The robot after walking one step to each of `poses` ((n, 3), n >= 1), the last its new
-        pose, its feet landing at `footholds` ((n, 3) x, y, measured height; None: not known)."""
+        pose, its feet landing at `footholds` ((n, 3) x, y, measured height; None: not known),
+        its stance foot `foot_offset_m` from the new pose (None: not measured)."""
         poses = np.asarray(poses, np.float64).reshape(-1, 3)
         feet = self.footholds if footholds is None else np.vstack([self.footholds, np.reshape(footholds, (-1, 3))])
         return RobotState(poses[-1].copy(), velocity_m_s, stance, self.steps + len(poses),
-                          np.vstack([self.trail, poses]), feet)
+                          np.vstack([self.trail, poses]), feet, foot_offset_m)
 
     @classmethod
     def at_start(cls, start: np.ndarray, locomotion: LocomotionConfig) -> "RobotState":

@@ -2,7 +2,10 @@
 
 - `SimulatorWalker`: a simulator backend walks it on the TRUE terrain; the robot then stands at
   the achieved apex, x_k + (dx, dy) with (dx, dy) the backend's world-frame deviation, with the
-  achieved apex velocity (clipped to the admissible range) and the plan's stance foot there;
+  achieved apex velocity (clipped to the admissible range), the measured heading where the
+  backend has one (the plan's otherwise) and the plan's stance foot there; a backend that
+  carries its robot from plan to plan (`sim.CarriesState`) is told the apex the walk ended at
+  (`stand_at`), so the next plan's walk goes on from there;
   the walk fails at the first fall or untraversable foothold, and stops short (`Walk.stopped`)
   before the first planned foothold the navigator's check refuses (`MapInForce.walkable_steps`);
 - `PlanWalker`: the plan itself, as `plan --all` assumes: the robot ends exactly at waypoint
@@ -13,12 +16,13 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from ..locomotion import LocomotionConfig, SafetyLimits, StepPlan
 from ..seeding import seed_sequence
-from ..sim import Simulator, plan_waypoints
+from ..sim import CarriesState, Simulator, plan_waypoints
 from ..terrain import Terrain
 from .walk import RobotState, StepCheck, Walk
 
@@ -26,6 +30,20 @@ from .walk import RobotState, StepCheck, Walk
 def epoch_seed(seed: int, epoch: int) -> int:
     """A per-epoch simulator seed: the run seed's simulator stream, child `epoch`."""
     return int(seed_sequence(seed, "simulator").spawn(epoch + 1)[epoch].generate_state(1)[0])
+
+
+def stance_foot_offset_m(pose: np.ndarray, foothold: np.ndarray, stance: str, locomotion: LocomotionConfig) -> float:
+    """How far the stance foot at `foothold` lies from the apex `pose` towards the stance side,
+
+        f = s (-sin(theta) (x_f - x) + cos(theta) (y_f - y)),   s = +1 left, -1 right,
+
+    clipped to [F / 2, 2 F] (F the nominal `lateral_foot_offset_m`): the first foot of the next
+    phase-space plan, kept on its own side of the path."""
+    theta = float(pose[2])
+    sign = 1.0 if stance == "left" else -1.0
+    f = sign * (-math.sin(theta) * (foothold[0] - pose[0]) + math.cos(theta) * (foothold[1] - pose[1]))
+    nominal = locomotion.lateral_foot_offset_m
+    return float(min(max(f, 0.5 * nominal), 2.0 * nominal)) if math.isfinite(f) else nominal
 
 
 class SimulatorWalker:
@@ -57,6 +75,8 @@ class SimulatorWalker:
             if k < len(walked):
                 walked, stopped = walked[:k], True
                 ex = dataclasses.replace(ex, steps=walked, sim_time_s=float(sum(s.duration_s for s in walked)))
+        if isinstance(self.simulator, CarriesState) and (not walked or walked[-1].ok):
+            self.simulator.stand_at(len(walked))
         if not walked:
             if stopped:
                 return Walk(0, robot, None, ex, None, True)
@@ -68,11 +88,16 @@ class SimulatorWalker:
                         "unsafe_fell" if fell else "unsafe_untraversable")
         wp = plan_waypoints(step_plan)
         k = np.array([s.index + 1 for s in walked])
-        poses = np.column_stack([wp[k, :2] + np.array([s.deviation_world_m for s in walked]), wp[k, 2]])
+        measured = np.array([s.achieved_heading_rad for s in walked])
+        # The measured yaw, unwrapped to within pi of the plan's heading.
+        heading = wp[k, 2] + np.nan_to_num(np.angle(np.exp(1j * (measured - wp[k, 2]))))
+        poses = np.column_stack([wp[k, :2] + np.array([s.deviation_world_m for s in walked]), heading])
         velocity = float(np.clip(last.achieved_apex_velocity_m_s, *self.locomotion.apex_velocity_range_m_s))
         feet = np.array([s.foothold_m for s in walked])
-        return Walk(len(walked), robot.walked_to(poses, velocity, step_plan.foot[k[-1]], feet), None, ex, None,
-                    stopped)
+        stance = step_plan.foot[k[-1]]
+        offset = stance_foot_offset_m(poses[-1], feet[-1], stance, self.locomotion) \
+            if isinstance(self.simulator, CarriesState) else None
+        return Walk(len(walked), robot.walked_to(poses, velocity, stance, feet, offset), None, ex, None, stopped)
 
 
 class PlanWalker:

@@ -145,7 +145,9 @@ def plan_steps(
     Steps longer than max_step_length_m, onto footholds above z_safe, or onto footholds more than
     dz_safe above or below the previous one (|z_{k+1} - z_k| > dz_safe) are flagged but planned.
     Foothold heights come from `heights` at the planned feet, and the z_safe flag reads
-    `safety_heights` there (default: the same heights)."""
+    `safety_heights` there (default: the same heights). Step 0 also answers for the stance foot
+    it starts on, unless `initial_foot_offset_m` is given: that is a foot the robot was measured
+    standing on, whose ground was tested when it landed."""
     cfg = LocomotionConfig() if config is None else config
     lim = derive_limits(cfg) if limits is None else limits
     wp = np.asarray(waypoints, dtype=float)
@@ -271,9 +273,10 @@ def plan_steps(
     switch_z = z_foot[:-1] + cfg.h_apex_m + slope_a * x_sw
 
     # The paper's traversability condition mu_z <= z_safe, applied to the footholds: step k
-    # lands foot k + 1, and step 0 also answers for the stance foot it starts on.
+    # lands foot k + 1, and step 0 also answers for a stance foot that was not measured.
+    first_feet = (1,) if initial_foot_offset_m is not None else (0, 1)
     for k in range(m):
-        for j in ((0, 1) if k == 0 else (k + 1,)):
+        for j in (first_feet if k == 0 else (k + 1,)):
             if np.isfinite(z_test[j]) and z_test[j] <= lim.z_safe:
                 continue
             text = (f"foothold {j} at {z_test[j]:.3f} m is above z_safe = {lim.z_safe} m"

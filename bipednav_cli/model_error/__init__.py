@@ -6,7 +6,8 @@ saved model the planners load (NumPy only; importing this package does not impor
 - `dataset`: the space-filling design, chunked parallel simulation, resumption, the CSV;
 - `fit` (imports JAX): the held-out split, the exact / sparse GP fit, the metrics;
 - `model`: `ModelErrorGP`, the saved model's formula and its npz + json form;
-- `loading`: `load_predictor` (default, zero or a path), `load_model`, `default_model`;
+- `falls`: the fall model, P(fall) over the six inputs, saved beside the GP;
+- `loading`: `load_predictor` (a shipped name, zero or a path), `load_model`, `shipped_model`;
 - `run` (imports JAX): dataset, fit and outputs in one call, for the CLI.
 """
 
@@ -15,7 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from .dataset import Dataset, DatasetConfig, DatasetProgress, generate_dataset
-from .loading import default_model, default_model_dir, load_model, load_predictor
+from .loading import SHIPPED_MODELS, default_model, default_model_dir, load_model, load_predictor, shipped_model
 from .model import ModelErrorGP
 from .ranges import FeatureRanges, load_ranges, ranges_from_mapping
 
@@ -32,7 +33,7 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["Dataset", "DatasetConfig", "DatasetProgress", "FeatureRanges", "FitConfig", "ModelErrorGP",
+__all__ = ["SHIPPED_MODELS", "Dataset", "DatasetConfig", "DatasetProgress", "FeatureRanges", "FitConfig", "ModelErrorGP",
            "TrainConfig", "TrainEvent", "default_model", "default_model_dir", "fit_model_error",
-           "generate_dataset", "load_model", "load_predictor", "load_ranges", "ranges_from_mapping",
+           "generate_dataset", "load_model", "load_predictor", "load_ranges", "ranges_from_mapping", "shipped_model",
            "train_model_error"]

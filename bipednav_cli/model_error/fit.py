@@ -25,6 +25,11 @@ Metrics, over all valid samples and over the held-out ones:
     heldout_mae_m           = mean_{i in H} | p(x_i) - |Delta y_i| |,  p the predicted |Delta y|
     heldout_rmse_m          = sqrt(mean_{i in H} (p(x_i) - |Delta y_i|)^2)
     heldout_ratio           = heldout_mae_m / mean_abs_perturbation_m
+    fall_share              = (samples that fell) / (all samples)
+
+Falls. A sample that fell has no deviation and never enters the GP's fit; the fall model
+(`falls.fit_fall_model`, P(fall) over the same six inputs) is fitted on every sample and saved
+beside the GP.
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ from ..gp.transforms import constrain, unconstrain
 from ..runtime import enable_float64
 from ..seeding import rng
 from .dataset import Dataset
+from .falls import fit_fall_model
 from .kernel import ARDRBF
 from .model import ModelErrorGP
 
@@ -223,6 +229,8 @@ def fit_model_error(dataset: Dataset, config: FitConfig | None = None, *, seed: 
         noise_variance=hyper["noise_variance"], output_mean=t_mean, output_scale=t_scale,
         target=cfg.target, metadata={},
     )
+    fall = fit_fall_model(dataset.features, ~dataset.valid, dataset.config.ranges.low, dataset.config.ranges.high)
+    gp = dataclasses.replace(gp, fall=fall)
     target_abs = dataset.abs_deviation_m
     p_held = gp.predict(dataset.features[split.heldout])
     p_train = gp.predict(dataset.features[split.train])
@@ -234,6 +242,7 @@ def fit_model_error(dataset: Dataset, config: FitConfig | None = None, *, seed: 
         "heldout_rmse_m": float(np.sqrt(np.mean(err ** 2))),
         "heldout_ratio": float(np.mean(np.abs(err)) / mean_abs) if mean_abs > 0 else float("nan"),
         "train_mae_m": float(np.mean(np.abs(p_train - target_abs[split.train]))),
+        "fall_share": float(np.mean(~dataset.valid)),
     }
     metadata = {
         "n_train": int(len(split.train)), "n_heldout": int(len(split.heldout)),
@@ -241,6 +250,10 @@ def fit_model_error(dataset: Dataset, config: FitConfig | None = None, *, seed: 
         "num_inducing": int(len(U)) if sparse else None,
         "iterations": iterations, "fit_s": fit_s, "fit": dataclasses.asdict(cfg),
         **metrics,
+        # The held-out samples themselves, so that anyone can check heldout_mae_m from the
+        # saved model alone: mean |predict(features) - abs_deviation_m|.
+        "heldout": {"features": dataset.features[split.heldout].tolist(),
+                    "abs_deviation_m": target_abs[split.heldout].tolist()},
     }
     if provenance is not None:
         metadata["provenance"] = provenance

@@ -1,9 +1,10 @@
 """Reading a saved model-error GP back, from whatever a user names: the shipped model, no model,
 or a model folder / model.npz / model.json (NumPy only).
 
-`load_predictor(spec)` is the one place a model-error spec becomes a predictor: "default" is the
-shipped model (`default_model`), "zero" predicts no deviation (`locomotion.features.ZeroModelError`)
-and anything else is a path (`load_model`). A path that does not exist, or a file that is not a
+`load_predictor(spec)` is the one place a model-error spec becomes a predictor: a name in
+`SHIPPED_MODELS` is a shipped model (`shipped_model`; "default" is the full-order MuJoCo biped's,
+as in the paper, and "pipm" the exact point mass's), "zero" predicts no deviation
+(`locomotion.features.ZeroModelError`) and anything else is a path (`load_model`). A path that does not exist, or a file that is not a
 model `ModelErrorGP.save` wrote, is a one-line `ConfigError` that names the path as given.
 """
 
@@ -21,6 +22,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..locomotion.features import ModelErrorPredictor, ZeroModelError
+from .falls import FALL_ARRAY_SHAPES, FallModel
 from .model import ARRAY_NAMES, MODEL_FORMAT, OUTPUT_MAPS, SCALAR_NAMES, ModelErrorGP
 
 _FEATURE_VECTORS = ("input_mean", "input_scale", "input_low", "input_high", "lengthscale")
@@ -59,6 +61,7 @@ def _check_shapes(arrays: dict[str, np.ndarray], shown: str) -> None:
     expected = {name: (6,) for name in _FEATURE_VECTORS}
     expected |= {"basis": (m, 6), "weights": (m,), "variance_matrix": (m, m)}
     expected |= {name: () for name in SCALAR_NAMES}
+    expected |= {name: shape for name, shape in FALL_ARRAY_SHAPES.items() if name in arrays}
     for name, shape in expected.items():
         if arrays[name].shape != shape:
             want = "(m, 6)" if name == "basis" else str(shape)
@@ -76,6 +79,14 @@ def _read_arrays(npz: Path, shown: str) -> tuple[dict[str, np.ndarray], str, str
                 raise _not_a_model(shown, f"{npz.name} has no {', '.join(missing)}")
             arrays = {}
             for name in (*ARRAY_NAMES, *SCALAR_NAMES):
+                try:
+                    arrays[name] = np.array(data[name], dtype=np.float64)
+                except ValueError:
+                    raise _not_a_model(shown, f"{name} in {npz.name} is not an array of numbers") from None
+            fall = [n for n in FALL_ARRAY_SHAPES if n in data.files]
+            if fall and len(fall) < len(FALL_ARRAY_SHAPES):
+                raise _not_a_model(shown, f"{npz.name} has only part of a fall model ({', '.join(fall)})")
+            for name in fall:
                 try:
                     arrays[name] = np.array(data[name], dtype=np.float64)
                 except ValueError:
@@ -121,30 +132,48 @@ def load_model(path: str | os.PathLike) -> ModelErrorGP:
     _check_shapes(arrays, shown)
     metadata = _read_metadata(js, shown)
     scalars = {name: float(arrays.pop(name)) for name in SCALAR_NAMES}
-    return ModelErrorGP(**arrays, **scalars, target=target, metadata=metadata)
+    fall_arrays = {name: arrays.pop(name) for name in FALL_ARRAY_SHAPES if name in arrays}
+    fall = FallModel.from_arrays(fall_arrays, arrays["input_low"], arrays["input_high"]) if fall_arrays else None
+    return ModelErrorGP(**arrays, **scalars, target=target, metadata=metadata, fall=fall)
+
+
+SHIPPED_MODELS = {"default": "default", "mujoco": "default", "pipm": "pipm"}
+"""Names of the shipped model-error GPs and their folders in the package: the default is the
+one learnt from the MuJoCo biped (also named "mujoco"); "pipm" is learnt from the exact point
+mass (`sim.point_mass`). `model_error/default/README.md` gives the commands that make them."""
+
+
+def shipped_model_dir(name: str = "default") -> Path:
+    """The folder of the shipped model `name` (`SHIPPED_MODELS`)."""
+    return Path(str(resources.files("bipednav_cli.model_error") / SHIPPED_MODELS[name]))
 
 
 def default_model_dir() -> Path:
-    """The folder of the model that ships with the package (`model_error/default/`)."""
-    return Path(str(resources.files("bipednav_cli.model_error") / "default"))
+    """The folder of the default shipped model (`model_error/default/`, the MuJoCo biped's)."""
+    return shipped_model_dir("default")
+
+
+def shipped_model(name: str = "default") -> ModelErrorGP:
+    """The shipped model-error GP `name` (`SHIPPED_MODELS`)."""
+    return load_model(shipped_model_dir(name))
 
 
 def default_model() -> ModelErrorGP:
-    """The shipped model-error GP (see README: how to regenerate it)."""
-    return load_model(default_model_dir())
+    """The default shipped model-error GP, learnt from the MuJoCo biped (see README)."""
+    return shipped_model("default")
 
 
 def load_predictor(spec: str) -> ModelErrorPredictor:
-    """The model-error predictor named by `spec`: "default" -> `default_model()`, "zero" ->
-    `ZeroModelError()` (|Delta y| = 0 for every step), anything else -> `load_model(spec)`, a
-    model folder, model.npz or model.json. Raises a one-line ConfigError naming `spec` when
-    it is none of these."""
+    """The model-error predictor named by `spec`: a name in `SHIPPED_MODELS` ("default" or
+    "mujoco", "pipm") -> `shipped_model(spec)`, "zero" -> `ZeroModelError()` (|Delta y| = 0
+    for every step), anything else -> `load_model(spec)`, a model folder, model.npz or
+    model.json. Raises a one-line ConfigError naming `spec` when it is none of these."""
     if isinstance(spec, os.PathLike):
         spec = os.fspath(spec)
     if not isinstance(spec, str) or not spec:
-        raise ConfigError(f"a model-error GP is default, zero or a model path, got {spec!r}")
+        raise ConfigError(f"a model-error GP is {', '.join(SHIPPED_MODELS)}, zero or a model path, got {spec!r}")
     if spec == "zero":
         return ZeroModelError()
-    if spec == "default":
-        return default_model()
+    if spec in SHIPPED_MODELS:
+        return shipped_model(spec)
     return load_model(spec)

@@ -13,7 +13,8 @@ in `FEATURES` order:
 
 U is `basis` (the standardised training inputs of the exact GP, or SGPR's inducing inputs), w
 `weights` and Q `variance_matrix` (K^-1 with K = k(U, U) + noise I for the exact GP;
-Kuu^-1 - Lu^-T B^-1 Lu^-1 for SGPR). Inputs are clipped to the trained ranges because the GP
+Kuu^-1 - Lu^-T B^-1 Lu^-1 for SGPR). Beside them model.npz may hold the fall model's arrays
+(`fall_*`, `falls.FallModel`: P(fall) over the same inputs). Inputs are clipped to the trained ranges because the GP
 is not trusted outside them (the planner's last step, with no next step, has d_n = 0).
 `predict_var` is the predictive variance of a new step's deviation, latent plus noise, so it
 is always positive. Reading a saved model back is `loading`'s job.
@@ -27,6 +28,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .falls import FallModel
+
 MODEL_FORMAT = "bipednav-model-error-gp/1"
 """Format tag written into model.json and model.npz."""
 
@@ -38,6 +41,13 @@ FORMULA = (
     "|Delta y| = |mu| if target == 'signed' else max(mu, 0)"
 )
 """The prediction formula, as model.json states it."""
+
+FALL_FORMULA = (
+    "z = (clip(x, input_low, input_high) - fall_input_mean) / fall_input_scale; "
+    "phi = (z_1..z_6, z_i * z_j for i <= j, row-major); "
+    "P(fall) = 1 / (1 + exp(-(fall_intercept + phi @ fall_coefficients)))"
+)
+"""The fall model's formula (`falls`), as model.json states it."""
 
 ARRAY_NAMES = ("input_mean", "input_scale", "input_low", "input_high", "basis", "weights",
                "variance_matrix", "lengthscale")
@@ -83,6 +93,9 @@ class ModelErrorGP:
     """'signed' or 'abs' (see the module docstring)."""
     metadata: dict[str, Any]
     """What model.json records beside the arrays (metrics, config, provenance)."""
+    fall: FallModel | None = None
+    """P(fall) over the same inputs (`falls`), fitted on the same dataset; None in a model
+    saved without one."""
 
     def _latent(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x = np.asarray(features, dtype=np.float64)
@@ -109,6 +122,13 @@ class ModelErrorGP:
         latent = self.signal_variance - np.einsum("ij,jk,ik->i", K, self.variance_matrix, K)
         return self.output_scale ** 2 * (np.maximum(latent, 0.0) + self.noise_variance)
 
+    def fall_probability(self, features: np.ndarray) -> np.ndarray:
+        """P(fall) of `falls.FallModel` for `features` (n, 6), shape (n,); zeros for a model
+        saved without a fall model."""
+        if self.fall is None:
+            return np.zeros(len(np.asarray(features).reshape(-1, 6)))
+        return self.fall.probability(features)
+
     def hyperparameters(self) -> dict[str, Any]:
         """Lengthscales in feature units (l_j * input_scale_j), variances in m^2."""
         from ..sim.step_pair import FEATURES
@@ -132,6 +152,8 @@ class ModelErrorGP:
         npz, js = out_dir / "model.npz", out_dir / "model.json"
         arrays = {name: np.asarray(getattr(self, name), dtype=np.float64) for name in ARRAY_NAMES}
         arrays |= {name: np.asarray(getattr(self, name), dtype=np.float64) for name in SCALAR_NAMES}
+        if self.fall is not None:
+            arrays |= {name: np.asarray(v, dtype=np.float64) for name, v in self.fall.arrays().items()}
         with atomic_file(npz) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, format=np.asarray(MODEL_FORMAT), target=np.asarray(self.target), **arrays)
@@ -140,8 +162,9 @@ class ModelErrorGP:
             "formula": FORMULA,
             "features": list(FEATURES),
             "target": self.target,
-            "arrays": {name: list(np.shape(arrays[name])) for name in (*ARRAY_NAMES, *SCALAR_NAMES)},
+            "arrays": {name: list(np.shape(value)) for name, value in arrays.items()},
             "hyperparameters": self.hyperparameters(),
+            **({"fall_formula": FALL_FORMULA} if self.fall is not None else {}),
             **self.metadata,
         }
         write_json_atomic(js, record)

@@ -2,7 +2,8 @@
 
 A simulator walks a phase-space plan (`locomotion.StepPlan`) on the true terrain. The plan's
 footstep k is the stance foot under apex k, and step k goes from apex k to apex k + 1. The robot
-starts at the plan's apex 0 (its position, heading and velocities) standing on footstep 0;
+starts at the plan's apex 0 (its position, heading and velocities) standing on footstep 0, or,
+for a backend that `CarriesState`, as the last walk left it;
 `execute` walks the steps in order and stops at the first fall or the first foothold on
 untraversable ground (true height above z_safe), which is the last outcome it returns.
 
@@ -60,6 +61,9 @@ class StepOutcome:
     """Why the walk stopped here ('' while it goes on)."""
     duration_s: float
     """Simulated time of the step."""
+    achieved_heading_rad: float = math.nan
+    """The robot's measured heading (torso yaw) at the achieved apex; NaN where the backend
+    does not model one (the robot then keeps the plan's heading)."""
 
     @property
     def ok(self) -> bool:
@@ -96,6 +100,11 @@ class Execution:
     """Wall-clock time the backend took."""
     sim_time_s: float
     """Simulated time walked."""
+    start_com_m: tuple[float, float, float] | None = None
+    """Where the CoM was when this walk began (a backend with a full state; None otherwise):
+    the plan's apex 0 for a fresh start, the robot's own state for a carried one."""
+    start_com_velocity_m_s: tuple[float, float, float] | None = None
+    """The CoM velocity then, world frame."""
 
     @property
     def completed(self) -> bool:
@@ -140,6 +149,22 @@ class Simulator(Protocol):
         """Walk the first `max_steps` steps of `plan` (all by default) on `terrain`, from the
         plan's apex 0, deterministically from `seed`; stop after a fall or an untraversable
         foothold (true height above `limits.z_safe`)."""
+        ...
+
+
+@runtime_checkable
+class CarriesState(Protocol):
+    """A backend whose robot can be one body from plan to plan: after `stand_at(k)` the next
+    `execute` starts from the robot's state at apex k of the last executed plan, not at its
+    new plan's apex 0 (the navigation loop names the apex each walk ended at, or the one
+    before the first step its check refused)."""
+
+    def stand_at(self, apex: int) -> None:
+        """The next `execute` starts from the robot's state at apex `apex` of the last plan."""
+        ...
+
+    def forget_state(self) -> None:
+        """The next `execute` starts afresh at its plan's apex 0."""
         ...
 
 

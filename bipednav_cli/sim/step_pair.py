@@ -10,15 +10,19 @@ waypoints
 
 so step c lands on waypoint L + 1 and step n on L + 2, matching `locomotion.step_features`, whose
 row for the step onto waypoint i is (d, dtheta, dz) onto i and (d, dtheta, dz) onto i + 1. The
-terrain is flat at 0 except that the nearest-waypoint (Voronoi) cells of w_{L+1} and of w_{L+2}
-(and the run-out) stand at dz_c and dz_c + dz_n: every foot lies in its own waypoint's cell (it
-is the nominal lateral offset from its waypoint and the steps are longer than that), so the
-heights the planner would read at the waypoints are the heights the feet stand on.
+terrain (`sample_terrain`) is flat at 0 along the lead-in and ramps along the path to dz_c at
+w_{L+1} and to dz_c + dz_n at w_{L+2} (and the run-out): a smooth surface like the planners'
+bilinear terrain, on which the heights the planner reads at the waypoints are the heights the
+feet stand on, and a foot a few centimetres off its foothold never lands on a step's edge (the
+Voronoi steps of an earlier design tripped the full-order biped there, 15 % of the samples).
 
 The measured quantity is Delta y at apex L + 1 (the apex step c reaches), the deviation the
 model-error GP predicts for the features of step c; its sign follows `protocol.signed_by_foot`.
 Every sample shares the lead-in up to apex L - 1 (`SHARED_APEX`): a backend may walk it once,
-keep that steady-gait state and start every sample from it.
+keep that state and start every sample from it. The lead-in is long enough (`LEAD_IN_STEPS`)
+for that state to be the settled gait, not the transient of the start: on the MuJoCo biped the
+start's transient (a sagittal lead of up to 18 cm and a 35 % faster apex) dies out over about
+seven steps.
 """
 
 from __future__ import annotations
@@ -34,8 +38,8 @@ from ..terrain import Terrain
 FEATURES = ("d_c", "dtheta_c", "dz_c", "d_n", "dtheta_n", "dz_n")
 """The model-error GP's inputs, in order: m, rad, m, m, rad, m."""
 
-LEAD_IN_STEPS = 4
-"""L: flat, straight nominal steps before step c."""
+LEAD_IN_STEPS = 10
+"""L: flat, straight nominal steps before step c (the gait settles in about seven)."""
 
 SHARED_APEX = LEAD_IN_STEPS - 1
 """The last apex every sample's plan has in common (its feet and timing do not depend on x)."""
@@ -43,9 +47,9 @@ SHARED_APEX = LEAD_IN_STEPS - 1
 MEASURED_STEP = LEAD_IN_STEPS
 """Index of step c in the plan (apex L -> apex L + 1)."""
 
-EXTENT_M = (-1.6, 2.4, -1.6, 1.6)
-"""The sample terrain's rectangle: room for the lead-in, two steps of up to 0.52 m turning by
-up to 0.5 rad, the run-out and a margin."""
+EXTENT_M = (-3.4, 2.4, -1.6, 1.6)
+"""The sample terrain's rectangle: room for the lead-in (L nominal steps behind the origin),
+two steps of up to 0.52 m turning by up to 0.5 rad, the run-out and a margin."""
 
 RESOLUTION_M = 0.02
 """Node spacing of the sample terrain."""
@@ -82,14 +86,28 @@ def _nominal_step_m(config: LocomotionConfig) -> float:
 
 
 def sample_terrain(waypoints: np.ndarray, heights_m: np.ndarray) -> Terrain:
-    """Nearest-waypoint (Voronoi) cells at `heights_m`, one height per waypoint, on the sample
-    rectangle at `RESOLUTION_M`."""
+    """A ramp along the polyline through `waypoints` (n, >= 2) on the sample rectangle at `RESOLUTION_M`: a node's
+    height is the height at its nearest point on the polyline, interpolated linearly between
+    the `heights_m` of the segment's end waypoints,
+
+        z(p) = h_i + t* (h_{i+1} - h_i),   (i, t*) = argmin_{i, t in [0, 1]} |p - w_i - t (w_{i+1} - w_i)|.
+
+    A smooth surface, as the planners' bilinear terrain is: a foot that lands a few centimetres
+    from its planned foothold stands a few millimetres higher or lower, never on the edge of a
+    step."""
     x_min, x_max, y_min, y_max = EXTENT_M
     nx = int(round((x_max - x_min) / RESOLUTION_M)) + 1
     ny = int(round((y_max - y_min) / RESOLUTION_M)) + 1
     gx, gy = np.meshgrid(np.linspace(x_min, x_max, nx), np.linspace(y_min, y_max, ny))
-    d2 = (gx[..., None] - waypoints[:, 0]) ** 2 + (gy[..., None] - waypoints[:, 1]) ** 2
-    z = np.asarray(heights_m, dtype=np.float64)[np.argmin(d2, axis=-1)]
+    p = np.stack([gx, gy], axis=-1)[..., None, :]
+    a = waypoints[:-1, :2]
+    seg = waypoints[1:, :2] - a
+    t = np.clip(np.sum((p - a) * seg, axis=-1) / np.maximum(np.sum(seg * seg, axis=-1), 1e-12), 0.0, 1.0)
+    d2 = np.sum((p - a - t[..., None] * seg) ** 2, axis=-1)
+    i = np.argmin(d2, axis=-1)
+    h = np.asarray(heights_m, dtype=np.float64)
+    t_best = np.take_along_axis(t, i[..., None], axis=-1)[..., 0]
+    z = h[i] + t_best * (h[i + 1] - h[i])
     return Terrain("step-pair", z, extent_m=EXTENT_M, source="model-error sample",
                    default_start=tuple(waypoints[0]), default_goal=tuple(waypoints[-1, :2]))
 
@@ -101,10 +119,9 @@ def step_pair_case(x: np.ndarray, config: LocomotionConfig | None = None) -> Ste
     if x.shape != (6,) or not np.all(np.isfinite(x)):
         raise ValueError(f"a sample has six finite features {FEATURES}, got {x}")
     wp = sample_waypoints(x, cfg)
-    heights = np.zeros(len(wp))
-    heights[LEAD_IN_STEPS + 1] = x[2]
-    heights[LEAD_IN_STEPS + 2:] = x[2] + x[5]
-    terrain = sample_terrain(wp, heights)
+    # The lead-in is one straight flat segment: its inner waypoints add nothing to the ramp.
+    vertices = wp[[0, *range(LEAD_IN_STEPS, len(wp))]]
+    terrain = sample_terrain(vertices, np.array([0.0, 0.0, x[2], x[2] + x[5], x[2] + x[5]]))
     plan = plan_steps(wp, lambda xs, ys: terrain.height(np.stack([xs, ys], axis=-1)), cfg)
     return StepPairCase(plan, terrain, wp, MEASURED_STEP)
 

@@ -1,6 +1,16 @@
 """The `mujoco` backend: the prismatic biped (`model`) walks a phase-space plan under the
 tracking controller (`controller`) on a height field of the true terrain.
 
+One robot from plan to plan (`carry_state`, the default). An `execute` puts the robot at its
+plan's apex 0 (below), unless `stand_at(k)` was called since the last one on the same terrain:
+it then goes on from the full MuJoCo state (joints, velocities, contacts, the gait's clock and
+swing) the robot had at apex k of the last walk. (An apex known only once the next foot had
+landed, the CoM never passing over its stance foot, has no such state: the walk after it starts
+afresh.) The new plan's footstep 0 is then the foot the
+robot stands on, and the swing already under way is retargeted to the new plan's footstep 1: the
+navigation loop calls `stand_at` after every walk, so a MuJoCo episode is one walk, not a string
+of fresh starts. A walk that ends in a fall or on untraversable ground cannot be carried on.
+
 Start. The robot is put at the plan's apex 0: standing on footstep 0 with its CoM at
 apex_position[0], its torso upright along heading 0, its CoM moving at the apex velocity
 (v_0 along the heading, u_0 across it, plus an optional tiny perturbation drawn from the seed's
@@ -71,6 +81,9 @@ class MujocoConfig:
     video_size: tuple[int, int] = (320, 240)
     """Video frame width and height, pixels."""
     video_fps: float = 25.0
+    carry_state: bool = True
+    """Keep the robot's state at every apex of a walk, so that `stand_at` can carry it on to the
+    next plan (module docstring); False starts every plan afresh at its apex 0."""
 
     def __post_init__(self) -> None:
         if not (self.timestep_s > 0.0 and self.control_substeps >= 1 and self.hfield_resolution_m > 0.0):
@@ -117,6 +130,8 @@ class _Walker:
         self.plan: StepPlan | None = None
         self.terrain: Terrain | None = None
         self.watch: _Watch | None = None
+        self.apex_snapshots: list | None = None
+        """When a list, `snapshot()` of the state at every apex reached, apex 0 first."""
 
     # -- initial state ------------------------------------------------------------------------
     def place(self, plan: StepPlan, terrain: Terrain, perturbation_m_s: tuple[float, float]) -> None:
@@ -221,9 +236,11 @@ class _Walker:
                     # The next foot landed before the CoM passed over this one: the apex is
                     # the slowest instant of the stance.
                     _, ax, ay, az = w.slowest
-                    if not self._finish(outcomes, (ax, ay, az), w.slowest[0], t, limits):
+                    if not self._finish(outcomes, (ax, ay, az), w.slowest[0], t, limits, carriable=False):
                         return False
                     w = self.watch
+                    if w.step >= last_apex:
+                        return True
                 self._land(w, s, limits)
             if w.landed:
                 if not self._check_apex(w, s, t, outcomes, limits):
@@ -270,12 +287,16 @@ class _Walker:
         w.along_prev, w.com_prev, w.v_prev = along, (cx, cy, cz), v_along
         return True
 
-    def _finish(self, outcomes, apex, v_along: float, t: float, limits) -> bool:
-        """Append the outcome of the watched step at its achieved apex; start watching the next."""
+    def _finish(self, outcomes, apex, v_along: float, t: float, limits, carriable: bool = True) -> bool:
+        """Append the outcome of the watched step at its achieved apex; start watching the next.
+        `carriable`: the state now is the state at that apex (not so when the apex is only known
+        once the next foot has landed), so a later plan may go on from it."""
         w = self.watch
         outcome = self._outcome(fell=False, reason=w.untraversable, t=t, apex=apex, v_along=v_along)
         outcomes.append(outcome)
         self.watch = _Watch(step=w.step + 1, start_time_s=t)
+        if self.apex_snapshots is not None and not w.untraversable:
+            self.apex_snapshots.append(self.snapshot() if carriable else None)
         return not w.untraversable
 
     def _outcome(self, *, fell: bool, reason: str, t: float, apex=None, v_along: float = math.nan) -> StepOutcome:
@@ -286,6 +307,11 @@ class _Walker:
         d_world = (achieved[0] - planned_apex[0], achieved[1] - planned_apex[1])
         dy = float(lateral_deviation_m(np.array(achieved[:2]), planned_apex[:2], plan.heading[k + 1]))
         foothold = w.foothold if w.landed else (math.nan,) * 3
+        heading = math.nan
+        if apex is not None:
+            tq = self.layout.torso_quat
+            qw, qx, qy, qz = (float(v) for v in self.data.sensordata[tq: tq + 4])
+            heading = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         return StepOutcome(
             index=k, foot=plan.foot[k + 1],
             planned_apex_m=tuple(float(v) for v in planned_apex),
@@ -298,6 +324,7 @@ class _Walker:
             terrain_height_m=float(foothold[2]),
             untraversable=bool(w.untraversable), fell=fell, reason=reason,
             duration_s=float(t - w.start_time_s),
+            achieved_heading_rad=heading,
         )
 
     # -- snapshots (the step-pair experiment) -------------------------------------------------
@@ -321,11 +348,30 @@ class _Walker:
         ctl.apply_gains()
         self.watch = copy.copy(watch)
 
+    def carry_on(self, snapshot, plan: StepPlan, terrain: Terrain) -> None:
+        """Go back to `snapshot`, taken at an apex of an earlier plan, and walk `plan` from there:
+        the stance foot becomes `plan`'s footstep 0 (its clock kept: the first swing lasts the
+        stance so far plus the plan's t1_0) and the swing under way is aimed at footstep 1."""
+        saved, state, _ = snapshot
+        self.mujoco.mj_copyData(self.data, self.model, saved)
+        self.plan, self.terrain = plan, terrain
+        ctl = self.controller
+        state = copy.copy(state)
+        state.stance_index = 0
+        ctl.state = state
+        ctl.terrain = terrain
+        ctl.track = PlanTrack.from_plan(plan, self.config.controller,
+                                        elapsed_stance_s=float(self.data.time - state.touchdown_time_s))
+        ctl.plan_swing()
+        ctl.apply_gains()
+        self.watch = _Watch(step=0, start_time_s=float(self.data.time))
+
 
 class MujocoSimulator:
-    """The `mujoco` backend (module docstring): `execute` walks a plan, `step_pair_deviations`
-    measures the model-error experiment. `video` (a .gif, or .mp4 with imageio-ffmpeg) records
-    every `execute` from the tracking camera into one file, published by `close_video`."""
+    """The `mujoco` backend (module docstring): `execute` walks a plan (carrying the robot from
+    plan to plan, `protocol.CarriesState`), `step_pair_deviations` measures the model-error
+    experiment. `video` (a .gif, or .mp4 with imageio-ffmpeg) records every `execute` from the
+    tracking camera into one file, published by `close_video`."""
 
     name = "mujoco"
 
@@ -338,6 +384,12 @@ class MujocoSimulator:
 
             self._writer = VideoWriter(self.video, fps=self.config.video_fps, size=self.config.video_size)
         self._step_pair_walker: _Walker | None = None
+        self._carried: _Walker | None = None
+        self._carried_terrain: Terrain | None = None
+        self._apexes: list = []
+        """Snapshots at the apexes the last walk reached (apex 0 first)."""
+        self._resume_at: int | None = None
+        """The apex `stand_at` named since the last `execute` (None: start afresh)."""
 
     def close_video(self) -> Path | None:
         """Publish the video of every walk so far (one file, in order); None without one."""
@@ -357,16 +409,31 @@ class MujocoSimulator:
 
     def execute(self, plan: StepPlan, terrain: Terrain, *, seed: int, limits: SafetyLimits,
                 max_steps: int | None = None) -> Execution:
-        """Walk the first `max_steps` steps of `plan` (all by default) on `terrain` from apex 0;
-        one `StepOutcome` per step walked, stopping after a fall or an untraversable foothold."""
+        """Walk the first `max_steps` steps of `plan` (all by default) on `terrain`, from apex 0 or
+        (`carry_state`) from the robot's state where the last walk on `terrain` ended; one
+        `StepOutcome` per step walked, stopping after a fall or an untraversable foothold."""
         t0 = time.perf_counter()
         n_planned = len(plan.foot) - 1
         m = n_planned if max_steps is None else max(0, min(int(max_steps), n_planned))
+        carried = self._carried if self._resume_at is not None and self._carried_terrain is terrain \
+            and self._apexes[self._resume_at] is not None else None
         if m == 0:
+            if carried is not None:
+                self._apexes = [self._apexes[self._resume_at]]
+            self._resume_at = None
             return Execution(self.name, (), n_planned, time.perf_counter() - t0, 0.0)
-        spec = terrain_hfield_spec(terrain, self.config.hfield_resolution_m)
-        walker = self._walker(spec, hfield_data(terrain, spec))
-        walker.place(plan, terrain, self._perturbation(seed))
+        if carried is not None:
+            walker = carried
+            walker.carry_on(self._apexes[self._resume_at], plan, terrain)
+        else:
+            spec = terrain_hfield_spec(terrain, self.config.hfield_resolution_m)
+            walker = self._walker(spec, hfield_data(terrain, spec))
+            walker.place(plan, terrain, self._perturbation(seed))
+        start_time_s = float(walker.data.time)
+        sensors, lay = walker.data.sensordata, walker.layout
+        start_com = tuple(float(v) for v in sensors[lay.com: lay.com + 3])
+        start_velocity = tuple(float(v) for v in sensors[lay.com_velocity: lay.com_velocity + 3])
+        walker.apex_snapshots = [walker.snapshot()] if self.config.carry_state else None
         outcomes: list[StepOutcome] = []
         if self.video is None:
             walker.walk(m, limits, outcomes)
@@ -378,8 +445,30 @@ class MujocoSimulator:
         first_bad = next((i for i, o in enumerate(outcomes) if not o.ok), None)
         if first_bad is not None:
             outcomes = outcomes[: first_bad + 1]
-        sim_time = float(walker.data.time)
-        return Execution(self.name, tuple(outcomes), n_planned, time.perf_counter() - t0, sim_time)
+        sim_time = float(walker.data.time) - start_time_s
+        if self.config.carry_state and first_bad is None and len(walker.apex_snapshots) == len(outcomes) + 1:
+            self._carried, self._carried_terrain, self._apexes = walker, terrain, walker.apex_snapshots
+        else:
+            self.forget_state()
+        self._resume_at = None
+        walker.apex_snapshots = None
+        return Execution(self.name, tuple(outcomes), n_planned, time.perf_counter() - t0, sim_time,
+                         start_com, start_velocity)
+
+    def stand_at(self, apex: int) -> None:
+        """The next `execute` on the same terrain goes on from the robot's state at apex `apex`
+        (0 to the steps the last walk took) of the last executed plan; without a call, or when
+        the last walk left no state to go on from (it failed, or its state was not kept), it
+        starts afresh at its plan's apex 0."""
+        if self._carried is None:
+            return
+        if not 0 <= int(apex) < len(self._apexes):
+            raise ValueError(f"the last walk reached apexes 0 to {len(self._apexes) - 1}, not {apex}")
+        self._resume_at = int(apex)
+
+    def forget_state(self) -> None:
+        """Drop the carried state: the next `execute` starts afresh at its plan's apex 0."""
+        self._carried, self._carried_terrain, self._apexes, self._resume_at = None, None, [], None
 
     def step_pair_deviations(self, samples: np.ndarray, *, seed: int) -> StepPairResult:
         """Signed Delta y (robot-left positive) at apex MEASURED_STEP + 1 of each sample's

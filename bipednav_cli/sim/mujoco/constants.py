@@ -91,8 +91,8 @@ light foot's effective mass, so MuJoCo's default (0.02 s) lets the heavy robot s
 FOOT_SOLIMP = (0.99, 0.999, 0.001)
 
 # Simulation.
-TIMESTEP_S = 0.002
-CONTROL_SUBSTEPS = 5
+TIMESTEP_S = 0.001
+CONTROL_SUBSTEPS = 1
 """Physics steps per control update (the servo loops run inside MuJoCo at every step)."""
 HFIELD_RESOLUTION_M = 0.05
 """Node spacing of the height field built from a terrain (the terrain grids are 0.41 m)."""

@@ -75,12 +75,13 @@ class PlanTrack:
     """CoM-plane slope of step k - 1 (the CoM is behind footstep k)."""
     slope_after: list[float]
     """CoM-plane slope of step k (the CoM is ahead of footstep k)."""
-    apex_time_s: list[float]
-    """Planned time from the switch onto footstep k to apex k (t2_{k-1})."""
 
     @classmethod
-    def from_plan(cls, plan: StepPlan, config: ControllerConfig) -> "PlanTrack":
-        """Precompute every per-step quantity the controller reads (see the module docstring)."""
+    def from_plan(cls, plan: StepPlan, config: ControllerConfig, elapsed_stance_s: float = 0.0) -> "PlanTrack":
+        """Precompute every per-step quantity the controller reads (see the module docstring).
+        `elapsed_stance_s`: how long the robot has already stood on footstep 0 at apex 0 (0 for a
+        walk that starts there; a walk carried on from an earlier plan stands there since its
+        touchdown), added to the first swing's time."""
         n = len(plan.foot)
         m = n - 1
         w = math.sqrt(GRAVITY_M_S2 / config.h_apex_m)
@@ -98,7 +99,7 @@ class PlanTrack:
         sw = np.nan_to_num(plan.switch_position[:, :2])
         # Index k of these lists is step k; one padding entry past the last step keeps the
         # indexing uniform while the robot stands on the last footstep.
-        swing = np.concatenate([[t1[0] if m else 0.3], t2[:-1] + t1[1:], [2.0 * t2[-1] if m else 0.3]])
+        swing = np.concatenate([[elapsed_stance_s + (t1[0] if m else 0.3)], t2[:-1] + t1[1:], [2.0 * t2[-1] if m else 0.3]])
         stance_next = np.concatenate([t2[:-1] + t1[1:], [2.0 * t2[-1]]]) if m else np.array([0.6])
         kp_s, kv_s = placement_gains(stance_next, w, config.sagittal_poles)
         kp_l, kv_l = placement_gains(stance_next, w, config.lateral_poles)
@@ -121,5 +122,4 @@ class PlanTrack:
             gain_v_lateral=pad(kv_l, 0.0),
             slope_before=[0.0] + list(map(float, slope)),
             slope_after=list(map(float, slope)) + [0.0],
-            apex_time_s=[0.0] + list(map(float, t2)),
         )
