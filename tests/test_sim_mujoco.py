@@ -248,3 +248,17 @@ def test_stand_at_goes_on_from_an_earlier_apex_and_a_plain_execute_starts_afresh
     # Without stand_at, the same plan starts at its apex 0 again and walks the same steps.
     fresh = sim.execute(plan, FLAT, seed=0, limits=LIMITS, max_steps=6)
     assert fresh.records() == first.records()
+
+
+def test_step_pairs_start_from_the_settled_gait_not_the_start_transient():
+    from bipednav_cli.sim.mujoco.backend import STEP_PAIR_LEAD_IN_SAMPLE
+    from bipednav_cli.sim.step_pair import SHARED_APEX, step_pair_case
+
+    case = step_pair_case(STEP_PAIR_LEAD_IN_SAMPLE)
+    ex = MujocoSimulator().execute(case.plan, case.terrain, seed=0, limits=LIMITS, max_steps=SHARED_APEX)
+    v = np.array([s.achieved_apex_velocity_m_s for s in ex.steps])
+    dy = np.abs([s.lateral_deviation_m for s in ex.steps])
+    # The start's transient: the apex speed swings by centimetres a second over the first steps ...
+    assert np.ptp(v[:4]) > 0.03
+    # ... and has died out by the shared apex every sample starts from: a periodic gait.
+    assert np.ptp(v[-3:]) < 0.002 and np.ptp(dy[-3:]) < 0.001
