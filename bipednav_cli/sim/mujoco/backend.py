@@ -2,7 +2,7 @@
 tracking controller (`controller`) on a height field of the true terrain.
 
 One robot from plan to plan (`carry_state`, the default). An `execute` puts the robot at its
-plan's apex 0 (below), unless `stand_at(k)` was called since the last one on the same terrain:
+plan's apex 0 (`robot.Robot.place`), unless `stand_at(k)` was called since the last one on the same terrain:
 it then goes on from the full MuJoCo state (joints, velocities, contacts, the gait's clock and
 swing) the robot had at apex k of the last walk. (An apex known only once the next foot had
 landed, the CoM never passing over its stance foot, has no such state: the walk after it starts
@@ -11,360 +11,32 @@ robot stands on, and the swing already under way is retargeted to the new plan's
 navigation loop calls `stand_at` after every walk, so a MuJoCo episode is one walk, not a string
 of fresh starts. A walk that ends in a fall or on untraversable ground cannot be carried on.
 
-Start. The robot is put at the plan's apex 0: standing on footstep 0 with its CoM at
-apex_position[0], its torso upright along heading 0, its CoM moving at the apex velocity
-(v_0 along the heading, u_0 across it, plus an optional tiny perturbation drawn from the seed's
-"simulator" stream), the stance leg's joint rates chosen (least squares through the foot
-Jacobian) so the stance foot does not slide, and the swing foot under its hip, clear of the
-ground, bound for footstep 1.
-
-Measurement of step k (apex k -> apex k + 1, landing footstep k + 1):
-- foothold: where the swing foot's centre was at touchdown, with the TRUE terrain height there;
-- achieved apex: the CoM where it passes over the new stance foot along heading theta_{k+1}
-  (the sagittal offset s = (c - f) . (cos theta, sin theta) crosses zero, interpolated linearly
-  between control ticks); if it never does before the next touchdown, the CoM at the least
-  sagittal velocity of that stance;
-- Delta y: `protocol.lateral_deviation_m` of the achieved against the planned apex.
-A fall is a torso closer than `min_torso_height_m` to the stance foot, tilted more than
-`max_tilt_rad`, a non-finite state (or MuJoCo's reset after a divergence), or a swing that does
-not land within 2.5 times its planned time. A foothold above z_safe (or off the map) stops the
-walk at that step's apex.
+The robot, its start and its measurement of each step are `robot`'s.
 """
 
 from __future__ import annotations
 
-import copy
-import dataclasses
-import math
 import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-from ...errors import ConfigError
 from ...locomotion import SafetyLimits, StepPlan
 from ...seeding import rng
 from ...terrain import Terrain
-from ..protocol import Execution, StepOutcome, lateral_deviation_m
+from ..protocol import Execution, StepOutcome
 from ..step_pair import EXTENT_M, MEASURED_STEP, RESOLUTION_M, SHARED_APEX, StepPairResult, step_pair_case
-from . import constants as c
-from .controller import WalkController
-from .controller_config import ControllerConfig
-from .kinematics import leg_angles
 from .model import HfieldSpec, compile_model, hfield_data, hfield_spec, set_hfield, terrain_hfield_spec
-from .placement import PlanTrack
+from .robot import MujocoConfig, Robot
+
+__all__ = ["MujocoConfig", "MujocoSimulator", "STEP_PAIR_LEAD_IN_SAMPLE"]
 
 STEP_PAIR_HEIGHT_RANGE_M = (-0.6, 0.6)
 """Elevations the step-pair height field can hold (every sample shares one compiled model)."""
 
 STEP_PAIR_LEAD_IN_SAMPLE = np.array([0.3, 0.0, 0.0, 0.3, 0.0, 0.0])
 """The sample whose plan walks the shared lead-in (a straight nominal gait on flat ground)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class MujocoConfig:
-    """Settings of the full-order backend."""
-
-    timestep_s: float = c.TIMESTEP_S
-    """Physics step."""
-    control_substeps: int = c.CONTROL_SUBSTEPS
-    """Physics steps per control tick (the servos run at every physics step)."""
-    hfield_resolution_m: float = c.HFIELD_RESOLUTION_M
-    """Height-field node spacing (at most the terrain's own)."""
-    controller: ControllerConfig = ControllerConfig()
-    initial_velocity_std_m_s: float = 0.002
-    """Standard deviation of a perturbation of the initial CoM velocity (each axis), from the
-    seed's simulator stream; 0 for none."""
-    min_torso_height_m: float = c.MIN_TORSO_HEIGHT_M
-    max_tilt_rad: float = c.MAX_TILT_RAD
-    video_size: tuple[int, int] = (320, 240)
-    """Video frame width and height, pixels."""
-    video_fps: float = 25.0
-    carry_state: bool = True
-    """Keep the robot's state at every apex of a walk, so that `stand_at` can carry it on to the
-    next plan (module docstring); False starts every plan afresh at its apex 0."""
-
-    def __post_init__(self) -> None:
-        if not (self.timestep_s > 0.0 and self.control_substeps >= 1 and self.hfield_resolution_m > 0.0):
-            raise ConfigError("timestep_s, control_substeps and hfield_resolution_m must be positive")
-
-
-@dataclasses.dataclass
-class _Watch:
-    """Bookkeeping of the step whose end apex is awaited."""
-
-    step: int
-    """k: the step from apex k to apex k + 1; its foot has landed once `landed`."""
-    landed: bool = False
-    foothold: tuple[float, float, float] = (math.nan, math.nan, math.nan)
-    untraversable: str = ""
-    along_prev: float = math.nan
-    com_prev: tuple[float, float, float] = (math.nan, math.nan, math.nan)
-    v_prev: float = math.nan
-    slowest: tuple[float, float, float, float] = (math.inf, math.nan, math.nan, math.nan)
-    """(sagittal velocity, CoM x, y, z) at the slowest instant of the stance so far."""
-    start_time_s: float = 0.0
-
-
-class _Walker:
-    """One compiled model, its data and controller; walks plans on it."""
-
-    def __init__(self, model, spec: HfieldSpec, config: MujocoConfig) -> None:
-        import mujoco
-
-        self.mujoco = mujoco
-        self.model = model
-        self.spec = spec
-        self.data = mujoco.MjData(model)
-        self.config = config
-        self.controller = WalkController(model, self.data, config.controller)
-        self.layout = self.controller.layout
-        self.torso_id = model.body(c.TORSO_BODY).id
-        self.root_qpos = int(model.jnt_qposadr[model.joint(c.ROOT_JOINT).id])
-        self.root_dof = int(model.jnt_dofadr[model.joint(c.ROOT_JOINT).id])
-        self.qpos_adr = {s: [int(model.jnt_qposadr[model.joint(c.joint_name(s, j)).id]) for j in c.LEG_JOINTS]
-                         for s in c.SIDES}
-        self.foot_site_id = {s: model.site(c.foot_site(s)).id for s in c.SIDES}
-        self.cos_max_tilt = math.cos(config.max_tilt_rad)
-        self.plan: StepPlan | None = None
-        self.terrain: Terrain | None = None
-        self.watch: _Watch | None = None
-        self.apex_snapshots: list | None = None
-        """When a list, `snapshot()` of the state at every apex reached, apex 0 first."""
-
-    # -- initial state ------------------------------------------------------------------------
-    def place(self, plan: StepPlan, terrain: Terrain, perturbation_m_s: tuple[float, float]) -> None:
-        """Put the robot at the plan's apex 0 (module docstring) and start the controller."""
-        mj, m, d = self.mujoco, self.model, self.data
-        mj.mj_resetData(m, d)
-        theta = float(plan.heading[0])
-        stance = plan.foot[0]
-        swing = "right" if stance == "left" else "left"
-        foot = plan.footsteps[0].copy()
-        foot[2] = terrain.height_at(foot[0], foot[1]) + c.FOOT_RADIUS_M - 0.001
-        apex = plan.apex_position[0]
-        target_com = np.array([apex[0], apex[1], foot[2] - c.FOOT_RADIUS_M + self.config.controller.h_apex_m])
-        d.qpos[self.root_qpos + 3: self.root_qpos + 7] = [math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2)]
-        torso = target_com - np.array([0.0, 0.0, 0.06])
-        rot = np.array([[math.cos(theta), -math.sin(theta), 0.0], [math.sin(theta), math.cos(theta), 0.0],
-                        [0.0, 0.0, 1.0]])
-        for attempt in range(5):
-            if attempt:
-                torso = torso + (target_com - d.subtree_com[self.torso_id])
-            d.qpos[self.root_qpos: self.root_qpos + 3] = torso
-            for side, point in ((stance, foot), (swing, None)):
-                hip = torso + rot @ np.array([0.0, c.SIDE_SIGN[side] * c.HIP_HALF_WIDTH_M, 0.0])
-                if point is None:
-                    ground = terrain.height_at(hip[0], hip[1])
-                    point = np.array([hip[0], hip[1], ground + c.FOOT_RADIUS_M + 0.08])
-                r = rot.T @ (point - hip)
-                roll, pitch, slide = leg_angles(*r)
-                adr = self.qpos_adr[side]
-                d.qpos[adr[0]], d.qpos[adr[1]], d.qpos[adr[2]] = 0.0, roll, pitch
-                d.qpos[adr[3]] = min(max(slide, c.SLIDE_RANGE_M[0]), c.SLIDE_RANGE_M[1])
-            mj.mj_forward(m, d)
-
-        lateral = np.array([-math.sin(theta), math.cos(theta)])
-        forward = np.array([math.cos(theta), math.sin(theta)])
-        v_com = float(plan.apex_velocity_m_s[0]) * forward + float(plan.apex_lateral_velocity_m_s[0]) * lateral \
-            + np.asarray(perturbation_m_s)
-        v_torso = np.array([v_com[0], v_com[1], 0.0])
-        stance_dofs = self.controller.dofs[stance]
-        jac = np.zeros((3, m.nv))
-        for _ in range(3):
-            d.qvel[:] = 0.0
-            d.qvel[self.root_dof: self.root_dof + 3] = v_torso
-            mj.mj_forward(m, d)
-            mj.mj_jacSite(m, d, jac, None, self.foot_site_id[stance])
-            foot_velocity = jac @ d.qvel
-            d.qvel[stance_dofs] = -np.linalg.lstsq(jac[:, stance_dofs], foot_velocity, rcond=None)[0]
-            mj.mj_forward(m, d)
-            mj.mj_subtreeVel(m, d)
-            v_torso = v_torso + (np.array([v_com[0], v_com[1], 0.0]) - d.subtree_linvel[self.torso_id])
-        mj.mj_forward(m, d)
-        self.plan, self.terrain = plan, terrain
-        track = PlanTrack.from_plan(plan, self.config.controller)
-        self.controller.start(track, terrain, d.sensordata.tolist(), d.time)
-        self.watch = _Watch(step=0, start_time_s=d.time)
-
-    # -- the walk -------------------------------------------------------------------------------
-    def walk(self, last_apex: int, limits: SafetyLimits | None, outcomes: list[StepOutcome],
-             frame=None) -> bool:
-        """Walk until apex `last_apex` is reached, appending one outcome per step ended; False
-        when the walk stopped early (fall, untraversable foothold)."""
-        mj, m, d = self.mujoco, self.model, self.data
-        ctl, lay, plan = self.controller, self.layout, self.plan
-        nstep = self.config.control_substeps
-        sensordata = d.sensordata
-        dt = m.opt.timestep
-        min_height, cos_max_tilt = self.config.min_torso_height_m, self.cos_max_tilt
-        tq, ta = lay.torso_quat, lay.torso_position
-        while self.watch.step < last_apex:
-            t_expected = d.time + nstep * dt
-            mj.mj_step(m, d, nstep)
-            s = sensordata.tolist()
-            # The sensors were evaluated at the start of the last physics step.
-            t = d.time - dt
-            if frame is not None:
-                frame(d.time)
-            st = ctl.state
-            fz = s[lay.foot[st.stance_side] + 2]
-            qw, qx, qy, qz = s[tq], s[tq + 1], s[tq + 2], s[tq + 3]
-            up = 1.0 - 2.0 * (qx * qx + qy * qy)
-            reason = ""
-            if not (abs(d.time - t_expected) < 0.5 * dt and all(map(math.isfinite, s))):
-                reason = "the simulation became numerically invalid"
-            elif s[ta + 2] - fz < min_height:
-                reason = f"fell: torso {s[ta + 2] - fz:.2f} m above the stance foot"
-            elif up < cos_max_tilt:
-                reason = f"fell: torso tilted {math.degrees(math.acos(max(-1.0, min(1.0, up)))):.0f} deg"
-            elif ctl.swing_overdue(t):
-                gx, gy, _ = st.target
-                if not self.terrain.contains_at(gx, gy):
-                    self.watch.untraversable = f"step {self.watch.step} lands off the map"
-                    outcomes.append(self._outcome(fell=False, reason=self.watch.untraversable, t=t))
-                    return False
-                reason = f"fell: the swing foot did not land on footstep {st.stance_index + 1}"
-            if reason:
-                outcomes.append(self._outcome(fell=True, reason=reason, t=t))
-                return False
-            landed = ctl.update(t, s)
-            w = self.watch
-            if landed:
-                if w.landed:
-                    # The next foot landed before the CoM passed over this one: the apex is
-                    # the slowest instant of the stance.
-                    _, ax, ay, az = w.slowest
-                    if not self._finish(outcomes, (ax, ay, az), w.slowest[0], t, limits, carriable=False):
-                        return False
-                    w = self.watch
-                    if w.step >= last_apex:
-                        return True
-                self._land(w, s, limits)
-            if w.landed:
-                if not self._check_apex(w, s, t, outcomes, limits):
-                    return False
-        return True
-
-    def _land(self, w: _Watch, s: list[float], limits: SafetyLimits | None) -> None:
-        """Record the touchdown of step w.step's foot (the new stance foot)."""
-        st = self.controller.state
-        fa = self.layout.foot[st.stance_side]
-        x, y = s[fa], s[fa + 1]
-        w.landed = True
-        if self.terrain.contains_at(x, y):
-            z = self.terrain.height_at(x, y)
-            w.foothold = (x, y, z)
-            if limits is not None and z > limits.z_safe:
-                w.untraversable = (f"step {w.step} lands on untraversable ground "
-                                   f"({z:.3f} m > z_safe = {limits.z_safe} m)")
-        else:
-            w.foothold = (x, y, math.nan)
-            w.untraversable = f"step {w.step} lands off the map"
-        w.along_prev = math.nan
-
-    def _check_apex(self, w: _Watch, s: list[float], t: float, outcomes, limits) -> bool:
-        lay = self.layout
-        k1 = w.step + 1
-        theta = float(self.plan.heading[k1])
-        hx, hy = math.cos(theta), math.sin(theta)
-        fa = lay.foot[self.controller.state.stance_side]
-        cx, cy, cz = s[lay.com], s[lay.com + 1], s[lay.com + 2]
-        v_along = s[lay.com_velocity] * hx + s[lay.com_velocity + 1] * hy
-        along = (cx - s[fa]) * hx + (cy - s[fa + 1]) * hy
-        if v_along < w.slowest[0]:
-            w.slowest = (v_along, cx, cy, cz)
-        if along >= 0.0:
-            if math.isnan(w.along_prev):
-                apex, v = (cx, cy, cz), v_along
-            else:
-                frac = -w.along_prev / (along - w.along_prev)
-                px, py, pz = w.com_prev
-                apex = (px + frac * (cx - px), py + frac * (cy - py), pz + frac * (cz - pz))
-                v = w.v_prev + frac * (v_along - w.v_prev)
-            return self._finish(outcomes, apex, v, t, limits)
-        w.along_prev, w.com_prev, w.v_prev = along, (cx, cy, cz), v_along
-        return True
-
-    def _finish(self, outcomes, apex, v_along: float, t: float, limits, carriable: bool = True) -> bool:
-        """Append the outcome of the watched step at its achieved apex; start watching the next.
-        `carriable`: the state now is the state at that apex (not so when the apex is only known
-        once the next foot has landed), so a later plan may go on from it."""
-        w = self.watch
-        outcome = self._outcome(fell=False, reason=w.untraversable, t=t, apex=apex, v_along=v_along)
-        outcomes.append(outcome)
-        self.watch = _Watch(step=w.step + 1, start_time_s=t)
-        if self.apex_snapshots is not None and not w.untraversable:
-            self.apex_snapshots.append(self.snapshot() if carriable else None)
-        return not w.untraversable
-
-    def _outcome(self, *, fell: bool, reason: str, t: float, apex=None, v_along: float = math.nan) -> StepOutcome:
-        plan, w = self.plan, self.watch
-        k = w.step
-        planned_apex = plan.apex_position[k + 1]
-        achieved = (math.nan,) * 3 if apex is None else tuple(float(v) for v in apex)
-        d_world = (achieved[0] - planned_apex[0], achieved[1] - planned_apex[1])
-        dy = float(lateral_deviation_m(np.array(achieved[:2]), planned_apex[:2], plan.heading[k + 1]))
-        foothold = w.foothold if w.landed else (math.nan,) * 3
-        heading = math.nan
-        if apex is not None:
-            tq = self.layout.torso_quat
-            qw, qx, qy, qz = (float(v) for v in self.data.sensordata[tq: tq + 4])
-            heading = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        return StepOutcome(
-            index=k, foot=plan.foot[k + 1],
-            planned_apex_m=tuple(float(v) for v in planned_apex),
-            achieved_apex_m=achieved,
-            achieved_apex_velocity_m_s=float(v_along),
-            foothold_m=tuple(float(v) for v in foothold),
-            planned_foothold_m=tuple(float(v) for v in plan.footsteps[k + 1]),
-            lateral_deviation_m=dy,
-            deviation_world_m=(float(d_world[0]), float(d_world[1])),
-            terrain_height_m=float(foothold[2]),
-            untraversable=bool(w.untraversable), fell=fell, reason=reason,
-            duration_s=float(t - w.start_time_s),
-            achieved_heading_rad=heading,
-        )
-
-    # -- snapshots (the step-pair experiment) -------------------------------------------------
-    def snapshot(self):
-        """A copy of everything the walk depends on: MuJoCo data, gait state, step watch."""
-        saved = self.mujoco.MjData(self.model)
-        self.mujoco.mj_copyData(saved, self.model, self.data)
-        return saved, copy.copy(self.controller.state), copy.copy(self.watch)
-
-    def restore(self, snapshot, plan: StepPlan, terrain: Terrain) -> None:
-        """Go back to `snapshot`, now walking `plan` on `terrain` (which must agree with the
-        snapshot's plan up to its apex)."""
-        saved, state, watch = snapshot
-        self.mujoco.mj_copyData(self.data, self.model, saved)
-        self.plan, self.terrain = plan, terrain
-        ctl = self.controller
-        ctl.track = PlanTrack.from_plan(plan, self.config.controller)
-        ctl.terrain = terrain
-        ctl.state = copy.copy(state)
-        ctl.plan_swing()
-        ctl.apply_gains()
-        self.watch = copy.copy(watch)
-
-    def carry_on(self, snapshot, plan: StepPlan, terrain: Terrain) -> None:
-        """Go back to `snapshot`, taken at an apex of an earlier plan, and walk `plan` from there:
-        the stance foot becomes `plan`'s footstep 0 (its clock kept: the first swing lasts the
-        stance so far plus the plan's t1_0) and the swing under way is aimed at footstep 1."""
-        saved, state, _ = snapshot
-        self.mujoco.mj_copyData(self.data, self.model, saved)
-        self.plan, self.terrain = plan, terrain
-        ctl = self.controller
-        state = copy.copy(state)
-        state.stance_index = 0
-        ctl.state = state
-        ctl.terrain = terrain
-        ctl.track = PlanTrack.from_plan(plan, self.config.controller,
-                                        elapsed_stance_s=float(self.data.time - state.touchdown_time_s))
-        ctl.plan_swing()
-        ctl.apply_gains()
-        self.watch = _Watch(step=0, start_time_s=float(self.data.time))
 
 
 class MujocoSimulator:
@@ -383,8 +55,8 @@ class MujocoSimulator:
             from .video import VideoWriter
 
             self._writer = VideoWriter(self.video, fps=self.config.video_fps, size=self.config.video_size)
-        self._step_pair_walker: _Walker | None = None
-        self._carried: _Walker | None = None
+        self._step_pair_walker: Robot | None = None
+        self._carried: Robot | None = None
         self._carried_terrain: Terrain | None = None
         self._apexes: list = []
         """Snapshots at the apexes the last walk reached (apex 0 first)."""
@@ -395,10 +67,10 @@ class MujocoSimulator:
         """Publish the video of every walk so far (one file, in order); None without one."""
         return None if self._writer is None else self._writer.close()
 
-    def _walker(self, spec: HfieldSpec, data: np.ndarray) -> _Walker:
+    def _walker(self, spec: HfieldSpec, data: np.ndarray) -> Robot:
         os.environ.setdefault("MUJOCO_GL", "egl")
         model = compile_model(spec, data, timestep_s=self.config.timestep_s, render_size=self.config.video_size)
-        return _Walker(model, spec, self.config)
+        return Robot(model, spec, self.config)
 
     def _perturbation(self, seed: int) -> tuple[float, float]:
         std = self.config.initial_velocity_std_m_s
@@ -503,7 +175,7 @@ class MujocoSimulator:
                 fell[i] = False
         return StepPairResult(deviation_m=dy, fell=fell)
 
-    def _step_pair_model(self) -> _Walker:
+    def _step_pair_model(self) -> Robot:
         if self._step_pair_walker is None:
             lo, hi = STEP_PAIR_HEIGHT_RANGE_M
             spec = hfield_spec(EXTENT_M, RESOLUTION_M, lo, hi)
