@@ -262,3 +262,18 @@ def test_step_pairs_start_from_the_settled_gait_not_the_start_transient():
     assert np.ptp(v[:4]) > 0.03
     # ... and has died out by the shared apex every sample starts from: a periodic gait.
     assert np.ptp(v[-3:]) < 0.002 and np.ptp(dy[-3:]) < 0.001
+
+
+def test_a_walk_that_ended_on_untraversable_ground_goes_on_from_an_apex_before_that_step():
+    z = np.zeros((40, 40))
+    z[:, 25:] = 0.2  # a wall above z_safe = 0.15 from x = 4.4 m
+    wall = Terrain("wall", z, extent_m=(-2.0, 8.0, -5.0, 5.0))
+    plan = plan_steps(_waypoints(40, 0.146), np.zeros(40), limits=LIMITS)
+    sim = MujocoSimulator()
+    ex = sim.execute(plan, wall, seed=0, limits=LIMITS, max_steps=39)
+    bad = len(ex.steps) - 1
+    assert ex.steps[bad].untraversable and bad > 5
+    # The navigation loop cuts such a walk before the refused step: the robot goes on from there.
+    sim.stand_at(bad - 2)
+    again = sim.execute(plan, wall, seed=0, limits=LIMITS, max_steps=1)
+    assert np.linalg.norm(np.array(again.start_com_m[:2]) - ex.steps[bad - 3].achieved_apex_m[:2]) < 0.003

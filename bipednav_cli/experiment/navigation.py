@@ -255,7 +255,8 @@ class Navigator:
         timings["psp_s"] = time.perf_counter() - t0
         n_walk = len(lplan.path) - 1
         infeasible = sp.first_infeasible
-        looks_first = infeasible == 0 and self.look is not None and first_foot_unconfirmed(sp, lim)
+        looks_first = infeasible == 0 and self.look is not None and \
+            first_foot_unconfirmed(sp, lim, stance_measured=robot.foot_offset_m is not None)
         if looks_first:
             n_walk = 1  # the look at the first foot decides (`walkable_steps`); the walk stops there
         elif infeasible is not None:
@@ -407,18 +408,20 @@ class Navigator:
                                  timings=timings, category=walk.category, recovery="retrace", looked=seen)
 
 
-def first_foot_unconfirmed(sp: StepPlan, limits: SafetyLimits) -> bool:
+def first_foot_unconfirmed(sp: StepPlan, limits: SafetyLimits, stance_measured: bool = False) -> bool:
     """Whether the plan's first step fails on its new foot's height alone: step 0 is
     FOOTHOLD_TOO_HIGH (no dynamic problem) on a finite height (not off the map), the stance foot
-    passed its own test (`StepPlan.foothold_test_m`, z_0 <= z_safe), and the planned heights keep
-    |z_1 - z_0| <= dz_safe. Such a foot is one the map cannot confirm, not one it knows to be too
-    high: the look at it may."""
+    passed its own test (`StepPlan.foothold_test_m`, z_0 <= z_safe) or was measured where the
+    robot stands (`stance_measured`: `plan_steps` does not test such a foot), and the planned
+    heights keep |z_1 - z_0| <= dz_safe. Such a foot is one the map cannot confirm, not one it
+    knows to be too high: the look at it may."""
     if not len(sp.status) or sp.status[0] is not StepStatus.FOOTHOLD_TOO_HIGH or sp.foothold_test_m is None:
         return False
     feet = sp.footsteps[:2]
     if not (np.isfinite(feet).all() and np.isfinite(sp.foothold_test_m[:2]).all()):
         return False  # a foot off the map, or of no known height, is not for a look to decide
-    return bool(sp.foothold_test_m[0] <= limits.z_safe) and abs(feet[1, 2] - feet[0, 2]) <= limits.dz_safe
+    stance_ok = stance_measured or bool(sp.foothold_test_m[0] <= limits.z_safe)
+    return stance_ok and abs(feet[1, 2] - feet[0, 2]) <= limits.dz_safe
 
 
 class Learner(Protocol):

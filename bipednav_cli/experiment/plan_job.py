@@ -156,7 +156,7 @@ class PlanExecution(NamedTuple):
     backend: str
     """The backend's name in `sim.SIMULATORS`."""
     model_error: str | None
-    """The model-error GP that perturbed the walk ('default', 'zero' or a path); None for a
+    """The model-error GP that perturbed the walk ('default', 'pipm', 'zero' or a path); None for a
     backend that does not use one."""
     seed: int
     """The seed the backend walked with."""
@@ -214,7 +214,7 @@ def execute_plan(result: PlanResult, backend: str, *, seed: int, model_error: st
     (`sim.SIMULATORS`) under the plan's limits, deterministically from `seed`: as many steps as
     `steps_to_walk` allows, stopping at the first fall or untraversable foothold.
 
-    `model_error` ('default', 'zero' or a model path; default 'default') is the model-error GP
+    `model_error` ('default', 'pipm', 'zero' or a model path; default 'default') is the model-error GP
     that perturbs a backend that uses one. `video` (a backend that records one, .gif or .mp4)
     records the walk from the camera that follows the robot and is published when the walk
     ends; a walk of no steps writes none."""

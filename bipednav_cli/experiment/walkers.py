@@ -37,13 +37,13 @@ def stance_foot_offset_m(pose: np.ndarray, foothold: np.ndarray, stance: str, lo
 
         f = s (-sin(theta) (x_f - x) + cos(theta) (y_f - y)),   s = +1 left, -1 right,
 
-    clipped to [F / 2, 2 F] (F the nominal `lateral_foot_offset_m`): the first foot of the next
-    phase-space plan, kept on its own side of the path."""
+    clipped to the lateral placement range (`lateral_foot_offset_range_m`): the first foot of the
+    next phase-space plan, kept where a plan may put a foot."""
     theta = float(pose[2])
     sign = 1.0 if stance == "left" else -1.0
     f = sign * (-math.sin(theta) * (foothold[0] - pose[0]) + math.cos(theta) * (foothold[1] - pose[1]))
-    nominal = locomotion.lateral_foot_offset_m
-    return float(min(max(f, 0.5 * nominal), 2.0 * nominal)) if math.isfinite(f) else nominal
+    lo, hi = locomotion.lateral_foot_offset_range_m
+    return float(min(max(f, lo), hi)) if math.isfinite(f) else locomotion.lateral_foot_offset_m
 
 
 class SimulatorWalker:

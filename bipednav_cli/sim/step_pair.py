@@ -12,9 +12,13 @@ so step c lands on waypoint L + 1 and step n on L + 2, matching `locomotion.step
 row for the step onto waypoint i is (d, dtheta, dz) onto i and (d, dtheta, dz) onto i + 1. The
 terrain (`sample_terrain`) is flat at 0 along the lead-in and ramps along the path to dz_c at
 w_{L+1} and to dz_c + dz_n at w_{L+2} (and the run-out): a smooth surface like the planners'
-bilinear terrain, on which the heights the planner reads at the waypoints are the heights the
-feet stand on, and a foot a few centimetres off its foothold never lands on a step's edge (the
-Voronoi steps of an earlier design tripped the full-order biped there, 15 % of the samples).
+bilinear terrain, on which a foot a few centimetres off its foothold never lands on a step's
+edge (the Voronoi steps of an earlier design tripped the full-order biped there, 15 % of the
+samples). A foot stands at the height of its nearest point on the path, which for a foot beside
+a turning path lies a little along the ramp from its own waypoint: over the default input range
+the planned feet of steps c and n stand within 1 mm on average (3 mm at the 95th percentile,
+6.5 mm at most) of the heights the features give them, against a mean |dz_c| of 4 cm; a turn
+far beyond the range (0.5 rad) puts an inside foot 3 cm up a 10 cm ramp.
 
 The measured quantity is Delta y at apex L + 1 (the apex step c reaches), the deviation the
 model-error GP predicts for the features of step c; its sign follows `protocol.signed_by_foot`.

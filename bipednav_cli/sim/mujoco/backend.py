@@ -6,10 +6,11 @@ plan's apex 0 (`robot.Robot.place`), unless `stand_at(k)` was called since the l
 it then goes on from the full MuJoCo state (joints, velocities, contacts, the gait's clock and
 swing) the robot had at apex k of the last walk. (An apex known only once the next foot had
 landed, the CoM never passing over its stance foot, has no such state: the walk after it starts
-afresh.) The new plan's footstep 0 is then the foot the
-robot stands on, and the swing already under way is retargeted to the new plan's footstep 1: the
-navigation loop calls `stand_at` after every walk, so a MuJoCo episode is one walk, not a string
-of fresh starts. A walk that ends in a fall or on untraversable ground cannot be carried on.
+afresh.) The new plan's footstep 0 is then the foot the robot stands on, and the swing already
+under way is retargeted to the new plan's footstep 1: the navigation loop calls `stand_at` after
+every walk, so a MuJoCo episode is one walk, not a string of fresh starts. A walk that ends in a
+fall or on untraversable ground can be carried on only from an apex before that step (the
+navigation loop cuts a walk before a step its check refuses).
 
 The robot, its start and its measurement of each step are `robot`'s.
 """
@@ -81,8 +82,8 @@ class MujocoSimulator:
 
     def execute(self, plan: StepPlan, terrain: Terrain, *, seed: int, limits: SafetyLimits,
                 max_steps: int | None = None) -> Execution:
-        """Walk the first `max_steps` steps of `plan` (all by default) on `terrain`, from apex 0 or
-        (`carry_state`) from the robot's state where the last walk on `terrain` ended; one
+        """Walk the first `max_steps` steps of `plan` (all by default) on `terrain`, from apex 0 or,
+        after `stand_at(k)`, from the robot's state at apex k of the last walk on `terrain`; one
         `StepOutcome` per step walked, stopping after a fall or an untraversable foothold."""
         t0 = time.perf_counter()
         n_planned = len(plan.foot) - 1
@@ -92,6 +93,8 @@ class MujocoSimulator:
         if m == 0:
             if carried is not None:
                 self._apexes = [self._apexes[self._resume_at]]
+            else:
+                self.forget_state()
             self._resume_at = None
             return Execution(self.name, (), n_planned, time.perf_counter() - t0, 0.0)
         if carried is not None:
@@ -118,7 +121,9 @@ class MujocoSimulator:
         if first_bad is not None:
             outcomes = outcomes[: first_bad + 1]
         sim_time = float(walker.data.time) - start_time_s
-        if self.config.carry_state and first_bad is None and len(walker.apex_snapshots) == len(outcomes) + 1:
+        # The apexes before a failed step stay: the navigation loop may cut the walk there.
+        reached = len(outcomes) if first_bad is None else first_bad
+        if self.config.carry_state and len(walker.apex_snapshots) == reached + 1:
             self._carried, self._carried_terrain, self._apexes = walker, terrain, walker.apex_snapshots
         else:
             self.forget_state()
