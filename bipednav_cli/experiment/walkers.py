@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from ..locomotion import LocomotionConfig, SafetyLimits, StepPlan
+from ..locomotion.features import wrap_angle
 from ..seeding import seed_sequence
 from ..sim import CarriesState, Simulator, plan_waypoints
 from ..terrain import Terrain
@@ -55,6 +56,8 @@ class SimulatorWalker:
                  locomotion: LocomotionConfig, *, walks_backward: bool = False) -> None:
         self.simulator = simulator
         self.walks_backward = walks_backward
+        self.carries_state = isinstance(simulator, CarriesState)
+        """The backend keeps its robot from walk to walk (`sim.CarriesState`)."""
         self.terrain = terrain
         self.limits = limits
         self.seed = int(seed)
@@ -75,7 +78,7 @@ class SimulatorWalker:
             if k < len(walked):
                 walked, stopped = walked[:k], True
                 ex = dataclasses.replace(ex, steps=walked, sim_time_s=float(sum(s.duration_s for s in walked)))
-        if isinstance(self.simulator, CarriesState) and (not walked or walked[-1].ok):
+        if self.carries_state and (not walked or walked[-1].ok):
             self.simulator.stand_at(len(walked))
         if not walked:
             if stopped:
@@ -90,13 +93,13 @@ class SimulatorWalker:
         k = np.array([s.index + 1 for s in walked])
         measured = np.array([s.achieved_heading_rad for s in walked])
         # The measured yaw, unwrapped to within pi of the plan's heading.
-        heading = wp[k, 2] + np.nan_to_num(np.angle(np.exp(1j * (measured - wp[k, 2]))))
+        heading = wp[k, 2] + np.nan_to_num(wrap_angle(measured - wp[k, 2]))
         poses = np.column_stack([wp[k, :2] + np.array([s.deviation_world_m for s in walked]), heading])
         velocity = float(np.clip(last.achieved_apex_velocity_m_s, *self.locomotion.apex_velocity_range_m_s))
         feet = np.array([s.foothold_m for s in walked])
         stance = step_plan.foot[k[-1]]
         offset = stance_foot_offset_m(poses[-1], feet[-1], stance, self.locomotion) \
-            if isinstance(self.simulator, CarriesState) else None
+            if self.carries_state else None
         return Walk(len(walked), robot.walked_to(poses, velocity, stance, feet, offset), None, ex, None, stopped)
 
 

@@ -77,16 +77,11 @@ def _read_arrays(npz: Path, shown: str) -> tuple[dict[str, np.ndarray], str, str
             missing = [n for n in ("format", "target", *ARRAY_NAMES, *SCALAR_NAMES) if n not in data.files]
             if missing:
                 raise _not_a_model(shown, f"{npz.name} has no {', '.join(missing)}")
-            arrays = {}
-            for name in (*ARRAY_NAMES, *SCALAR_NAMES):
-                try:
-                    arrays[name] = np.array(data[name], dtype=np.float64)
-                except ValueError:
-                    raise _not_a_model(shown, f"{name} in {npz.name} is not an array of numbers") from None
             fall = [n for n in FALL_ARRAY_SHAPES if n in data.files]
             if fall and len(fall) < len(FALL_ARRAY_SHAPES):
                 raise _not_a_model(shown, f"{npz.name} has only part of a fall model ({', '.join(fall)})")
-            for name in fall:
+            arrays = {}
+            for name in (*ARRAY_NAMES, *SCALAR_NAMES, *fall):
                 try:
                     arrays[name] = np.array(data[name], dtype=np.float64)
                 except ValueError:

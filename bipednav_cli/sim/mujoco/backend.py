@@ -2,15 +2,15 @@
 tracking controller (`controller`) on a height field of the true terrain.
 
 One robot from plan to plan (`carry_state`, the default). An `execute` puts the robot at its
-plan's apex 0 (`robot.Robot.place`), unless `stand_at(k)` was called since the last one on the same terrain:
-it then goes on from the full MuJoCo state (joints, velocities, contacts, the gait's clock and
-swing) the robot had at apex k of the last walk. (An apex known only once the next foot had
-landed, the CoM never passing over its stance foot, has no such state: the walk after it starts
-afresh.) The new plan's footstep 0 is then the foot the robot stands on, and the swing already
-under way is retargeted to the new plan's footstep 1: the navigation loop calls `stand_at` after
-every walk, so a MuJoCo episode is one walk, not a string of fresh starts. A walk that ends in a
-fall or on untraversable ground can be carried on only from an apex before that step (the
-navigation loop cuts a walk before a step its check refuses).
+plan's apex 0 (`robot.Robot.place`), unless `stand_at(k)` was called since the last one on the
+same terrain: it then goes on from the full MuJoCo state (joints, velocities, contacts, the
+gait's clock and swing) the robot had at apex k of the last walk. (An apex known only once the
+next foot had landed, the CoM never passing over its stance foot, has no such state: the walk
+after it starts afresh.) The new plan's footstep 0 is then the foot the robot stands on, and the
+swing already under way is retargeted to the new plan's footstep 1: the navigation loop calls
+`stand_at` after every walk, so a MuJoCo episode is one walk, not a string of fresh starts. A
+walk that ends in a fall or on untraversable ground can be carried on only from an apex before
+that step (the navigation loop cuts a walk before a step its check refuses).
 
 The robot, its start and its measurement of each step are `robot`'s.
 """
@@ -56,9 +56,9 @@ class MujocoSimulator:
             from .video import VideoWriter
 
             self._writer = VideoWriter(self.video, fps=self.config.video_fps, size=self.config.video_size)
-        self._step_pair_walker: Robot | None = None
+        self._step_pair_robot: Robot | None = None
         self._carried: Robot | None = None
-        self._carried_terrain: Terrain | None = None
+        """The robot of the last walk that left a state to go on from (its `terrain` that walk's)."""
         self._apexes: list = []
         """Snapshots at the apexes the last walk reached (apex 0 first)."""
         self._resume_at: int | None = None
@@ -68,7 +68,7 @@ class MujocoSimulator:
         """Publish the video of every walk so far (one file, in order); None without one."""
         return None if self._writer is None else self._writer.close()
 
-    def _walker(self, spec: HfieldSpec, data: np.ndarray) -> Robot:
+    def _robot(self, spec: HfieldSpec, data: np.ndarray) -> Robot:
         os.environ.setdefault("MUJOCO_GL", "egl")
         model = compile_model(spec, data, timestep_s=self.config.timestep_s, render_size=self.config.video_size)
         return Robot(model, spec, self.config)
@@ -88,7 +88,7 @@ class MujocoSimulator:
         t0 = time.perf_counter()
         n_planned = len(plan.foot) - 1
         m = n_planned if max_steps is None else max(0, min(int(max_steps), n_planned))
-        carried = self._carried if self._resume_at is not None and self._carried_terrain is terrain \
+        carried = self._carried if self._resume_at is not None and self._carried.terrain is terrain \
             and self._apexes[self._resume_at] is not None else None
         if m == 0:
             if carried is not None:
@@ -98,37 +98,37 @@ class MujocoSimulator:
             self._resume_at = None
             return Execution(self.name, (), n_planned, time.perf_counter() - t0, 0.0)
         if carried is not None:
-            walker = carried
-            walker.carry_on(self._apexes[self._resume_at], plan, terrain)
+            robot = carried
+            robot.carry_on(self._apexes[self._resume_at], plan, terrain)
         else:
             spec = terrain_hfield_spec(terrain, self.config.hfield_resolution_m)
-            walker = self._walker(spec, hfield_data(terrain, spec))
-            walker.place(plan, terrain, self._perturbation(seed))
-        start_time_s = float(walker.data.time)
-        sensors, lay = walker.data.sensordata, walker.layout
+            robot = self._robot(spec, hfield_data(terrain, spec))
+            robot.place(plan, terrain, self._perturbation(seed))
+        start_time_s = float(robot.data.time)
+        sensors, lay = robot.data.sensordata, robot.layout
         start_com = tuple(float(v) for v in sensors[lay.com: lay.com + 3])
         start_velocity = tuple(float(v) for v in sensors[lay.com_velocity: lay.com_velocity + 3])
-        walker.apex_snapshots = [walker.snapshot()] if self.config.carry_state else None
+        robot.apex_snapshots = [robot.snapshot()] if self.config.carry_state else None
         outcomes: list[StepOutcome] = []
         if self.video is None:
-            walker.walk(m, limits, outcomes)
+            robot.walk(m, limits, outcomes)
         else:
             from .video import VideoRecorder
 
-            with VideoRecorder(walker.model, walker.data, self._writer) as recorder:
-                walker.walk(m, limits, outcomes, frame=recorder.maybe_capture)
+            with VideoRecorder(robot.model, robot.data, self._writer) as recorder:
+                robot.walk(m, limits, outcomes, frame=recorder.maybe_capture)
         first_bad = next((i for i, o in enumerate(outcomes) if not o.ok), None)
         if first_bad is not None:
             outcomes = outcomes[: first_bad + 1]
-        sim_time = float(walker.data.time) - start_time_s
+        sim_time = float(robot.data.time) - start_time_s
         # The apexes before a failed step stay: the navigation loop may cut the walk there.
         reached = len(outcomes) if first_bad is None else first_bad
-        if self.config.carry_state and len(walker.apex_snapshots) == reached + 1:
-            self._carried, self._carried_terrain, self._apexes = walker, terrain, walker.apex_snapshots
+        if self.config.carry_state and len(robot.apex_snapshots) == reached + 1:
+            self._carried, self._apexes = robot, robot.apex_snapshots
         else:
             self.forget_state()
         self._resume_at = None
-        walker.apex_snapshots = None
+        robot.apex_snapshots = None
         return Execution(self.name, tuple(outcomes), n_planned, time.perf_counter() - t0, sim_time,
                          start_com, start_velocity)
 
@@ -145,7 +145,7 @@ class MujocoSimulator:
 
     def forget_state(self) -> None:
         """Drop the carried state: the next `execute` starts afresh at its plan's apex 0."""
-        self._carried, self._carried_terrain, self._apexes, self._resume_at = None, None, [], None
+        self._carried, self._apexes, self._resume_at = None, [], None
 
     def step_pair_deviations(self, samples: np.ndarray, *, seed: int) -> StepPairResult:
         """Signed Delta y (robot-left positive) at apex MEASURED_STEP + 1 of each sample's
@@ -158,22 +158,22 @@ class MujocoSimulator:
         n = len(samples)
         dy = np.full(n, np.nan)
         fell = np.ones(n, dtype=bool)
-        walker = self._step_pair_model()
+        robot = self._step_pair_model()
         lead = step_pair_case(STEP_PAIR_LEAD_IN_SAMPLE)
-        spec = walker.spec
-        set_hfield(walker.model, hfield_data(lead.terrain, spec))
-        walker.place(lead.plan, lead.terrain, self._perturbation(seed))
+        spec = robot.spec
+        set_hfield(robot.model, hfield_data(lead.terrain, spec))
+        robot.place(lead.plan, lead.terrain, self._perturbation(seed))
         outcomes: list[StepOutcome] = []
-        if not walker.walk(SHARED_APEX, None, outcomes):
+        if not robot.walk(SHARED_APEX, None, outcomes):
             return StepPairResult(deviation_m=dy, fell=fell)
-        saved = walker.snapshot()
+        saved = robot.snapshot()
         end = MEASURED_STEP + 1
         for i, x in enumerate(samples):
             case = step_pair_case(x)
-            set_hfield(walker.model, hfield_data(case.terrain, spec))
-            walker.restore(saved, case.plan, case.terrain)
+            set_hfield(robot.model, hfield_data(case.terrain, spec))
+            robot.restore(saved, case.plan, case.terrain)
             outcomes = []
-            ok = walker.walk(end, None, outcomes)
+            ok = robot.walk(end, None, outcomes)
             last = outcomes[-1] if outcomes else None
             if ok and last is not None and last.index == end - 1 and not last.fell:
                 dy[i] = last.lateral_deviation_m
@@ -181,8 +181,8 @@ class MujocoSimulator:
         return StepPairResult(deviation_m=dy, fell=fell)
 
     def _step_pair_model(self) -> Robot:
-        if self._step_pair_walker is None:
+        if self._step_pair_robot is None:
             lo, hi = STEP_PAIR_HEIGHT_RANGE_M
             spec = hfield_spec(EXTENT_M, RESOLUTION_M, lo, hi)
-            self._step_pair_walker = self._walker(spec, None)
-        return self._step_pair_walker
+            self._step_pair_robot = self._robot(spec, None)
+        return self._step_pair_robot

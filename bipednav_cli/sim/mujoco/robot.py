@@ -39,7 +39,7 @@ from ..protocol import StepOutcome, lateral_deviation_m
 from . import constants as c
 from .controller import WalkController
 from .controller_config import ControllerConfig
-from .kinematics import leg_angles
+from .kinematics import leg_angles, rotation_rows
 from .model import HfieldSpec
 from .placement import PlanTrack
 
@@ -176,7 +176,7 @@ class Robot:
         """Walk until apex `last_apex` is reached, appending one outcome per step ended; False
         when the walk stopped early (fall, untraversable foothold)."""
         mj, m, d = self.mujoco, self.model, self.data
-        ctl, lay, plan = self.controller, self.layout, self.plan
+        ctl, lay = self.controller, self.layout
         nstep = self.config.control_substeps
         sensordata = d.sensordata
         dt = m.opt.timestep
@@ -192,7 +192,7 @@ class Robot:
                 frame(d.time)
             st = ctl.state
             fz = s[lay.foot[st.stance_side] + 2]
-            qw, qx, qy, qz = s[tq], s[tq + 1], s[tq + 2], s[tq + 3]
+            qx, qy = s[tq + 1], s[tq + 2]
             up = 1.0 - 2.0 * (qx * qx + qy * qy)
             reason = ""
             if not (abs(d.time - t_expected) < 0.5 * dt and all(map(math.isfinite, s))):
@@ -292,8 +292,8 @@ class Robot:
         heading = math.nan
         if apex is not None:
             tq = self.layout.torso_quat
-            qw, qx, qy, qz = (float(v) for v in self.data.sensordata[tq: tq + 4])
-            heading = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            r = rotation_rows(*(float(v) for v in self.data.sensordata[tq: tq + 4]))
+            heading = math.atan2(r[3], r[0])
         return StepOutcome(
             index=k, foot=plan.foot[k + 1],
             planned_apex_m=tuple(float(v) for v in planned_apex),
@@ -309,7 +309,7 @@ class Robot:
             achieved_heading_rad=heading,
         )
 
-    # -- snapshots (the step-pair experiment) -------------------------------------------------
+    # -- snapshots (the step-pair experiment, the carried state) ------------------------------
     def snapshot(self):
         """A copy of everything the walk depends on: MuJoCo data, gait state, step watch."""
         saved = self.mujoco.MjData(self.model)
@@ -320,30 +320,27 @@ class Robot:
         """Go back to `snapshot`, now walking `plan` on `terrain` (which must agree with the
         snapshot's plan up to its apex)."""
         saved, state, watch = snapshot
-        self.mujoco.mj_copyData(self.data, self.model, saved)
-        self.plan, self.terrain = plan, terrain
-        ctl = self.controller
-        ctl.track = PlanTrack.from_plan(plan, self.config.controller)
-        ctl.terrain = terrain
-        ctl.state = copy.copy(state)
-        ctl.plan_swing()
-        ctl.apply_gains()
-        self.watch = copy.copy(watch)
+        self._resume(saved, copy.copy(state), copy.copy(watch), plan, terrain, 0.0)
 
     def carry_on(self, snapshot, plan: StepPlan, terrain: Terrain) -> None:
         """Go back to `snapshot`, taken at an apex of an earlier plan, and walk `plan` from there:
         the stance foot becomes `plan`'s footstep 0 (its clock kept: the first swing lasts the
         stance so far plus the plan's t1_0) and the swing under way is aimed at footstep 1."""
         saved, state, _ = snapshot
+        state = dataclasses.replace(state, stance_index=0)
+        time_s = float(saved.time)
+        self._resume(saved, state, StepWatch(step=0, start_time_s=time_s), plan, terrain,
+                     time_s - state.touchdown_time_s)
+
+    def _resume(self, saved, state, watch: StepWatch, plan: StepPlan, terrain: Terrain,
+                elapsed_stance_s: float) -> None:
+        """The MuJoCo data `saved`, the gait `state` and step `watch`, now tracking `plan` on
+        `terrain` (`PlanTrack.from_plan`'s `elapsed_stance_s`), its swing re-aimed."""
         self.mujoco.mj_copyData(self.data, self.model, saved)
-        self.plan, self.terrain = plan, terrain
+        self.plan, self.terrain, self.watch = plan, terrain, watch
         ctl = self.controller
-        state = copy.copy(state)
-        state.stance_index = 0
-        ctl.state = state
+        ctl.track = PlanTrack.from_plan(plan, self.config.controller, elapsed_stance_s=elapsed_stance_s)
         ctl.terrain = terrain
-        ctl.track = PlanTrack.from_plan(plan, self.config.controller,
-                                        elapsed_stance_s=float(self.data.time - state.touchdown_time_s))
+        ctl.state = state
         ctl.plan_swing()
         ctl.apply_gains()
-        self.watch = StepWatch(step=0, start_time_s=float(self.data.time))
