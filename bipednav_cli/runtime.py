@@ -12,6 +12,9 @@ test suite and the benchmarks switch it on at their start, and the GP's public e
 (`TerrainGP`, `make_kernel`, `pad_data`, `predict_local`) switch it on again before they build
 arrays, so a library user who never runs `main` still gets float64. Importing bipednav changes
 nothing.
+
+The persistent compilation cache (`enable_compilation_cache`) is the command line's too: a fresh
+process loads the GP executables an earlier one compiled instead of compiling them again.
 """
 
 from __future__ import annotations
@@ -20,6 +23,10 @@ import ctypes
 import ctypes.util
 import os
 import sys
+from pathlib import Path
+
+CACHE_ENV = "BIPEDNAV_JAX_CACHE"
+"""Environment variable naming the persistent compilation cache's folder; `off` switches it off."""
 
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_MAX = -4
@@ -53,3 +60,33 @@ def enable_float64() -> None:
         return
     if not jax.config.jax_enable_x64:
         jax.config.update("jax_enable_x64", True)
+
+
+def compilation_cache_dir() -> Path | None:
+    """Where compiled JAX executables are kept between processes: $BIPEDNAV_JAX_CACHE, else
+    $XDG_CACHE_HOME/bipednav/jax, else ~/.cache/bipednav/jax; None when the variable is `off`
+    (or empty)."""
+    chosen = os.environ.get(CACHE_ENV)
+    if chosen is not None:
+        return None if chosen.strip().lower() in ("", "off") else Path(chosen).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "bipednav" / "jax"
+
+
+def enable_compilation_cache() -> Path | None:
+    """Point JAX's persistent compilation cache at `compilation_cache_dir()`, keeping every
+    executable however fast it compiled (a GP fit is a few of 0.1 to 2 s each); returns the folder,
+    or None when the cache is off or JAX_COMPILATION_CACHE_DIR already names one (the user's
+    choice stands). Before JAX's import the settings go to the environment, which JAX reads
+    when it is first imported and worker processes inherit; after it, to JAX's config."""
+    folder = compilation_cache_dir()
+    if folder is None or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return None
+    settings = {"jax_compilation_cache_dir": str(folder), "jax_persistent_cache_min_compile_time_secs": 0.0}
+    jax = sys.modules.get("jax")
+    for name, value in settings.items():
+        if jax is None:
+            os.environ[name.upper()] = str(value)
+        else:
+            jax.config.update(name, value)
+    return folder

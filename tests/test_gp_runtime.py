@@ -57,3 +57,95 @@ def test_enable_float64_before_and_after_jax_is_imported_and_again():
         print(jax.config.jax_enable_x64, jax.numpy.ones(1).dtype)
     """)
     assert printed == ["False", "1", "True", "True", "float64"]
+
+
+_CACHED_FIT = """
+    import json, jax, numpy as np
+    from bipednav_cli.runtime import enable_compilation_cache, enable_float64
+    enable_float64()
+    folder = enable_compilation_cache()
+    counts = {"hits": 0, "misses": 0}
+    def listen(event, **kwargs):
+        for key in counts:
+            if event == "/jax/compilation_cache/cache_" + key:
+                counts[key] += 1
+    jax.monitoring.register_event_listener(listen)
+    from bipednav_cli.gp.config import GPConfig
+    from bipednav_cli.gp.regressor import TerrainGP
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-5.0, 5.0, (120, 2))
+    gp = TerrainGP(GPConfig(kernel="ak", iterations_initial=20), (-5.0, 5.0, -5.0, 5.0), 0)
+    gp.fit(X, np.sin(X[:, 0]) * np.cos(X[:, 1]))
+    mean = np.asarray(gp.predict(X[:7]).mean)
+    print(json.dumps({"folder": str(folder), **counts, "loss": gp.losses[-1], "mean": mean.tolist()}))
+"""
+
+
+def test_a_fresh_process_loads_the_compiled_gp_from_the_persistent_cache(tmp_path):
+    """The GP's LAPACK host calls are named FFI targets, so its fit and prediction go into JAX's
+    persistent cache: a second fresh process compiles nothing and computes the same numbers."""
+    import json
+
+    env = {**os.environ, "BIPEDNAV_JAX_CACHE": str(tmp_path / "jax")}
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    runs = []
+    for _ in range(2):
+        done = subprocess.run([sys.executable, "-c", textwrap.dedent(_CACHED_FIT)], env=env, capture_output=True,
+                              text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
+    first, second = runs
+    assert first["folder"] == str(tmp_path / "jax")
+    assert first["misses"] >= 3 and first["hits"] == 0
+    assert second["hits"] >= first["misses"] and second["misses"] == 0
+    assert second["loss"] == first["loss"] and second["mean"] == first["mean"]
+    assert any((tmp_path / "jax").iterdir())
+
+
+def test_compilation_cache_folder_from_the_environment(monkeypatch, tmp_path):
+    from bipednav_cli.runtime import CACHE_ENV, compilation_cache_dir
+
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert compilation_cache_dir() == tmp_path / "bipednav" / "jax"
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "mine"))
+    assert compilation_cache_dir() == tmp_path / "mine"
+    for off in ("off", "OFF", ""):
+        monkeypatch.setenv(CACHE_ENV, off)
+        assert compilation_cache_dir() is None
+
+
+def test_host_call_inside_jit_under_vmap_and_its_errors():
+    """A `HostCall` computes its NumPy function on XLA's buffers inside jit, maps sequentially
+    under vmap, turns an exception into an XLA error that carries its message, rejects a result
+    of the wrong shape and a second target of the same name."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+    import pytest
+
+    from bipednav_cli.gp.host_call import HostCall
+
+    def scaled(a, b):
+        return a * b.sum(), np.array(a.max())
+
+    same = lambda a, b: (jax.ShapeDtypeStruct(a.shape, a.dtype), jax.ShapeDtypeStruct((), a.dtype))  # noqa: E731
+    call = HostCall("test_runtime_scaled", scaled, same, vmap_method="sequential")
+    a = jnp.arange(6.0).reshape(2, 3)
+    b = jnp.array([1.0, 2.0])
+    out, top = jax.jit(lambda a, b: call(a, b))(a, b)
+    assert np.array_equal(out, np.arange(6.0).reshape(2, 3) * 3.0) and float(top) == 5.0
+    outs, tops = jax.vmap(lambda a: call(a, b))(jnp.stack([a, -a]))
+    assert np.array_equal(outs[1], -np.arange(6.0).reshape(2, 3) * 3.0) and np.array_equal(tops, [5.0, 0.0])
+
+    def fails(a, b):
+        raise RuntimeError("the factor broke")
+
+    broken = HostCall("test_runtime_fails", fails, same)
+    with pytest.raises(Exception, match="the factor broke"):
+        jax.block_until_ready(jax.jit(lambda a, b: broken(a, b))(a, b))
+    wrong = HostCall("test_runtime_wrong_shape", lambda a, b: (a[0], a.max()), same)
+    with pytest.raises(Exception, match="shape"):
+        jax.block_until_ready(jax.jit(lambda a, b: wrong(a, b))(a, b))
+    with pytest.raises(ValueError, match="already registered"):
+        HostCall("test_runtime_scaled", scaled, same)

@@ -54,10 +54,11 @@ _register()
 
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: domain errors become `error: ...` on stderr and exit code 1."""
-    from ..runtime import enable_float64, keep_freed_memory
+    from ..runtime import enable_compilation_cache, enable_float64, keep_freed_memory
 
     keep_freed_memory()
     enable_float64()
+    enable_compilation_cache()
     try:
         app(args=argv, standalone_mode=False)
     except BipednavError as exc:

@@ -12,9 +12,10 @@ pass makes one host call doing `potrf`, `potrs` and `potri`; the only O(n^3) wor
 step is that one factorisation and one inversion, and autodiff carries the gradient from K to
 the kernel's parameters (cheap and elementwise).
 
-LAPACK is reached through `jax.pure_callback` (SciPy's OpenBLAS, in column-major order so no
-array is transposed in memory), which also lets the factorisation retry with growing jitter
-instead of returning NaNs.
+LAPACK is reached through named host calls (`host_call.HostCall`, XLA's typed FFI, so compiled
+fits go into JAX's persistent cache): SciPy's OpenBLAS in column-major order, so no array is
+transposed in memory, and a factorisation that retries with growing jitter instead of
+returning NaNs.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy.linalg import lapack
+
+from .host_call import HostCall
 
 JITTER_LADDER = (0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
 SINGLE_THREAD_BELOW = 1024
@@ -79,10 +82,13 @@ def cholesky_np(K: np.ndarray) -> np.ndarray:
         return _upper_factor(K).T
 
 
+_CHOLESKY = HostCall("bipednav_cholesky", lambda K: (cholesky_np(K),),
+                     lambda K: (jax.ShapeDtypeStruct(K.shape, K.dtype),), vmap_method="sequential")
+
+
 def cholesky(K: jax.Array) -> jax.Array:
     """`cholesky_np` usable inside jit."""
-    out = jax.ShapeDtypeStruct(K.shape, K.dtype)
-    return jax.pure_callback(cholesky_np, out, K, vmap_method="sequential")
+    return _CHOLESKY(K)[0]
 
 
 def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
@@ -113,6 +119,11 @@ def _shapes(K, y, with_inverse):
     return (scalar, vec, jax.ShapeDtypeStruct(K.shape, K.dtype)) if with_inverse else (scalar, vec)
 
 
+_SOLVE = HostCall("bipednav_nll_solve", _solve_host, lambda K, y: _shapes(K, y, False))
+_SOLVE_AND_INVERT = HostCall("bipednav_nll_solve_and_invert", _solve_and_invert_host,
+                             lambda K, y: _shapes(K, y, True))
+
+
 def _nll(half_logdet, a, y, n_points):
     return 0.5 * jnp.dot(y, a) + half_logdet + 0.5 * n_points * math.log(2 * math.pi)
 
@@ -123,12 +134,12 @@ def nll_from_gram(K: jax.Array, y: jax.Array, n_points: jax.Array) -> jax.Array:
 
     `n_points` is the number of real (unpadded) points; padded rows of K must be the identity
     and padded entries of y zero, so they add nothing."""
-    half_logdet, a = jax.pure_callback(_solve_host, _shapes(K, y, False), K, y)
+    half_logdet, a = _SOLVE(K, y)
     return _nll(half_logdet, a, y, n_points)
 
 
 def _nll_fwd(K, y, n_points):
-    half_logdet, a, lower_inv = jax.pure_callback(_solve_and_invert_host, _shapes(K, y, True), K, y)
+    half_logdet, a, lower_inv = _SOLVE_AND_INVERT(K, y)
     return _nll(half_logdet, a, y, n_points), (lower_inv, a)
 
 
