@@ -77,16 +77,15 @@ def enable_compilation_cache() -> Path | None:
     """Point JAX's persistent compilation cache at `compilation_cache_dir()`, keeping every
     executable however fast it compiled (a GP fit is a few of 0.1 to 2 s each); returns the folder,
     or None when the cache is off or JAX_COMPILATION_CACHE_DIR already names one (the user's
-    choice stands). Before JAX's import the settings go to the environment, which JAX reads
-    when it is first imported and worker processes inherit; after it, to JAX's config."""
+    choice stands). The settings go to the environment, which JAX reads when it is first
+    imported and worker processes inherit, and to JAX's config when JAX is imported already."""
     folder = compilation_cache_dir()
-    if folder is None or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+    if folder is None or os.environ.get("JAX_COMPILATION_CACHE_DIR", str(folder)) not in ("", str(folder)):
         return None
     settings = {"jax_compilation_cache_dir": str(folder), "jax_persistent_cache_min_compile_time_secs": 0.0}
     jax = sys.modules.get("jax")
     for name, value in settings.items():
-        if jax is None:
-            os.environ[name.upper()] = str(value)
-        else:
+        os.environ[name.upper()] = str(value)
+        if jax is not None:
             jax.config.update(name, value)
     return folder
