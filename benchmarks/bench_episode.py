@@ -1,28 +1,32 @@
-"""Wall time of a navigation episode and of the full kernel study, with the time split.
+"""Wall time of a navigation episode in a fresh process, cold and warm compilation cache, and
+of the full kernel study, with the time split.
 
 Figures:
 * one full episode per terrain (Attentive Kernel, pipm backend, default model-error GP, seed 0
   by default) on the paper's terrains (found through BIPEDNAV_TERRAIN_PATH) or, without them,
-  the embedded ones: outcome, steps, wall time and its split into GP fit, GP predict, JAX
-  compilation, global plan, local plan, phase-space plan and simulation, and the ratio to the
-  paper's reported 303 s an AK run (its own hardware: a reported figure, not a same-run peer);
+  the embedded ones, each run as a user runs it: `bipednav simulate --terrain NAME` in a fresh
+  process, first with an empty persistent compilation cache (cold: every executable compiled),
+  then again with the cache the first run filled (warm: loaded). Per run: outcome, steps, the
+  process's wall time (imports included), the episode's own time and its split into GP fit,
+  GP predict, JAX compilation (or cache loading), global plan, local plan, phase-space plan and
+  simulation (from run.json); then cold / warm, and the ratio to the paper's reported 303 s an
+  AK run (its own hardware: a reported figure, not a same-run peer);
 * with --study, the full study as a user runs it: `bipednav benchmark --kernel all --terrain
   ... --seeds N --protocol fixed --executor local` (all cores), then `bipednav report`, timed
   end to end; the report's table is printed.
 
-A start or goal on untraversable ground (N24W102's default start) is moved to the nearest point
-within 2 m with room for the feet on the true terrain, and the move is printed.
-
-    .venv/bin/python benchmarks/bench_episode.py                 # one AK episode per terrain
+    .venv/bin/python benchmarks/bench_episode.py                 # one AK episode per terrain, cold and warm
     .venv/bin/python benchmarks/bench_episode.py --study --seeds 10 --out /tmp/study
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -31,16 +35,14 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from bipednav_cli.config import merge  # noqa: E402
-from bipednav_cli.experiment.episode import EpisodeConfig, run_episode  # noqa: E402
-from bipednav_cli.experiment.maps import FootprintMap, GridMap  # noqa: E402
-from bipednav_cli.terrain import load_named  # noqa: E402
+from bipednav_cli.runtime import CACHE_ENV  # noqa: E402
 from bipednav_cli.terrain.registry import EMBEDDED_TERRAINS, available  # noqa: E402
 
 PAPER_TERRAINS = ("N37W112", "N24W102", "N17E102")
 PAPER_AK_SECONDS = 303.0
 """The paper's average AK run time (Table I)."""
 SPLIT = ("fit_s", "predict_s", "compile_s", "global_plan_s", "local_plan_s", "psp_s", "sim_s")
+BIPEDNAV = Path(sys.executable).with_name("bipednav")
 
 
 def terrains() -> tuple[str, ...]:
@@ -50,35 +52,23 @@ def terrains() -> tuple[str, ...]:
     return paper or tuple(EMBEDDED_TERRAINS)
 
 
-def clear_pose(terrain, config: EpisodeConfig):
-    """The terrain's default start and goal, each moved to the nearest point with room for the
-    feet (within 2 m) when it has none; (start, goal, note)."""
-    foot = FootprintMap(GridMap.true_map(terrain, config.sampling.noise_std_m), config.locomotion.lateral_foot_offset_m)
-    z_safe = config.limits.z_safe
-    start = np.array(terrain.default_start)
-    goal = np.array(terrain.default_goal)
-    note = []
-    s = foot.nearest_clear(start[:2], z_safe, 2.0)
-    g = foot.nearest_clear(goal, z_safe, 2.0)
-    if s is not None and not np.allclose(s, start[:2]):
-        note.append(f"start moved to ({s[0]:.2f}, {s[1]:.2f})")
-        start[:2] = s
-    if g is not None and not np.allclose(g, goal):
-        note.append(f"goal moved to ({g[0]:.2f}, {g[1]:.2f})")
-        goal = g
-    return tuple(start), tuple(goal), "; ".join(note)
-
-
-def one_episode(name: str, kernel: str, seed: int, overrides: list[str]) -> dict:
-    """Run one episode and return its figures."""
-    terrain = load_named(name)
-    cfg = merge(EpisodeConfig(), None, [f"gp.kernel={kernel}", *overrides])
-    start, goal, note = clear_pose(terrain, cfg)
+def fresh_episode(name: str, kernel: str, seed: int, overrides: list[str], cache: Path, out: Path) -> dict:
+    """`bipednav simulate` of one episode in a fresh process whose compilation cache is `cache`;
+    its figures (the process's wall time, and run.json's outcome, steps and time split)."""
+    cmd = [str(BIPEDNAV), "simulate", "--terrain", name, "--kernel", kernel, "--seed", str(seed), "--out", str(out),
+           *(a for o in overrides for a in ("--set", o))]
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    env[CACHE_ENV] = str(cache)
     t0 = time.perf_counter()
-    res = run_episode(terrain, cfg, seed, start=start, goal=goal)
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
-    return {"terrain": name, "reached": res.reached_goal, "steps": int(res.metrics["steps"]), "wall_s": wall,
-            "note": note, "reason": res.reason, **{k: res.timings[k] for k in SPLIT}}
+    run_json = out / "run.json"
+    if not run_json.is_file():
+        raise SystemExit(f"bench_episode: {' '.join(cmd)} wrote no run.json: {done.stderr.strip()[-300:]}")
+    run = json.loads(run_json.read_text())
+    return {"terrain": name, "reached": run["outcome"]["reached_goal"], "reason": run["outcome"]["reason"],
+            "steps": int(run["steps"]), "wall_s": wall, "episode_s": run["timings"]["total_s"],
+            **{k: run["timings"][k] for k in SPLIT}}
 
 
 def run_study(names: tuple[str, ...], seeds: int, out: Path, jobs: int | None) -> None:
@@ -100,9 +90,6 @@ def run_study(names: tuple[str, ...], seeds: int, out: Path, jobs: int | None) -
 
 
 def main() -> None:
-    from bipednav_cli.runtime import enable_float64
-
-    enable_float64()  # as the `bipednav` entry point does: the terrain and model-error GPs are float64
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--kernel", default="ak")
     parser.add_argument("--seed", type=int, default=0)
@@ -114,18 +101,27 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("/tmp/bipednav-study"))
     args = parser.parse_args()
     names = tuple(args.terrain) if args.terrain else terrains()
-    print(f"{os.cpu_count()} cores; kernel {args.kernel}, pipm backend, seed {args.seed}")
-    header = f"{'terrain':<10} {'reached':>7} {'steps':>5} {'wall s':>7} " + " ".join(f"{k[:-2]:>11}" for k in SPLIT) + \
-        "  paper 303 s / ours"
+    print(f"{os.cpu_count()} cores; kernel {args.kernel}, pipm backend, seed {args.seed}; "
+          "each run a fresh `bipednav simulate` process")
+    header = f"{'terrain':<10} {'cache':<5} {'reached':>7} {'steps':>5} {'wall s':>7} {'episode':>7} " + \
+        " ".join(f"{k[:-2]:>11}" for k in SPLIT) + "  paper 303 s / ours"
     print(header)
-    walls = []
-    for name in names:
-        r = one_episode(name, args.kernel, args.seed, args.overrides)
-        walls.append(r["wall_s"])
-        print(f"{r['terrain']:<10} {str(r['reached']):>7} {r['steps']:>5} {r['wall_s']:>7.1f} "
-              + " ".join(f"{r[k]:>11.2f}" for k in SPLIT) + f"  {PAPER_AK_SECONDS / r['wall_s']:>6.1f}x", flush=True)
-        print(f"{'':<10} {r['reason']}" + (f" ({r['note']})" if r["note"] else ""))
-    print(f"median wall {np.median(walls):.1f} s a run (target: <= 10 s)")
+    warm_walls, cold_walls = [], []
+    with tempfile.TemporaryDirectory(prefix="bench-episode-") as tmp:
+        for name in names:
+            cache = Path(tmp) / f"cache-{name}"
+            runs = {}
+            for label in ("cold", "warm"):
+                r = fresh_episode(name, args.kernel, args.seed, args.overrides, cache, Path(tmp) / f"{name}-{label}")
+                runs[label] = r
+                print(f"{r['terrain']:<10} {label:<5} {str(r['reached']):>7} {r['steps']:>5} {r['wall_s']:>7.1f} "
+                      f"{r['episode_s']:>7.1f} " + " ".join(f"{r[k]:>11.2f}" for k in SPLIT)
+                      + f"  {PAPER_AK_SECONDS / r['wall_s']:>6.1f}x", flush=True)
+            cold_walls.append(runs["cold"]["wall_s"])
+            warm_walls.append(runs["warm"]["wall_s"])
+            print(f"{'':<10} {runs['warm']['reason']}; cold / warm wall {runs['cold']['wall_s'] / runs['warm']['wall_s']:.2f}x")
+    print(f"median wall a run, fresh process: warm cache {np.median(warm_walls):.1f} s (target: <= 10 s), "
+          f"cold cache {np.median(cold_walls):.1f} s")
     if args.study:
         run_study(names, args.seeds, args.out, args.jobs)
 
