@@ -344,3 +344,19 @@ def test_config_kernel_is_any_registered_name_and_nothing_else():
         GPConfig(kernel="matern")
     message = str(excinfo.value)
     assert message == f"unknown kernel 'matern'; valid: {', '.join(KERNEL_NAMES)}"
+
+
+@pytest.mark.parametrize("name", ["rbf", "ak"])
+def test_prediction_in_blocks_is_the_prediction_at_once(terrain, fitted, name, monkeypatch):
+    """A map larger than `QUERY_BLOCK` is predicted block by block (bounded memory); the blocks,
+    the last one padded, give what one call gives."""
+    from bipednav_cli.gp import regressor
+
+    _, _, X_query = terrain
+    gp = fitted[name]
+    whole = gp.predict(X_query)
+    monkeypatch.setattr(regressor, "QUERY_BLOCK", 100)
+    blocks = gp.predict(X_query)
+    assert blocks.mean.shape == (len(X_query),)
+    assert_allclose(blocks.mean, whole.mean)
+    assert_allclose(blocks.var, whole.var)

@@ -31,6 +31,11 @@ from .sparse import condition_sparse, predict_sparse
 _QUERY_BUCKET_MIN = 64
 """Smallest padded query block of `TerrainGP.predict`."""
 
+QUERY_BLOCK = 4096
+"""`TerrainGP.predict` asks the exact or sparse posterior about at most this many points at a
+time, so its memory is bounded by the block, not by the map (the (n, block) cross-covariance and
+its triangular solve; the Attentive Kernel's gram more). The paper's 50 x 50 grid is one block."""
+
 _gram_jit = jax.jit(gram)
 _condition_jit = jax.jit(condition)
 _condition_sparse_jit = jax.jit(condition_sparse)
@@ -262,33 +267,44 @@ class TerrainGP:
     def predict(self, X_m: np.ndarray, include_noise: bool = False) -> Prediction:
         """Posterior mean (m) and variance (m^2) of the terrain height at X_m (m, 2).
 
-        The NN kernel uses the clustered local approximation unless `nn_local` is off."""
+        The NN kernel uses the clustered local approximation unless `nn_local` is off; the other
+        posteriors are asked about `QUERY_BLOCK` points at a time."""
         self._require_fitted()
         X_m = np.asarray(X_m, np.float64).reshape(-1, 2)
         Xq = self.input_scaler(X_m)
         n_query = len(Xq)
         t0 = time.perf_counter()
         c0 = self._compiled.seconds
-        if self.config.sparse or not self._uses_local:
-            # Queries are padded to a size bucket as the data are: a run asks for a few footholds
-            # at a time, and every new count would otherwise compile the prediction again.
-            size = bucket_size(max(n_query, 1), self.config.buckets_per_octave, minimum=_QUERY_BUCKET_MIN)
-            Xq = np.concatenate([Xq, np.repeat(Xq[:1] if n_query else np.zeros((1, 2)), size - n_query, axis=0)])
-        if self.config.sparse:
-            p = self._compiled(_predict_sparse_jit, self.model, self._post, jnp.asarray(Xq),
-                               include_noise=include_noise)
-        elif self._uses_local:
+        if self._uses_local:
             p = predict_local(self.model, self._X, self._y, Xq, self._clusters_for(Xq),
                               self.config.nn_neighbours)
             if include_noise:
                 p = Prediction(p.mean, p.var + float(self.model.noise_variance))
+            mean, var = np.asarray(p.mean), np.asarray(p.var)
+        else:
+            blocks = [self._predict_block(Xq[i:i + QUERY_BLOCK], include_noise)
+                      for i in range(0, max(n_query, 1), QUERY_BLOCK)]
+            mean = np.concatenate([b[0] for b in blocks])
+            var = np.concatenate([b[1] for b in blocks])
+        mean = mean * self.output_scaler.std_m + self.output_scaler.mean_m
+        var = var * self.output_scaler.std_m ** 2
+        self._predict_s += time.perf_counter() - t0 - (self._compiled.seconds - c0)
+        return Prediction(mean, var)
+
+    def _predict_block(self, Xq: np.ndarray, include_noise: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The exact or sparse posterior at at most QUERY_BLOCK scaled queries, padded to a size
+        bucket as the data are (a run asks for a few footholds at a time, and every new count
+        would otherwise compile the prediction again); (mean, var) at the queries."""
+        n_query = len(Xq)
+        size = bucket_size(max(n_query, 1), self.config.buckets_per_octave, minimum=_QUERY_BUCKET_MIN)
+        Xq = np.concatenate([Xq, np.repeat(Xq[:1] if n_query else np.zeros((1, 2)), size - n_query, axis=0)])
+        if self.config.sparse:
+            p = self._compiled(_predict_sparse_jit, self.model, self._post, jnp.asarray(Xq),
+                               include_noise=include_noise)
         else:
             p = self._compiled(_predict_jit, self.model, self._data, self._post, jnp.asarray(Xq),
                                include_noise=include_noise)
-        mean = np.asarray(p.mean)[:n_query] * self.output_scaler.std_m + self.output_scaler.mean_m
-        var = np.asarray(p.var)[:n_query] * self.output_scaler.std_m ** 2
-        self._predict_s += time.perf_counter() - t0 - (self._compiled.seconds - c0)
-        return Prediction(mean, var)
+        return np.asarray(p.mean)[:n_query], np.asarray(p.var)[:n_query]
 
     def _clusters_for(self, Xq: np.ndarray) -> Clusters:
         key = Xq.tobytes()
