@@ -172,3 +172,49 @@ def test_malformed_yaml_is_one_line(tmp_path, capsys):
     bad.write_text("gp: [unclosed\n")
     code, _, stderr = run_cli(["simulate", "--config", str(bad), "--out", str(tmp_path / "x")], capsys)
     assert code != 0 and stderr.strip().startswith("error:") and len(stderr.strip().splitlines()) == 1
+
+
+def test_a_retrain_predicts_the_map_within_its_window_and_keeps_the_rest(rolling):
+    """`map_window` is None where the square holds the whole map (every run on a map of the
+    paper's size), and `predict_map` with a window predicts the nodes inside it again and keeps
+    the previous map's mean and variance outside."""
+    from bipednav_cli.experiment.episode import map_window, predict_map
+    from bipednav_cli.gp.regressor import TerrainGP
+
+    assert map_window(rolling, np.array([-9.5, 9.5]), 20.0) is None
+    assert map_window(rolling, np.array([1.0, -2.0]), None) is None
+    assert map_window(rolling, np.array([1.0, -2.0]), 3.0) == (-2.0, 4.0, -5.0, 1.0)
+    cfg = _config("rbf")
+    X, y = prior_samples(rolling, 200, 0.015, 0)
+    before, after = TerrainGP(cfg.gp, rolling.extent_m, 0), TerrainGP(cfg.gp, rolling.extent_m, 1)
+    before.fit(X, y)
+    after.fit(X[:120], y[:120])
+    previous = predict_map(rolling, before, cfg)
+    window = (-2.0, 4.0, -5.0, 1.0)
+    world = predict_map(rolling, after, cfg, window=window, previous=previous)
+    points = rolling.grid_points()
+    inside = (points[:, 0] >= -2.0) & (points[:, 0] <= 4.0) & (points[:, 1] >= -5.0) & (points[:, 1] <= 1.0)
+    assert 0 < inside.sum() < len(points)
+    assert np.array_equal(world.mean[~inside], previous.mean[~inside])
+    assert np.array_equal(world.var[~inside], previous.var[~inside])
+    fresh = after.predict(points[inside])
+    assert np.array_equal(world.mean[inside], fresh.mean) and not np.allclose(world.mean[inside], previous.mean[inside])
+
+
+def test_an_episode_with_a_small_map_window_walks_on_local_posteriors(rolling, monkeypatch):
+    """A window smaller than the map: each retrain conditions the GP on the observations within
+    map_window_m + map_data_margin_m of the robot's last apex; the run still walks and retrains."""
+    from bipednav_cli.gp.regressor import TerrainGP
+
+    boxes = []
+    within = TerrainGP.condition_within
+    monkeypatch.setattr(TerrainGP, "condition_within", lambda gp, box: (boxes.append(box), within(gp, box))[1])
+    res = run_episode(rolling, _config("rbf", "map_window_m=3.0", "map_data_margin_m=1.0"), 0, start=START, goal=GOAL)
+    assert res.metrics["steps"] > 0 and res.metrics["retrains"] >= 1 and len(boxes) == res.metrics["retrains"]
+    apexes = res.com_path[1:, :2]
+    for x0, x1, y0, y1 in boxes:
+        assert x1 - x0 == pytest.approx(8.0) and y1 - y0 == pytest.approx(8.0)
+        assert np.min(np.hypot(apexes[:, 0] - (x0 + x1) / 2, apexes[:, 1] - (y0 + y1) / 2)) < 1e-9
+    assert np.all(np.isfinite(res.final_mean)) and np.all(res.final_var >= 0.0)
+    with pytest.raises(Exception, match="map_window_m"):
+        _config("rbf", "map_window_m=0")

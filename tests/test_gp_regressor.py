@@ -360,3 +360,36 @@ def test_prediction_in_blocks_is_the_prediction_at_once(terrain, fitted, name, m
     assert blocks.mean.shape == (len(X_query),)
     assert_allclose(blocks.mean, whole.mean)
     assert_allclose(blocks.var, whole.var)
+
+
+@pytest.mark.parametrize("name", ["rbf", "ak"])
+def test_condition_within_a_box_is_the_posterior_of_the_data_inside(terrain, name):
+    """With a box, the posterior (and a prediction) is the one conditioned from scratch on the
+    observations inside it with the same hyperparameters; `add` keeps to the box; None, or a box
+    holding no observation, conditions on all."""
+    X, z, X_query = terrain
+    gp = TerrainGP(_config(name), EXTENT_M, SEED)
+    gp.fit(X[:N_PRIOR], z[:N_PRIOR])
+    box = (2.0, 12.0, 0.0, 9.0)
+    gp.condition_within(box)
+    gp.add(X[N_PRIOR:], z[N_PRIOR:])
+    inside = (X[:, 0] >= 2.0) & (X[:, 0] <= 12.0) & (X[:, 1] >= 0.0) & (X[:, 1] <= 9.0)
+    assert 20 < inside.sum() < len(X)
+    scaled_X = gp.input_scaler(X[inside])
+    scaled_z = gp.output_scaler(z[inside])
+    data = pad_data(scaled_X, scaled_z, bucket_size(int(inside.sum()), gp.config.buckets_per_octave))
+    post = _condition(gp.model, data)
+    ref = _predict(gp.model, data, post, jnp.asarray(gp.input_scaler(X_query)))
+    local = gp.predict(X_query)
+    assert_allclose(local.mean, np.asarray(ref.mean) * gp.output_scaler.std_m + gp.output_scaler.mean_m)
+    assert_allclose(local.var, np.asarray(ref.var) * gp.output_scaler.std_m ** 2)
+    assert gp.n_train == len(X)
+    gp.condition_within(None)
+    gp.retrain(0)
+    everything = gp.predict(X_query)
+    assert np.max(np.abs(everything.mean[GRID] - local.mean[GRID])) > 1e-2  # the box left data out
+    gp.condition_within((100.0, 101.0, 100.0, 101.0))  # no observation inside: all of them
+    gp.retrain(0)
+    assert_allclose(gp.predict(X_query).mean, everything.mean)
+    with pytest.raises(ValueError, match="x_min <= x_max"):
+        gp.condition_within((1.0, 0.0, 0.0, 1.0))

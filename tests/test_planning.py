@@ -447,3 +447,24 @@ def test_global_plan_failure_messages():
                           LIMITS, rng=0)
     assert unmoved.failure_message() == (
         "global plan TIMEOUT: the global planner ran out of budget before it left the start")
+
+
+def test_global_window_bounds_the_random_points_on_a_large_map_only():
+    """LDA-G-RRT* draws its points in the box of start and goal widened by window_margin_m: on
+    a map of the paper's size that is the whole map, wherever start and goal lie; on a 100 m map
+    it is the box."""
+    from bipednav_cli.planning.global_rrt import GlobalPlannerConfig, global_sampling_bounds
+
+    hills = load_named("hills")
+    rng = np.random.default_rng(0)
+    for start, goal in zip(rng.uniform(-10.0, 10.0, (20, 2)), rng.uniform(-10.0, 10.0, (20, 2))):
+        assert global_sampling_bounds(hills, np.array([*start, 0.3]), goal, GlobalPlannerConfig()) == hills.extent_m
+    big = Terrain("big", np.zeros((250, 250)), (-50.0, 50.0, -50.0, 50.0))
+    assert global_sampling_bounds(big, np.array([-5.0, -6.0, 0.0]), np.array([6.0, 6.0]),
+                                  GlobalPlannerConfig()) == (-25.0, 26.0, -26.0, 26.0)
+    assert global_sampling_bounds(big, np.array([-45.0, -6.0, 0.0]), np.array([6.0, 6.0]),
+                                  GlobalPlannerConfig(window_margin_m=10.0)) == (-50.0, 16.0, -16.0, 16.0)
+    assert global_sampling_bounds(big, np.zeros(3), np.ones(2),
+                                  GlobalPlannerConfig(window_margin_m=None)) == big.extent_m
+    with pytest.raises(ValueError, match="window_margin_m"):
+        GlobalPlannerConfig(window_margin_m=-1.0)

@@ -71,6 +71,16 @@ class EpisodeConfig(NavigationConfig):
     """Steps between retrains of the terrain GP; 0 retrains at each local waypoint."""
     max_steps: int = 2000
     """Step budget of the episode."""
+    map_window_m: float | None = 20.0
+    """Each retrain predicts the map again only within this distance of the robot (the square of
+    half-side map_window_m around it) and keeps the rest of its last prediction; None: the whole
+    map (the paper). Our addition, so that a retrain's cost follows the ground near the robot,
+    not the size of the map: at 20 m no map of the paper's size reaches past it, so those runs
+    predict everything, as before."""
+    map_data_margin_m: float = 5.0
+    """The window's posterior conditions on the observations within map_window_m plus this of
+    the robot (`TerrainGP.condition_within`): ten of the Attentive Kernel's widest lengthscale
+    (0.5 m), beyond which an observation changes a prediction in the window by nothing visible."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -78,6 +88,10 @@ class EpisodeConfig(NavigationConfig):
             raise ConfigError("retrain_every must be non-negative")
         if self.max_steps < 1:
             raise ConfigError("max_steps must be at least 1")
+        if self.map_window_m is not None and not self.map_window_m > 0:
+            raise ConfigError("map_window_m must be positive (or None for the whole map)")
+        if not self.map_data_margin_m >= 0:
+            raise ConfigError("map_data_margin_m must be non-negative")
 
 
 def ineffective_rules(config: EpisodeConfig) -> dict[str, str]:
@@ -246,12 +260,18 @@ class EpisodeLearner:
         due = self.config.retrain_every == 0 or self.since_retrain >= self.config.retrain_every
         if not ending and (due or row.get("foothold_stop") or row.get("looked")):
             before = self.gp.timings
+            data_box = map_window(self.terrain, self.com_path[-1][:2],
+                                  None if self.config.map_window_m is None
+                                  else self.config.map_window_m + self.config.map_data_margin_m)
+            self.gp.condition_within(data_box)
             self.gp.add_and_retrain(np.vstack(self.pending_X) if self.pending_X else np.empty((0, 2)),
                                     np.concatenate(self.pending_y) if self.pending_y else np.empty(0))
             self.pending_X, self.pending_y = [], []
             stood = np.column_stack([np.array(self.footholds).reshape(-1, 3), self.foothold_means])
             known = np.vstack([np.column_stack([self.known_safe, np.full(len(self.known_safe), np.nan)]), stood])
-            new_world = self.world = predict_map(self.terrain, self.gp, self.config, known)
+            window = map_window(self.terrain, self.com_path[-1][:2], self.config.map_window_m)
+            new_world = self.world = predict_map(self.terrain, self.gp, self.config, known,
+                                                 window=window, previous=self.world)
             self.since_retrain, self.retrained, self.refits = 0, True, self.refits + 1
             self.map_fit_s = self.gp.timings.fit_s - before.fit_s
             self.map_predict_s = self.gp.timings.predict_s - before.predict_s
@@ -267,12 +287,39 @@ def stance_footholds(terrain: Terrain, start: np.ndarray, foot_offset_m: float) 
     return np.column_stack([feet, terrain.height(feet)])
 
 
+def map_window(terrain: Terrain, centre_xy: np.ndarray,
+               half_side_m: float | None) -> tuple[float, float, float, float] | None:
+    """The square (x_min, x_max, y_min, y_max) of half-side `half_side_m` around `centre_xy`, or
+    None when it holds the whole of the terrain's extent (or `half_side_m` is None)."""
+    if half_side_m is None:
+        return None
+    cx, cy = float(centre_xy[0]), float(centre_xy[1])
+    box = (cx - half_side_m, cx + half_side_m, cy - half_side_m, cy + half_side_m)
+    x0, x1, y0, y1 = terrain.extent_m
+    if box[0] <= x0 and box[1] >= x1 and box[2] <= y0 and box[3] >= y1:
+        return None
+    return box
+
+
 def predict_map(terrain: Terrain, gp: TerrainGP, config: NavigationConfig,
-                known_safe: np.ndarray | None = None) -> MapInForce:
+                known_safe: np.ndarray | None = None, *, window: tuple[float, float, float, float] | None = None,
+                previous: MapInForce | None = None) -> MapInForce:
     """The GP's prediction at the grid nodes as the map in force, the footholds stood on
-    `known_safe` (`MapInForce`)."""
-    pred = gp.predict(terrain.grid_points())
-    return MapInForce.from_prediction(terrain, pred.mean, pred.var, config.locomotion.lateral_foot_offset_m,
+    `known_safe` (`MapInForce`). With a `window` (x_min, x_max, y_min, y_max) and a `previous`
+    map, only the nodes inside the window are predicted again; the others keep `previous`'s mean
+    and variance."""
+    points = terrain.grid_points()
+    if window is None or previous is None:
+        pred = gp.predict(points)
+        mean, var = pred.mean, pred.var
+    else:
+        x0, x1, y0, y1 = window
+        inside = (points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1)
+        mean, var = np.array(previous.mean, copy=True), np.array(previous.var, copy=True)
+        if inside.any():
+            pred = gp.predict(points[inside])
+            mean[inside], var[inside] = pred.mean, pred.var
+    return MapInForce.from_prediction(terrain, mean, var, config.locomotion.lateral_foot_offset_m,
                                       config.traversability, known_safe)
 
 

@@ -101,6 +101,9 @@ class TerrainGP:
         self._post: Any = None
         self._L: np.ndarray | None = None
         self._Z: np.ndarray | None = None
+        self._box: np.ndarray | None = None
+        """(lo_x, lo_y, hi_x, hi_y) in scaled inputs: the exact or sparse posterior conditions on
+        the observations inside it alone (`condition_within`); None: on all of them."""
         self._clusters: dict[bytes, Clusters] = {}
         self._compiled = _Compiled()
         self._fit_s = 0.0
@@ -110,8 +113,24 @@ class TerrainGP:
     # ------------------------------------------------------------------ data
     @property
     def n_train(self) -> int:
-        """Number of observations the posterior is conditioned on."""
+        """Number of observations the GP holds (its posterior conditions on those inside the
+        `condition_within` box, all of them by default)."""
         return len(self._y)
+
+    def condition_within(self, box_m: tuple[float, float, float, float] | None) -> None:
+        """From the next fit, retrain or `add` on, condition the exact or sparse posterior on the
+        observations with x_min <= x <= x_max and y_min <= y <= y_max alone, box_m = (x_min,
+        x_max, y_min, y_max) in metres (a local posterior: its cost follows the data near the
+        robot, not the map); None: on every observation. The hyperparameters are still fitted
+        on all of them (up to `max_fit_points`); the NN kernel's local approximation, which
+        picks its own neighbours, ignores the box."""
+        if box_m is None:
+            self._box = None
+            return
+        x0, x1, y0, y1 = (float(v) for v in box_m)
+        if not (x0 <= x1 and y0 <= y1):
+            raise ValueError("condition_within needs x_min <= x_max and y_min <= y_max")
+        self._box = np.concatenate([self.input_scaler(np.array([x0, y0])), self.input_scaler(np.array([x1, y1]))])
 
     @property
     def timings(self) -> Timings:
@@ -129,8 +148,20 @@ class TerrainGP:
     def _bucket(self, n: int) -> int:
         return bucket_size(n, self.config.buckets_per_octave)
 
+    def _conditioning_set(self) -> tuple[np.ndarray, np.ndarray]:
+        """(X, y), scaled: the observations the posterior conditions on, in the order added (all
+        of them when the box holds none)."""
+        if self._box is None:
+            return self._X, self._y
+        lo, hi = self._box[:2], self._box[2:]
+        inside = np.all((self._X >= lo) & (self._X <= hi), axis=1)
+        if not inside.any():
+            return self._X, self._y
+        return self._X[inside], self._y[inside]
+
     def _padded(self) -> TrainData:
-        return pad_data(self._X, self._y, self._bucket(len(self._y)))
+        X, y = self._conditioning_set()
+        return pad_data(X, y, self._bucket(len(y)))
 
     @property
     def _uses_local(self) -> bool:
@@ -176,7 +207,8 @@ class TerrainGP:
         t0 = time.perf_counter()
         c0 = self._compiled.seconds
         if iterations > 0:
-            fit_data = self._fit_data(data)
+            fit_data = self._fit_data(data if self._box is None else pad_data(self._X, self._y,
+                                                                               self._bucket(len(self._y))))
             results = [self._compiled(fit, start, fit_data, Z, iterations=iterations,
                                       lr_hyper=self.config.lr_hyper, lr_mlp=self.config.lr_mlp)
                        for start in starts]
@@ -192,7 +224,7 @@ class TerrainGP:
         self._fit_s += time.perf_counter() - t0 - (self._compiled.seconds - c0)
 
     def _fit_data(self, data: TrainData) -> TrainData:
-        """The data the hyperparameters are fitted on: all of it, or a random subset of
+        """The data the hyperparameters are fitted on: all of it (`data`, padded), or a random subset of
         `max_fit_points` (the exact posterior's cost is cubic; the hyperparameters settle on far
         fewer points than the map needs)."""
         cap = self.config.max_fit_points
@@ -203,12 +235,13 @@ class TerrainGP:
         return pad_data(self._X[idx], self._y[idx], self._bucket(cap))
 
     def _choose_inducing(self) -> np.ndarray:
-        n, m = len(self._y), self.config.num_inducing
+        X, _ = self._conditioning_set()
+        n, m = len(X), self.config.num_inducing
         if n <= m:
             idx = np.concatenate([np.arange(n), np.zeros(m - n, dtype=int)])
         else:
             idx = np.sort(self._rng.choice(n, size=m, replace=False))
-        self._Z = self._X[idx]
+        self._Z = X[idx]
         return jnp.asarray(self._Z)
 
     def _condition(self) -> None:
@@ -223,8 +256,8 @@ class TerrainGP:
     def add(self, X_m: np.ndarray, z_m: np.ndarray) -> None:
         """Condition on new observations without changing hyperparameters.
 
-        Exact: the Cholesky factor is extended in O(n^2 k) (see `exact.extend_factor`).
-        Sparse: the O(n m^2) SGPR factors are recomputed."""
+        Exact: the Cholesky factor is extended in O(n^2 k) (see `exact.extend_factor`); with a
+        `condition_within` box, and sparse, the posterior is conditioned again (O(n^3), O(n m^2))."""
         self._require_fitted()
         X_m, z_m = _check_xy(X_m, z_m)
         k = len(z_m)
@@ -236,7 +269,7 @@ class TerrainGP:
         n_old = len(self._y)
         self._X = np.concatenate([self._X, Xs])
         self._y = np.concatenate([self._y, ys])
-        if self.config.sparse:
+        if self.config.sparse or self._box is not None:
             self._data = self._padded()
             self._condition()
         else:

@@ -57,6 +57,7 @@ from .search import (
     SearchContext,
     as_generator,
     sampling_bounds,
+    window_bounds,
     solve,
 )
 from .tree import Tree
@@ -86,7 +87,13 @@ class GlobalPlannerConfig:
     append_goal: bool = True
     """When a vertex reaches the goal, end the path at the goal itself if that edge passes 1, 2, 4."""
     sampling_bounds_m: tuple[float, float, float, float] | None = None
-    """(x_min, x_max, y_min, y_max) of the random points; None: the map's extent_m."""
+    """(x_min, x_max, y_min, y_max) of the random points; None: `window_margin_m` decides."""
+    window_margin_m: float | None = 20.0
+    """Without `sampling_bounds_m`, the random points are drawn in the box spanned by the start
+    and the goal, widened by this much (m) on every side and cut to the map (our addition: on a
+    map much larger than the task, points drawn over all of it grow the tree everywhere but
+    towards the goal); None: the map's extent_m, as in the paper. No point of a 20 m map lies
+    farther than 20 m from the start along either axis, so those maps are sampled whole."""
     region_size_m: float = 2.5
     """Side of the square regions W_q of the partition (m)."""
     region_origin_m: tuple[float, float] | None = None
@@ -98,6 +105,8 @@ class GlobalPlannerConfig:
         for name in ("d_step", "rewire_radius_m", "region_size_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive")
+        if self.window_margin_m is not None and not self.window_margin_m > 0:
+            raise ValueError("window_margin_m must be positive (or None)")
 
 
 def safety_barriers(start: np.ndarray, d_step: float, dtheta_safe: float) -> np.ndarray:
@@ -407,6 +416,17 @@ def partition(height_map: HeightMap, config: GlobalPlannerConfig) -> RegionGrid:
     return RegionGrid(origin, config.region_size_m)
 
 
+def global_sampling_bounds(height_map: HeightMap, start: np.ndarray, goal: np.ndarray,
+                           config: GlobalPlannerConfig) -> tuple[float, float, float, float]:
+    """Where LDA-G-RRT* draws its random points: `config.sampling_bounds_m` if given; else the
+    box spanned by start and goal widened by `config.window_margin_m` and cut to the map
+    (`search.window_bounds`; the map's extent when the margin is None)."""
+    whole = sampling_bounds(height_map, config.sampling_bounds_m)
+    if config.sampling_bounds_m is not None:
+        return whole
+    return window_bounds(whole, start, goal, config.window_margin_m)
+
+
 def plan_global(
     height_map: HeightMap,
     start: tuple[float, float, float] | np.ndarray,
@@ -432,7 +452,7 @@ def plan_global(
     problem = Problem(
         start=start[:2].copy(),
         goal_xy=goal,
-        bounds_m=sampling_bounds(height_map, config.sampling_bounds_m),
+        bounds_m=global_sampling_bounds(height_map, start, goal, config),
         rule=rule,
         checker=HeightLimit(height_map, limits.z_safe),
         cost=PathLength(),

@@ -23,7 +23,8 @@ from ..locomotion.safety import SafetyLimits
 from .geometry import wrap_angle
 from .local_steering import LocalSteering
 from .protocols import HeightMap, ModelErrorPredictor, PathLength, UncertaintyMap, ZeroModelError
-from .search import PlannerResult, PlannerStatus, Problem, SearchConfig, as_generator, sampling_bounds, solve
+from .search import (PlannerResult, PlannerStatus, Problem, SearchConfig, as_generator, sampling_bounds, solve,
+                     window_bounds)
 from .selection import ERROR_MEASURES, select_candidate, trajectory_error, trajectory_info
 from .smoothing import SmoothedPath, smooth_path
 from .validity import HeightLimit, grid_reachability, point_traversable
@@ -132,15 +133,9 @@ def local_sampling_bounds(height_map: HeightMap, start: np.ndarray, goal: np.nda
     [min(y_s, y_g) - m, max(y_s, y_g) + m] cut to the map's extent (the whole extent when m is
     None, or when the box misses the map)."""
     whole = sampling_bounds(height_map, config.sampling_bounds_m)
-    if config.sampling_bounds_m is not None or config.window_margin_m is None:
+    if config.sampling_bounds_m is not None:
         return whole
-    m = config.window_margin_m
-    (xs, ys), (xg, yg) = np.asarray(start, np.float64)[:2], np.asarray(goal, np.float64)[:2]
-    box = (max(whole[0], min(xs, xg) - m), min(whole[1], max(xs, xg) + m),
-           max(whole[2], min(ys, yg) - m), min(whole[3], max(ys, yg) + m))
-    if not (box[0] < box[1] and box[2] < box[3]):
-        return whole
-    return tuple(float(v) for v in box)
+    return window_bounds(whole, start, goal, config.window_margin_m)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -399,3 +399,19 @@ def sampling_bounds(
     if isinstance(height_map, BoundedMap):
         return tuple(float(v) for v in height_map.extent_m)
     raise ValueError("the height map has no extent_m; give sampling_bounds_m in the config")
+
+
+def window_bounds(whole: tuple[float, float, float, float], start: np.ndarray, goal: np.ndarray,
+                  margin_m: float | None) -> tuple[float, float, float, float]:
+    """The box [min(x_s, x_g) - m, max(x_s, x_g) + m] x [min(y_s, y_g) - m, max(y_s, y_g) + m]
+    cut to `whole` (x_min, x_max, y_min, y_max), m = `margin_m`; `whole` itself when m is None
+    or the box misses it."""
+    if margin_m is None:
+        return whole
+    m = margin_m
+    (xs, ys), (xg, yg) = np.asarray(start, np.float64)[:2], np.asarray(goal, np.float64)[:2]
+    box = (max(whole[0], min(xs, xg) - m), min(whole[1], max(xs, xg) + m),
+           max(whole[2], min(ys, yg) - m), min(whole[3], max(ys, yg) + m))
+    if not (box[0] < box[1] and box[2] < box[3]):
+        return whole
+    return tuple(float(v) for v in box)
