@@ -12,7 +12,8 @@ the whole map), run in a fresh process per size (its own peak resident memory, r
 
 Printed per size: outcome, steps, wall, seconds per step and its split (GP fit, predict,
 compile, global plan, local plan, the rest), training points at the end, peak memory; then the
-cost per step at each size over the 20 m one, measured in the same run (the target: flat, and
+cost per step at each size over the 20 m one, measured in the same run, with the compilation
+left out (each size compiles its own array shapes once, cached or not; the target: flat, and
 memory under 4 GB).
 
     .venv/bin/python benchmarks/bench_scale.py                    # 20, 50, 100 m; seed 0
@@ -128,10 +129,12 @@ def main() -> None:
         print(f"{'':>6} {r['reason']}")
         rows.append(r)
     if rows:
-        base = rows[0]["wall_s"] / max(rows[0]["steps"], 1)
-        ratios = ", ".join(f"{r['side_m']:.0f} m {r['wall_s'] / max(r['steps'], 1) / base:.2f}x" for r in rows)
-        print(f"cost per step over the {rows[0]['side_m']:.0f} m map's: {ratios} (target: flat); "
-              f"peak memory {max(r['peak_gb'] for r in rows):.2f} GB (target: < 4 GB)")
+        def per_step(r: dict) -> float:
+            return (r["wall_s"] - r["compile_s"]) / max(r["steps"], 1)
+
+        ratios = ", ".join(f"{r['side_m']:.0f} m {per_step(r) / per_step(rows[0]):.2f}x" for r in rows)
+        print(f"cost per step, compilation left out, over the {rows[0]['side_m']:.0f} m map's: {ratios} "
+              f"(target: flat); peak memory {max(r['peak_gb'] for r in rows):.2f} GB (target: < 4 GB)")
 
 
 if __name__ == "__main__":
