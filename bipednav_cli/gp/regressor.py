@@ -121,9 +121,9 @@ class TerrainGP:
         """From the next fit, retrain or `add` on, condition the exact or sparse posterior on the
         observations with x_min <= x <= x_max and y_min <= y <= y_max alone, box_m = (x_min,
         x_max, y_min, y_max) in metres (a local posterior: its cost follows the data near the
-        robot, not the map); None: on every observation. The hyperparameters are still fitted
-        on all of them (up to `max_fit_points`); the NN kernel's local approximation, which
-        picks its own neighbours, ignores the box."""
+        robot, not the map); None, or a box that holds no observation: on every one. The
+        hyperparameters are still fitted on all of them (up to `max_fit_points`); the NN
+        kernel's local approximation, which picks its own neighbours, ignores the box."""
         if box_m is None:
             self._box = None
             return
@@ -159,8 +159,9 @@ class TerrainGP:
             return self._X, self._y
         return self._X[inside], self._y[inside]
 
-    def _padded(self) -> TrainData:
-        X, y = self._conditioning_set()
+    def _padded(self, everything: bool = False) -> TrainData:
+        """The conditioning set (or, `everything`, all observations) padded to its size bucket."""
+        X, y = (self._X, self._y) if everything else self._conditioning_set()
         return pad_data(X, y, self._bucket(len(y)))
 
     @property
@@ -207,8 +208,7 @@ class TerrainGP:
         t0 = time.perf_counter()
         c0 = self._compiled.seconds
         if iterations > 0:
-            fit_data = self._fit_data(data if self._box is None else pad_data(self._X, self._y,
-                                                                               self._bucket(len(self._y))))
+            fit_data = self._fit_data(data)
             results = [self._compiled(fit, start, fit_data, Z, iterations=iterations,
                                       lr_hyper=self.config.lr_hyper, lr_mlp=self.config.lr_mlp)
                        for start in starts]
@@ -224,13 +224,14 @@ class TerrainGP:
         self._fit_s += time.perf_counter() - t0 - (self._compiled.seconds - c0)
 
     def _fit_data(self, data: TrainData) -> TrainData:
-        """The data the hyperparameters are fitted on: all of it (`data`, padded), or a random subset of
-        `max_fit_points` (the exact posterior's cost is cubic; the hyperparameters settle on far
-        fewer points than the map needs)."""
+        """The data the hyperparameters are fitted on: all of it (`data`, the conditioning set,
+        when no `condition_within` box leaves some out), or a random subset of `max_fit_points`
+        (the exact posterior's cost is cubic; the hyperparameters settle on far fewer points
+        than the map needs)."""
         cap = self.config.max_fit_points
         n = len(self._y)
         if self.config.sparse or cap is None or n <= cap:
-            return data
+            return data if self._box is None else self._padded(everything=True)
         idx = np.sort(self._rng.choice(n, size=cap, replace=False))
         return pad_data(self._X[idx], self._y[idx], self._bucket(cap))
 
