@@ -393,3 +393,19 @@ def test_condition_within_a_box_is_the_posterior_of_the_data_inside(terrain, nam
     assert_allclose(gp.predict(X_query).mean, everything.mean)
     with pytest.raises(ValueError, match="x_min <= x_max"):
         gp.condition_within((1.0, 0.0, 0.0, 1.0))
+
+
+def test_inputs_are_scaled_in_tens_of_metres_whatever_the_map_size(terrain):
+    """The scaled unit is 10 m on every map (the paper's 20 m map is [-1, 1]^2), so the same
+    data give the same RBF posterior and lengthscale in metres on a map five times as large
+    around the same centre: the kernel's settings mean the same length everywhere."""
+    X, z, X_query = terrain
+    small = TerrainGP(_config("rbf"), EXTENT_M, SEED)
+    x0, x1, y0, y1 = EXTENT_M
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    large = TerrainGP(_config("rbf"), (cx - 50.0, cx + 50.0, cy - 50.0, cy + 50.0), SEED)
+    assert small.input_scaler.half_span_m == large.input_scaler.half_span_m == 10.0
+    for gp in (small, large):
+        gp.fit(X[:N_PRIOR], z[:N_PRIOR])
+    assert small.hyperparameters()["lengthscale_m"] == large.hyperparameters()["lengthscale_m"]
+    assert np.array_equal(small.predict(X_query).mean, large.predict(X_query).mean)

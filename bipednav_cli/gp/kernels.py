@@ -6,8 +6,8 @@ helper `gram(kernel, X1, X2)` vmaps that formula into a matrix, so a new kernel 
 a matrix routine. Positive hyperparameters are listed in `positive` (optimised through a softplus)
 or `log_positive` (optimised as logarithms); see `transforms.py`.
 
-Inputs are the scaled coordinates of `scaling.InputScaler` (world metres divided by the half-span
-of the terrain), outputs standardised; `regressor.py` converts hyperparameters back to metres.
+Inputs are the scaled coordinates of `scaling.InputScaler` (world metres about the terrain's
+centre divided by 10 m, half the paper's map), outputs standardised; `regressor.py` converts hyperparameters back to metres.
 """
 
 from __future__ import annotations

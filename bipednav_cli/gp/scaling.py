@@ -1,4 +1,4 @@
-"""Input scaling from the terrain extent and output standardisation from the prior data."""
+"""Input scaling about the terrain's centre in units of 10 m, and output standardisation from the prior data."""
 
 from __future__ import annotations
 
@@ -7,17 +7,24 @@ from typing import NamedTuple
 import numpy as np
 
 
+INPUT_UNIT_M = 10.0
+"""The length one scaled input unit stands for: half the side of the paper's 20 m map."""
+
+
 class InputScaler(NamedTuple):
-    """x_scaled = (x_m - centre_m) / half_span_m: the extent maps into [-1, 1] isotropically."""
+    """x_scaled = (x_m - centre_m) / half_span_m, isotropically."""
 
     centre_m: np.ndarray
     half_span_m: float
 
     @classmethod
-    def from_extent(cls, extent_m: tuple[float, float, float, float]) -> "InputScaler":
-        """Centre and half the larger side of (x_min, x_max, y_min, y_max)."""
+    def from_extent(cls, extent_m: tuple[float, float, float, float], unit_m: float = INPUT_UNIT_M) -> "InputScaler":
+        """The centre of (x_min, x_max, y_min, y_max) and a fixed `unit_m` (10 m): the paper's
+        20 m map goes onto [-1, 1]^2, and on a map of any other size the kernels' settings
+        (initial and fixed lengthscales in scaled units) keep their length in metres, so a
+        100 m map is not smoothed five times as coarsely."""
         x0, x1, y0, y1 = extent_m
-        return cls(np.array([(x0 + x1) / 2, (y0 + y1) / 2]), max(x1 - x0, y1 - y0) / 2)
+        return cls(np.array([(x0 + x1) / 2, (y0 + y1) / 2]), float(unit_m))
 
     def __call__(self, X_m: np.ndarray) -> np.ndarray:
         return (np.asarray(X_m, np.float64)[..., :2] - self.centre_m) / self.half_span_m
