@@ -592,6 +592,14 @@ def ak_pieces(model, data, G) -> dict:
     }
 
 
+
+def host_solve_and_invert(K: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """The forward host call's work on NumPy arrays (`linalg._solve_and_invert_into`): half the
+    log determinant, a = K^-1 y, and an array whose lower triangle holds K^-1."""
+    half_logdet, a, inv = np.empty(()), np.empty_like(y), np.empty_like(K)
+    linalg._solve_and_invert_into(K, y, half_logdet, a, inv)
+    return float(half_logdet), a, inv
+
 def breakdown(args, say) -> dict:
     """Where one of our iterations goes: the pieces of value_and_grad timed apart.
 
@@ -634,7 +642,7 @@ def breakdown(args, say) -> dict:
             K = ready(gram_f(model, data))
             Knp = np.asarray(K)
             yn = np.asarray(data.y * data.mask)
-            _, a, lower_inv = linalg._solve_and_invert_host(Knp, yn)
+            _, a, lower_inv = host_solve_and_invert(Knp, yn)
             G = jnp.asarray(0.5 * (np.tril(lower_inv) + np.tril(lower_inv, -1).T - np.outer(a, a)))
             U = lapack.dpotrf(Knp.T, lower=0, clean=1, overwrite_a=0)[0]
             exe = fit.lower(model, data, None, iterations=1).compile()
@@ -644,7 +652,7 @@ def breakdown(args, say) -> dict:
                 "value_and_grad (no optax)": lambda: ready(loss_grad(model, data)),
                 "gram forward (masked)": lambda: ready(gram_f(model, data)),
                 "gram VJP (fwd+bwd)": lambda: ready(gram_vjp(model, data, G)),
-                "host: potrf+potrs+potri (numpy, no XLA)": lambda: linalg._solve_and_invert_host(Knp, yn),
+                "host: potrf+potrs+potri (numpy, no XLA)": lambda: host_solve_and_invert(Knp, yn),
                 "host: potrf only": lambda: lapack.dpotrf(Knp.T, lower=0, clean=1, overwrite_a=0),
                 "host: potri only": lambda: lapack.dpotri(U, lower=0, overwrite_c=0),
                 "nll forward callback (potrf+potrs) via XLA": lambda: ready(nll_fwd_only(K, data)),

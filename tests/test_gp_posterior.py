@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.linalg import lapack
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF as SkRBF, ConstantKernel, WhiteKernel
 
@@ -454,3 +455,29 @@ def test_mlp_weights_take_their_own_learning_rate(fit_data):
     assert float(frozen.noise_variance) != float(model.noise_variance)
     moved = fit(model, fit_data, iterations=ITERATIONS).model  # the default lr_mlp moves them
     assert not trees_identical(moved.kernel.mlp, model.kernel.mlp)
+
+
+@pytest.mark.parametrize("case", ["positive definite", "rank 3 (jitter)", "nan (eigen fallback)"])
+def test_factor_in_the_result_buffer_is_the_factor_bit_for_bit(case):
+    """The host calls factorise in XLA's result buffer (`_upper_factor(K, out=...)`, and
+    `cholesky` inside jit): the same bits as a factor into a new array, on every path of the
+    jitter ladder; K itself is never written."""
+    rng = np.random.default_rng(4)
+    A = rng.standard_normal((9, 9))
+    K = {"positive definite": A @ A.T + np.eye(9), "rank 3 (jitter)": A[:, :3] @ A[:, :3].T,
+         "nan (eigen fallback)": np.where(np.eye(9, dtype=bool), np.nan, A @ A.T)}[case]
+    kept = K.copy()
+    fresh = linalg._upper_factor(K)
+    buffer = np.full((9, 9), 7.0)
+    into = linalg._upper_factor(K, out=buffer.T)
+    assert np.shares_memory(into, buffer) and np.array_equal(into, fresh, equal_nan=True)
+    assert np.array_equal(K, kept, equal_nan=True)
+    assert np.array_equal(np.asarray(jax.jit(linalg.cholesky)(jnp.asarray(K))), fresh.T)
+    h, a, inv = np.empty(()), np.empty(9), np.full((9, 9), 3.0)
+    y = rng.standard_normal(9)
+    linalg._solve_and_invert_into(K, y, h, a, inv)
+    U = np.asfortranarray(fresh)
+    expect_a = lapack.dpotrs(U, y, lower=0)[0]
+    expect_inv = lapack.dpotri(U.copy(order="F"), lower=0)[0]
+    assert np.array_equal(a, expect_a) and float(h) == float(np.sum(np.log(np.diag(U))))
+    assert np.array_equal(np.tril(inv), np.tril(expect_inv.T))

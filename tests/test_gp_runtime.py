@@ -118,7 +118,8 @@ def test_compilation_cache_folder_from_the_environment(monkeypatch, tmp_path):
 def test_host_call_inside_jit_under_vmap_and_its_errors():
     """A `HostCall` computes its NumPy function on XLA's buffers inside jit, maps sequentially
     under vmap, turns an exception into an XLA error that carries its message, rejects a result
-    of the wrong shape and a second target of the same name."""
+    of the wrong shape and a second target of the same name; with `writes_results` the function
+    fills XLA's result buffers itself."""
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -149,3 +150,11 @@ def test_host_call_inside_jit_under_vmap_and_its_errors():
         jax.block_until_ready(jax.jit(lambda a, b: wrong(a, b))(a, b))
     with pytest.raises(ValueError, match="already registered"):
         HostCall("test_runtime_scaled", scaled, same)
+
+    def scaled_into(a, b, out, top):
+        np.multiply(a, b.sum(), out=out)
+        top[...] = a.max()
+
+    into = HostCall("test_runtime_scaled_into", scaled_into, same, writes_results=True)
+    out_into, top_into = jax.jit(lambda a, b: into(a, b))(a, b)
+    assert np.array_equal(out_into, out) and float(top_into) == 5.0

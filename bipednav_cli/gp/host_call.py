@@ -115,15 +115,20 @@ class HostCall:
 
     `result_shapes(*args)` gives the `jax.ShapeDtypeStruct`s of the results for the traced
     arguments; `vmap_method` is `jax.ffi.ffi_call`'s. The results are copied into XLA's buffers
-    with the dtype and shape XLA expects (an error names any mismatch)."""
+    with the dtype and shape XLA expects (an error names any mismatch). With `writes_results`,
+    `fn(*arrays, *results)` instead fills XLA's result buffers itself (writable NumPy views,
+    row-major) and returns nothing: a large result is then computed where it is kept, with no
+    copy. The argument views must never be written."""
 
     _lock = threading.Lock()
     _registered: dict[str, "HostCall"] = {}
 
     def __init__(self, name: str, fn: Callable[..., Sequence[np.ndarray]],
-                 result_shapes: Callable[..., tuple[jax.ShapeDtypeStruct, ...]], vmap_method: str | None = None) -> None:
+                 result_shapes: Callable[..., tuple[jax.ShapeDtypeStruct, ...]], vmap_method: str | None = None,
+                 writes_results: bool = False) -> None:
         self.name = name
         self.fn = fn
+        self.writes_results = writes_results
         self.result_shapes = result_shapes
         self.vmap_method = vmap_method
         self._handler = _HANDLER(self._handle)  # kept alive with the object
@@ -148,6 +153,9 @@ class HostCall:
         try:
             args = [_buffer_array(frame.args.values[i]) for i in range(frame.args.size)]
             outs = [_buffer_array(frame.rets.values[i]) for i in range(frame.rets.size)]
+            if self.writes_results:
+                self.fn(*args, *outs)
+                return None
             results = self.fn(*args)
             if len(results) != len(outs):
                 raise ValueError(f"{self.name}: {len(results)} results for {len(outs)} outputs")

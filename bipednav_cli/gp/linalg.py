@@ -51,8 +51,11 @@ def _blas_threads_for(n: int):
     return _blas_controller().limit(limits=1, user_api="blas")
 
 
-def _upper_factor(K: np.ndarray) -> np.ndarray:
-    """Column-major upper factor U (K = U^T U) of a symmetric K, as an F-ordered array.
+def _upper_factor(K: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Column-major upper factor U (K = U^T U) of a symmetric K, as an F-ordered array: `out`
+    itself when given (an F-ordered float64 array of K's shape, such as the transpose of a
+    C-ordered result buffer: LAPACK then factorises in it, with no copy of K but the one into
+    it), else a new one.
 
     A C-ordered symmetric K is its own transpose, so K.T is the same matrix in column-major
     order and LAPACK works on it without a transposing copy. Jitter escalates along
@@ -65,15 +68,29 @@ def _upper_factor(K: np.ndarray) -> np.ndarray:
         scale = 1.0
     if np.all(np.isfinite(np.diag(K))):
         for jitter in JITTER_LADDER:
-            A = K.T if not jitter else (K + (jitter * scale) * np.eye(n)).T
-            c, info = lapack.dpotrf(A, lower=0, clean=1, overwrite_a=0)
+            if out is None:
+                A = K.T if not jitter else (K + (jitter * scale) * np.eye(n)).T
+                c, info = lapack.dpotrf(A, lower=0, clean=1, overwrite_a=0)
+            else:
+                out[...] = K.T
+                if jitter:
+                    out[np.diag_indices(n)] += jitter * scale  # K + (jitter scale) I, entry by entry
+                c, info = lapack.dpotrf(out, lower=0, clean=1, overwrite_a=1)
             if info == 0 and np.isfinite(c[-1, -1] if n else 0.0):
-                return c
+                return c if out is None else _into(out, c)
     Ks = np.where(np.isfinite(K), K, 0.0)
     w, V = np.linalg.eigh(0.5 * (Ks + Ks.T))
     w = np.maximum(w, 1e-6 * scale)
     _, R = np.linalg.qr((V * np.sqrt(w)).T)
-    return np.asfortranarray(R * np.sign(np.diag(R))[:, None])
+    R = np.asfortranarray(R * np.sign(np.diag(R))[:, None])
+    return R if out is None else _into(out, R)
+
+
+def _into(out: np.ndarray, result: np.ndarray) -> np.ndarray:
+    """`out`, holding `result` (copied unless LAPACK already worked in place)."""
+    if not np.shares_memory(out, result):
+        out[...] = result
+    return out
 
 
 def cholesky_np(K: np.ndarray) -> np.ndarray:
@@ -82,8 +99,15 @@ def cholesky_np(K: np.ndarray) -> np.ndarray:
         return _upper_factor(K).T
 
 
-_CHOLESKY = HostCall("bipednav_cholesky", lambda K: (cholesky_np(K),),
-                     lambda K: (jax.ShapeDtypeStruct(K.shape, K.dtype),), vmap_method="sequential")
+def _cholesky_into(K: np.ndarray, L_out: np.ndarray) -> None:
+    """`cholesky_np(K)` factorised in the C-ordered result buffer L_out (whose transpose holds
+    the column-major upper factor), with no copy but K's into it."""
+    with _blas_threads_for(K.shape[0]):
+        _upper_factor(K, out=L_out.T)
+
+
+_CHOLESKY = HostCall("bipednav_cholesky", _cholesky_into, lambda K: (jax.ShapeDtypeStruct(K.shape, K.dtype),),
+                     vmap_method="sequential", writes_results=True)
 
 
 def cholesky(K: jax.Array) -> jax.Array:
@@ -104,13 +128,16 @@ def _solve_host(K, y):
     return np.sum(np.log(np.diag(U))), a
 
 
-def _solve_and_invert_host(K, y):
+def _solve_and_invert_into(K, y, half_logdet_out, a_out, inv_out):
+    """potrf, potrs and potri in XLA's result buffers: the factor and then K^-1 are worked out
+    in inv_out's memory (its transpose is column-major), so the n x n result costs one copy of
+    K and none of the inverse. inv_out's lower triangle ends up holding K^-1."""
     with _blas_threads_for(K.shape[0]):
-        U = _upper_factor(K)
+        U = _upper_factor(K, out=inv_out.T)
         a, _ = lapack.dpotrs(U, np.asarray(y, np.float64), lower=0)
-        half_logdet = np.sum(np.log(np.diag(U)))
-        inv, _ = lapack.dpotri(U, lower=0, overwrite_c=1)  # overwrites U
-    return half_logdet, a, inv.T  # C-ordered; its lower triangle holds K^-1
+        half_logdet_out[...] = np.sum(np.log(np.diag(U)))
+        a_out[...] = a
+        _into(inv_out.T, lapack.dpotri(U, lower=0, overwrite_c=1)[0])  # potri overwrites U
 
 
 def _shapes(K, y, with_inverse):
@@ -120,8 +147,8 @@ def _shapes(K, y, with_inverse):
 
 
 _SOLVE = HostCall("bipednav_nll_solve", _solve_host, lambda K, y: _shapes(K, y, False))
-_SOLVE_AND_INVERT = HostCall("bipednav_nll_solve_and_invert", _solve_and_invert_host,
-                             lambda K, y: _shapes(K, y, True))
+_SOLVE_AND_INVERT = HostCall("bipednav_nll_solve_and_invert", _solve_and_invert_into,
+                             lambda K, y: _shapes(K, y, True), writes_results=True)
 
 
 def _nll(half_logdet, a, y, n_points):
