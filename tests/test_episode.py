@@ -182,6 +182,9 @@ def test_a_retrain_predicts_the_map_within_its_window_and_keeps_the_rest(rolling
     from bipednav_cli.gp.regressor import TerrainGP
 
     assert map_window(rolling, np.array([-9.5, 9.5]), 20.0) is None
+    for past_the_edge in ([10.01, 0.0], [-10.4, -12.0], [3.0, 10.3]):
+        assert map_window(rolling, np.array(past_the_edge), 20.0) is None
+    assert map_window(rolling, np.array([12.0, 0.0]), 3.0) == (7.0, 13.0, -3.0, 3.0)
     assert map_window(rolling, np.array([1.0, -2.0]), None) is None
     assert map_window(rolling, np.array([1.0, -2.0]), 3.0) == (-2.0, 4.0, -5.0, 1.0)
     cfg = _config("rbf")

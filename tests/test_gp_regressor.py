@@ -409,3 +409,20 @@ def test_inputs_are_scaled_in_tens_of_metres_whatever_the_map_size(terrain):
         gp.fit(X[:N_PRIOR], z[:N_PRIOR])
     assert small.hyperparameters()["lengthscale_m"] == large.hyperparameters()["lengthscale_m"]
     assert np.array_equal(small.predict(X_query).mean, large.predict(X_query).mean)
+
+
+def test_clearing_the_box_then_adding_conditions_on_everything(terrain):
+    """A factor made within a box is not extended as if it held every observation: after
+    `condition_within(None)`, `add` conditions again on all of them, as a GP that never had a
+    box does."""
+    X, z, X_query = terrain
+    boxed, plain = (TerrainGP(_config("rbf"), EXTENT_M, SEED) for _ in range(2))
+    boxed.condition_within((0.0, 10.0, 0.0, 20.0))
+    for gp in (boxed, plain):
+        gp.fit(X[:N_PRIOR], z[:N_PRIOR])
+    boxed.model = plain.model
+    boxed.condition_within(None)
+    for gp in (boxed, plain):
+        gp.add(X[N_PRIOR:], z[N_PRIOR:])
+    assert_allclose(boxed.predict(X_query).mean, plain.predict(X_query).mean)
+    assert_allclose(boxed.predict(X_query).var, plain.predict(X_query).var)

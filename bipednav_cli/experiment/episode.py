@@ -289,13 +289,16 @@ def stance_footholds(terrain: Terrain, start: np.ndarray, foot_offset_m: float) 
 
 def map_window(terrain: Terrain, centre_xy: np.ndarray,
                half_side_m: float | None) -> tuple[float, float, float, float] | None:
-    """The square (x_min, x_max, y_min, y_max) of half-side `half_side_m` around `centre_xy`, or
-    None when it holds the whole of the terrain's extent (or `half_side_m` is None)."""
+    """The square (x_min, x_max, y_min, y_max) of half-side `half_side_m` around `centre_xy`
+    (moved onto the terrain's extent first: an apex a foot past the edge is still beside the
+    map), or None when it holds the whole of the extent (or `half_side_m` is None): always so
+    for a half-side at least the map's larger side."""
     if half_side_m is None:
         return None
-    cx, cy = float(centre_xy[0]), float(centre_xy[1])
-    box = (cx - half_side_m, cx + half_side_m, cy - half_side_m, cy + half_side_m)
     x0, x1, y0, y1 = terrain.extent_m
+    cx = min(max(float(centre_xy[0]), x0), x1)
+    cy = min(max(float(centre_xy[1]), y0), y1)
+    box = (cx - half_side_m, cx + half_side_m, cy - half_side_m, cy + half_side_m)
     if box[0] <= x0 and box[1] >= x1 and box[2] <= y0 and box[3] >= y1:
         return None
     return box

@@ -144,13 +144,13 @@ class HostCall:
 
     def _handle(self, frame_pointer) -> int | None:
         frame = frame_pointer.contents
-        ext = frame.extension_start
-        if ext and ext.contents.type == _METADATA_EXTENSION:
-            metadata = ctypes.cast(ext, ctypes.POINTER(_MetadataExtension)).contents.metadata.contents
-            metadata.api_version.major_version, metadata.api_version.minor_version = FFI_API_VERSION
-            metadata.traits = 0
-            return None
         try:
+            ext = frame.extension_start
+            if ext and ext.contents.type == _METADATA_EXTENSION:
+                metadata = ctypes.cast(ext, ctypes.POINTER(_MetadataExtension)).contents.metadata.contents
+                metadata.api_version.major_version, metadata.api_version.minor_version = FFI_API_VERSION
+                metadata.traits = 0
+                return None
             args = [_buffer_array(frame.args.values[i]) for i in range(frame.args.size)]
             outs = [_buffer_array(frame.rets.values[i]) for i in range(frame.rets.size)]
             if self.writes_results:
@@ -158,11 +158,11 @@ class HostCall:
                 return None
             results = self.fn(*args)
             if len(results) != len(outs):
-                raise ValueError(f"{self.name}: {len(results)} results for {len(outs)} outputs")
+                raise ValueError(f"{len(results)} results for {len(outs)} outputs")
             for out, result in zip(outs, results):
                 result = np.asarray(result)
                 if result.shape != out.shape:
-                    raise ValueError(f"{self.name}: a result of shape {result.shape} for an output of {out.shape}")
+                    raise ValueError(f"a result of shape {result.shape} for an output of {out.shape}")
                 out[...] = result
             return None
         except Exception as exc:  # any failure becomes an XLA error, never a crash of the process

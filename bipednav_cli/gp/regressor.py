@@ -104,6 +104,8 @@ class TerrainGP:
         self._box: np.ndarray | None = None
         """(lo_x, lo_y, hi_x, hi_y) in scaled inputs: the exact or sparse posterior conditions on
         the observations inside it alone (`condition_within`); None: on all of them."""
+        self._factored_box: np.ndarray | None = None
+        """The box the current posterior was conditioned within (None: all observations)."""
         self._clusters: dict[bytes, Clusters] = {}
         self._compiled = _Compiled()
         self._fit_s = 0.0
@@ -246,6 +248,7 @@ class TerrainGP:
         return jnp.asarray(self._Z)
 
     def _condition(self) -> None:
+        self._factored_box = self._box
         if self.config.sparse:
             self._post = self._compiled(_condition_sparse_jit, self.model, self._data, jnp.asarray(self._Z))
             self._L = None
@@ -258,7 +261,8 @@ class TerrainGP:
         """Condition on new observations without changing hyperparameters.
 
         Exact: the Cholesky factor is extended in O(n^2 k) (see `exact.extend_factor`); with a
-        `condition_within` box, and sparse, the posterior is conditioned again (O(n^3), O(n m^2))."""
+        `condition_within` box (or a factor made within one), and sparse, the posterior is
+        conditioned again (O(n^3), O(n m^2))."""
         self._require_fitted()
         X_m, z_m = _check_xy(X_m, z_m)
         k = len(z_m)
@@ -270,7 +274,7 @@ class TerrainGP:
         n_old = len(self._y)
         self._X = np.concatenate([self._X, Xs])
         self._y = np.concatenate([self._y, ys])
-        if self.config.sparse or self._box is not None:
+        if self.config.sparse or self._box is not None or self._factored_box is not None:
             self._data = self._padded()
             self._condition()
         else:
