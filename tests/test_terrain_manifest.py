@@ -136,3 +136,25 @@ def test_a_task_off_its_terrain_names_the_manifest(tmp_path, monkeypatch):
     with pytest.raises(TerrainError) as excinfo:
         load_named("mesa")
     one_line_error(excinfo, str(tmp_path / MANIFEST_NAME), "'mesa'", "goal (-3.5, 14) lies outside")
+
+
+def test_side_m_makes_a_larger_map_at_the_papers_spacing(tmp_path, monkeypatch):
+    """An entry's optional side_m lays the file over a square of that side centred on the
+    origin, side_m / 0.4 nodes a side; an entry without it keeps the paper's 20 m map."""
+    (tmp_path / MANIFEST_NAME).write_text(ENTRY + "    side_m: 100\n" + ENTRY.replace("terrains:\n", "")
+                                          .replace("mesa", "butte").replace("a flat butte", "a butte"))
+    z = np.random.default_rng(0).uniform(0.0, 0.5, (250, 250))
+    np.save(tmp_path / "mesa.npy", z)
+    np.save(tmp_path / "butte.npy", z)
+    monkeypatch.setenv(registry.ENV_VAR, str(tmp_path))
+    big = load_named("mesa")
+    assert big.shape == (250, 250) and big.extent_m == (-50.0, 50.0, -50.0, 50.0)
+    assert np.allclose(big.elevation_m, z)
+    assert big.default_goal == (-3.5, 4.0)
+    small = load_named("butte")
+    assert small.shape == (50, 50) and small.extent_m == (-10.0, 10.0, -10.0, 10.0)
+    for bad, needle in (("0.5", "side_m must be at least 0.8 m"), ("wide", "side_m must hold finite numbers")):
+        (tmp_path / MANIFEST_NAME).write_text(ENTRY + f"    side_m: {bad}\n")
+        with pytest.raises(TerrainError) as excinfo:
+            load_named("mesa")
+        one_line_error(excinfo, str(tmp_path / MANIFEST_NAME), needle)

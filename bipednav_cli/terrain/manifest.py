@@ -12,6 +12,9 @@ angles in degrees in the file and radians in code:
         start: [-5.0, -6.0]        # x, y in metres
         heading_deg: 45            # the robot's heading at the start, counter-clockwise from +x
         goal: [6.0, 6.0]           # x, y in metres
+        side_m: 100                # optional: the map is this square, centred on the origin,
+                                   # at the paper's 0.4 m grid (side_m / 0.4 nodes a side);
+                                   # without it, the paper's 20 m map of 50 x 50 nodes
 
 `registry.load_named` applies the entry of the manifest in the resolved file's folder (`with_task`);
 a terrain with no entry keeps `Terrain`'s generic default start and goal. A malformed manifest, or
@@ -33,7 +36,12 @@ from .grid import Terrain
 MANIFEST_NAME = "manifest.yaml"
 """The file name of a folder's manifest."""
 ENTRY_KEYS = ("description", "start", "heading_deg", "goal")
-"""The keys every manifest entry has, no more."""
+"""The keys every manifest entry has."""
+OPTIONAL_KEYS = ("side_m",)
+"""The keys an entry may add."""
+GRID_SPACING_M = 0.4
+"""The paper's grid spacing, near enough (20 m over 50 nodes): a `side_m` map has
+round(side_m / GRID_SPACING_M) nodes a side."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,6 +56,24 @@ class TerrainTask:
     """(x, y) of the goal, metres."""
     description: str
     """One line describing the terrain."""
+    side_m: float | None = None
+    """The side of the square map, centred on the origin; None: the paper's 20 m."""
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float] | None:
+        """(x_min, x_max, y_min, y_max) of a `side_m` map, or None."""
+        if self.side_m is None:
+            return None
+        half = self.side_m / 2
+        return (-half, half, -half, half)
+
+    @property
+    def grid(self) -> tuple[int, int] | None:
+        """(ny, nx) = round(side_m / GRID_SPACING_M) nodes a side, or None."""
+        if self.side_m is None:
+            return None
+        n = max(2, int(round(self.side_m / GRID_SPACING_M)))
+        return (n, n)
 
     @property
     def start(self) -> tuple[float, float, float]:
@@ -96,20 +122,26 @@ def _entry(path: Path, name: str, entry: Any) -> TerrainTask:
     if not isinstance(entry, dict):
         raise _malformed(path, f"terrain {name!r}: expected a mapping with {', '.join(ENTRY_KEYS)}")
     missing = [key for key in ENTRY_KEYS if key not in entry]
-    unknown = [str(key) for key in entry if key not in ENTRY_KEYS]
+    unknown = [str(key) for key in entry if key not in ENTRY_KEYS + OPTIONAL_KEYS]
     if missing or unknown:
         wrong = [f"{kind} {', '.join(keys)}" for kind, keys in (("missing", missing), ("unknown", unknown))
                  if keys]
-        raise _malformed(path, f"terrain {name!r}: {'; '.join(wrong)} (keys: {', '.join(ENTRY_KEYS)})")
+        raise _malformed(path, f"terrain {name!r}: {'; '.join(wrong)} (keys: {', '.join(ENTRY_KEYS)}; optional: {', '.join(OPTIONAL_KEYS)})")
     description = entry["description"]
     if not isinstance(description, str) or not description.strip() or "\n" in description.strip():
         raise _malformed(path, f"terrain {name!r}: description must be one non-empty line")
     heading_deg = _number(path, name, "heading_deg", entry["heading_deg"])
+    side_m = None
+    if "side_m" in entry:
+        side_m = _number(path, name, "side_m", entry["side_m"])
+        if not side_m >= 2 * GRID_SPACING_M:
+            raise _malformed(path, f"terrain {name!r}: side_m must be at least {2 * GRID_SPACING_M:g} m")
     return TerrainTask(
         start_xy=_point(path, name, "start", entry["start"]),
         heading_rad=math.radians(heading_deg),
         goal_xy=_point(path, name, "goal", entry["goal"]),
         description=description.strip(),
+        side_m=side_m,
     )
 
 

@@ -103,13 +103,17 @@ def resolve(name_or_path: str | Path) -> Path:
 
 def load_named(name_or_path: str | Path, **kwargs) -> Terrain:
     """`load_terrain(resolve(name_or_path), name=..., **kwargs)`, named after the registry entry,
-    with the task of its folder's manifest (`manifest_entry`) when it has one.
+    with the task of its folder's manifest (`manifest_entry`) when it has one: its start, goal
+    and description, and with a `side_m` its map's size (the grid and extent, unless given).
 
     `load_named(name, rescale=True)` min-maxes an array terrain (.npy, .csv) to 0 to 0.5 m."""
     path = resolve(name_or_path)
     kwargs.setdefault("name", terrain_stem(path))
-    terrain = load_terrain(path, **kwargs)
     task = manifest_entry(path)
+    if task is not None and task.side_m is not None:
+        kwargs.setdefault("grid", task.grid)
+        kwargs.setdefault("extent_m", task.extent_m)
+    terrain = load_terrain(path, **kwargs)
     if task is None:
         return terrain
     return with_task(terrain, task, path.parent / MANIFEST_NAME)
