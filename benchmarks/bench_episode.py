@@ -73,8 +73,7 @@ def fresh_episode(name: str, kernel: str, seed: int, overrides: list[str], cache
 
 def run_study(names: tuple[str, ...], seeds: int, out: Path, jobs: int | None) -> None:
     """Time `bipednav benchmark` + `bipednav report` end to end, as a user runs them."""
-    exe = Path(sys.executable).with_name("bipednav")
-    cmd = [str(exe), "benchmark", "--kernel", "all", *(a for n in names for a in ("--terrain", n)),
+    cmd = [str(BIPEDNAV), "benchmark", "--kernel", "all", *(a for n in names for a in ("--terrain", n)),
            "--seeds", str(seeds), "--protocol", "fixed", "--executor", "local", "--out", str(out)]
     if jobs:
         cmd += ["--jobs", str(jobs)]
@@ -82,7 +81,7 @@ def run_study(names: tuple[str, ...], seeds: int, out: Path, jobs: int | None) -
     subprocess.run(cmd, check=False)
     sweep_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    report = subprocess.run([str(exe), "report", str(out)], capture_output=True, text=True, check=False)
+    report = subprocess.run([str(BIPEDNAV), "report", str(out)], capture_output=True, text=True, check=False)
     report_s = time.perf_counter() - t0
     print(report.stdout)
     print(f"study: {3 * len(names) * seeds} runs in {sweep_s:.0f} s ({sweep_s / 60:.1f} min) on {os.cpu_count()} cores; "

@@ -596,6 +596,8 @@ def ak_pieces(model, data, G) -> dict:
 def host_solve_and_invert(K: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """The forward host call's work on NumPy arrays (`linalg._solve_and_invert_into`): half the
     log determinant, a = K^-1 y, and an array whose lower triangle holds K^-1."""
+    from bipednav_cli.gp import linalg
+
     half_logdet, a, inv = np.empty(()), np.empty_like(y), np.empty_like(K)
     linalg._solve_and_invert_into(K, y, half_logdet, a, inv)
     return float(half_logdet), a, inv

@@ -36,7 +36,6 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-RESOLUTION_M = 0.4
 START = (-5.0, -6.0, np.pi / 4)
 GOAL = (6.0, 6.0)
 HILL_DENSITY_PER_M2 = 22.5 / 400.0
@@ -49,10 +48,11 @@ def hills_at_scale(side_m: float, seed: int):
     stream with a traversable route from START to GOAL."""
     from bipednav_cli.seeding import rng
     from bipednav_cli.terrain.grid import Terrain
+    from bipednav_cli.terrain.manifest import GRID_SPACING_M
     from bipednav_cli.terrain.synthetic import Z_SAFE, feasible_path_exists
 
     gen = rng(seed, "bench_scale")
-    n = int(round(side_m / RESOLUTION_M))
+    n = int(round(side_m / GRID_SPACING_M))  # as a manifest's side_m lays a map out
     half = side_m / 2
     axis = np.linspace(-half, half, n)
     x, y = np.meshgrid(axis, axis)

@@ -29,7 +29,6 @@ FFI_API_VERSION = (0, 1)
 call frame and buffer layout, which later minor versions only extend."""
 
 _METADATA_EXTENSION = 1
-_BUFFER = 1
 _ERROR_INTERNAL = 13
 _DTYPES = {12: np.float64, 11: np.float32, 4: np.int32, 5: np.int64}
 """XLA_FFI_DataType codes of the types a host function may take or return."""

@@ -72,7 +72,7 @@ class TerrainTask:
         """(ny, nx) = round(side_m / GRID_SPACING_M) nodes a side, or None."""
         if self.side_m is None:
             return None
-        n = max(2, int(round(self.side_m / GRID_SPACING_M)))
+        n = int(round(self.side_m / GRID_SPACING_M))
         return (n, n)
 
     @property
@@ -126,7 +126,8 @@ def _entry(path: Path, name: str, entry: Any) -> TerrainTask:
     if missing or unknown:
         wrong = [f"{kind} {', '.join(keys)}" for kind, keys in (("missing", missing), ("unknown", unknown))
                  if keys]
-        raise _malformed(path, f"terrain {name!r}: {'; '.join(wrong)} (keys: {', '.join(ENTRY_KEYS)}; optional: {', '.join(OPTIONAL_KEYS)})")
+        raise _malformed(path, f"terrain {name!r}: {'; '.join(wrong)} "
+                               f"(keys: {', '.join(ENTRY_KEYS)}; optional: {', '.join(OPTIONAL_KEYS)})")
     description = entry["description"]
     if not isinstance(description, str) or not description.strip() or "\n" in description.strip():
         raise _malformed(path, f"terrain {name!r}: description must be one non-empty line")
