@@ -99,12 +99,17 @@ class MujocoSimulator:
             return Execution(self.name, (), n_planned, time.perf_counter() - t0, 0.0)
         if carried is not None:
             robot = carried
-            robot.carry_on(self._apexes[self._resume_at], plan, terrain)
+            start_time_s = float(self._apexes[self._resume_at][0].time)
+            failure = robot.carry_on(self._apexes[self._resume_at], plan, terrain, limits)
+            if failure is not None:
+                self.forget_state()
+                return Execution(self.name, (failure,), n_planned, time.perf_counter() - t0,
+                                 float(robot.data.time) - start_time_s)
         else:
             spec = terrain_hfield_spec(terrain, self.config.hfield_resolution_m)
             robot = self._robot(spec, hfield_data(terrain, spec))
             robot.place(plan, terrain, self._perturbation(seed))
-        start_time_s = float(robot.data.time)
+            start_time_s = float(robot.data.time)
         sensors, lay = robot.data.sensordata, robot.layout
         start_com = tuple(float(v) for v in sensors[lay.com: lay.com + 3])
         start_velocity = tuple(float(v) for v in sensors[lay.com_velocity: lay.com_velocity + 3])

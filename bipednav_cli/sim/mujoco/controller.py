@@ -68,6 +68,11 @@ class GaitState:
     previous_targets: tuple[float, ...] = ()
     """Last tick's hip (roll, pitch) targets of the swing leg, then of the stance leg, and the
     swing slide target: their finite differences are the servos' velocity feedforward."""
+    mirrored: bool = False
+    """The gait runs in the robot's mirrored frame: turned by pi about the vertical, the legs'
+    names swapped (`body_side`). The biped is symmetric under that map, so walking backward is
+    the forward gait in this frame: the sides and headings of the state and plan are the
+    mirrored frame's, and only the sensors and servos are the body's."""
 
 
 class SensorLayout:
@@ -87,6 +92,11 @@ class SensorLayout:
         self.touch = {s: adr(c.touch_sensor(s)) for s in c.SIDES}
         self.q = {s: [adr(f"{c.joint_name(s, j)}_q") for j in c.LEG_JOINTS] for s in c.SIDES}
         self.qd = {s: [adr(f"{c.joint_name(s, j)}_qd") for j in c.LEG_JOINTS] for s in c.SIDES}
+
+
+def body_side(side: str, mirrored: bool) -> str:
+    """The body's leg that plays `side` in the gait: the other one in the mirrored frame."""
+    return _other(side) if mirrored else side
 
 
 def _smooth(u: float) -> float:
@@ -130,7 +140,7 @@ class WalkController:
         swing = _other(stance)
         f = self.layout.foot[swing]
         start = (sensors[f], sensors[f + 1], sensors[f + 2])
-        fa = self.layout.foot[stance]
+        fa = self.layout.foot[stance]  # a walk starts in the body's own frame
         ground = terrain.height_at(sensors[fa], sensors[fa + 1])
         self.state = GaitState(0, stance, time_s, ground, start, 0.0, start)
         self.plan_swing()
@@ -139,7 +149,7 @@ class WalkController:
 
     def apply_gains(self) -> None:
         """Write the stance and swing servo gains of the current gait state into the model."""
-        stance = self.state.stance_side
+        stance = body_side(self.state.stance_side, self.state.mirrored)
         for side in c.SIDES:
             gains = self.config.stance_gains if side == stance else self.config.swing_gains
             for i, kp, kd in zip(self.actuators[side], gains.kp, gains.kd):
@@ -168,14 +178,20 @@ class WalkController:
         cfg, tr, st, lay = self.config, self.track, self.state, self.layout
         k = st.stance_index
         stance, swing = st.stance_side, _other(st.stance_side)
+        # The body's legs playing stance and swing, and the sign of a hip roll or pitch angle
+        # in the gait's frame (both flip in the mirrored frame; yaw and slide do not).
+        stance_body, swing_body = (swing, stance) if st.mirrored else (stance, swing)
+        flip = -1.0 if st.mirrored else 1.0
         w = self.omega
 
         cx, cy, cz = s[lay.com], s[lay.com + 1], s[lay.com + 2]
         vx, vy, vz = s[lay.com_velocity], s[lay.com_velocity + 1], s[lay.com_velocity + 2]
         tq = lay.torso_quat
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_rows(s[tq], s[tq + 1], s[tq + 2], s[tq + 3])
+        if st.mirrored:  # the torso frame turned by pi about its own vertical
+            r00, r01, r10, r11, r20, r21 = -r00, -r01, -r10, -r11, -r20, -r21
         yaw = math.atan2(r10, r00)
-        fa = lay.foot[stance]
+        fa = lay.foot[stance_body]
         fx, fy, fz = s[fa], s[fa + 1], s[fa + 2]
 
         t_swing = tr.swing_time_s[k]
@@ -214,7 +230,7 @@ class WalkController:
             side_sign = c.SIDE_SIGN[swing]
             fwd = (gx - fx) * hx + (gy - fy) * hy
             lat = side_sign * (-(gx - fx) * hy + (gy - fy) * hx)
-            fwd = min(max(fwd, cfg.step_forward_range_m[0]), cfg.step_forward_range_m[1])
+            fwd = min(max(fwd, tr.forward_range_m[0]), tr.forward_range_m[1])
             lat = min(max(lat, cfg.step_lateral_range_m[0]), cfg.step_lateral_range_m[1])
             gx = fx + fwd * hx - side_sign * lat * hy
             gy = fy + fwd * hy + side_sign * lat * hx
@@ -240,7 +256,7 @@ class WalkController:
             pz_des = gz - cfg.late_descent_m_s * (elapsed - t_swing)
 
         # Swing leg: inverse kinematics in the actual torso frame, hip yaw held at zero.
-        ha = lay.hip[swing]
+        ha = lay.hip[swing_body]
         dx, dy, dz = px_des - s[ha], py_des - s[ha + 1], pz_des - s[ha + 2]
         rx = r00 * dx + r10 * dy + r20 * dz
         ry = r01 * dx + r11 * dy + r21 * dz
@@ -250,7 +266,7 @@ class WalkController:
 
         # Stance leg: aim at the foot from an upright torso, yaw towards the heading, slide to
         # the PIPM plane.
-        qa = lay.q[stance]
+        qa = lay.q[stance_body]
         q_yaw, q_slide = s[qa[0]], s[qa[3]]
         hx, hy = math.cos(tr.heading[k]), math.sin(tr.heading[k])
         stance_frac = min(max(elapsed / (t_swing + 1e-9), 0.0), 1.0)
@@ -289,19 +305,19 @@ class WalkController:
 
         ctrl = self._ctrl
         bias = self._bias
-        acts, dofs, kp, kd = self.actuators[swing], self.dofs[swing], cfg.swing_gains.kp, cfg.swing_gains.kd
+        acts, dofs, kp, kd = self.actuators[swing_body], self.dofs[swing_body], cfg.swing_gains.kp, cfg.swing_gains.kd
         ctrl[acts[0]] = bias[dofs[0]] / kp[0]
-        ctrl[acts[1]] = sw_roll + (bias[dofs[1]] + kd[1] * rates[0]) / kp[1]
-        ctrl[acts[2]] = sw_pitch + (bias[dofs[2]] + kd[2] * rates[1]) / kp[2]
+        ctrl[acts[1]] = flip * sw_roll + (bias[dofs[1]] + kd[1] * flip * rates[0]) / kp[1]
+        ctrl[acts[2]] = flip * sw_pitch + (bias[dofs[2]] + kd[2] * flip * rates[1]) / kp[2]
         ctrl[acts[3]] = sw_slide + (bias[dofs[3]] + kd[3] * rates[4]) / kp[3]
-        acts, kp, kd = self.actuators[stance], cfg.stance_gains.kp, cfg.stance_gains.kd
+        acts, kp, kd = self.actuators[stance_body], cfg.stance_gains.kp, cfg.stance_gains.kd
         ctrl[acts[0]] = q_yaw + wrap_angle_at(yaw - yaw_des)
-        ctrl[acts[1]] = st_roll + kd[1] * rates[2] / kp[1]
-        ctrl[acts[2]] = st_pitch + kd[2] * rates[3] / kp[2]
+        ctrl[acts[1]] = flip * st_roll + kd[1] * flip * rates[2] / kp[1]
+        ctrl[acts[2]] = flip * st_pitch + kd[2] * flip * rates[3] / kp[2]
         ctrl[acts[3]] = slide_des + (force + kd[3] * slide_rate) / kp[3]
 
         # Touchdown: the swing foot bears weight late enough in the swing.
-        if phase >= cfg.min_touchdown_phase and s[lay.touch[swing]] > cfg.touchdown_force_n \
+        if phase >= cfg.min_touchdown_phase and s[lay.touch[swing_body]] > cfg.touchdown_force_n \
                 and k + 1 < tr.n_footsteps:
             if st.stance_prediction and cfg.model_error_rate > 0.0:
                 px0, py0, pvx0, pvy0 = st.stance_prediction
@@ -312,12 +328,12 @@ class WalkController:
                 rate = cfg.model_error_rate
                 st.model_error = tuple(old + rate * (new - old) for old, new in zip(st.model_error, measured))
             st.stance_prediction = ()
-            fa = lay.foot[stance]
+            fa = lay.foot[stance_body]
             st.stance_index = k + 1
             st.stance_side = swing
             st.touchdown_time_s = time_s
             st.swing_start = (s[fa], s[fa + 1], s[fa + 2])
-            fa = lay.foot[swing]
+            fa = lay.foot[swing_body]
             st.stance_ground_z_m = self.terrain.height_at(s[fa], s[fa + 1])
             st.previous_time_s = math.nan
             self.plan_swing()

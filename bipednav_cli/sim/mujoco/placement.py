@@ -75,6 +75,9 @@ class PlanTrack:
     """CoM-plane slope of step k - 1 (the CoM is behind footstep k)."""
     slope_after: list[float]
     """CoM-plane slope of step k (the CoM is ahead of footstep k)."""
+    forward_range_m: tuple[float, float]
+    """Reach of the swing foot along the heading from the stance foot
+    (`ControllerConfig.step_forward_range_m` for a plan)."""
 
     @classmethod
     def from_plan(cls, plan: StepPlan, config: ControllerConfig, elapsed_stance_s: float = 0.0) -> "PlanTrack":
@@ -122,4 +125,5 @@ class PlanTrack:
             gain_v_lateral=pad(kv_l, 0.0),
             slope_before=[0.0] + list(map(float, slope)),
             slope_after=list(map(float, slope)) + [0.0],
+            forward_range_m=config.step_forward_range_m,
         )

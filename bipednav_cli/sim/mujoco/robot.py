@@ -34,14 +34,26 @@ import numpy as np
 
 from ...errors import ConfigError
 from ...locomotion import SafetyLimits, StepPlan
+from ...locomotion.features import wrap_angle_at
 from ...terrain import Terrain
 from ..protocol import StepOutcome, lateral_deviation_m
 from . import constants as c
-from .controller import WalkController
+from .controller import WalkController, body_side
+from .reversal import bounce_track, retimed
 from .controller_config import ControllerConfig
 from .kinematics import leg_angles, rotation_rows
 from .model import HfieldSpec
 from .placement import PlanTrack
+
+
+_LATE = "fell: the swing foot did not land on"
+
+def _other_side(side: str) -> str:
+    return "right" if side == "left" else "left"
+
+
+TURN_ABOUT_MAX_S = 3.0
+"""A turn-about still under way this long after it began counts as a fall."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,12 +188,10 @@ class Robot:
         """Walk until apex `last_apex` is reached, appending one outcome per step ended; False
         when the walk stopped early (fall, untraversable foothold)."""
         mj, m, d = self.mujoco, self.model, self.data
-        ctl, lay = self.controller, self.layout
+        ctl = self.controller
         nstep = self.config.control_substeps
         sensordata = d.sensordata
         dt = m.opt.timestep
-        min_height, cos_max_tilt = self.config.min_torso_height_m, self.cos_max_tilt
-        tq, ta = lay.torso_quat, lay.torso_position
         while self.watch.step < last_apex:
             t_expected = d.time + nstep * dt
             mj.mj_step(m, d, nstep)
@@ -190,25 +200,14 @@ class Robot:
             t = d.time - dt
             if frame is not None:
                 frame(d.time)
-            st = ctl.state
-            fz = s[lay.foot[st.stance_side] + 2]
-            qx, qy = s[tq + 1], s[tq + 2]
-            up = 1.0 - 2.0 * (qx * qx + qy * qy)
-            reason = ""
-            if not (abs(d.time - t_expected) < 0.5 * dt and all(map(math.isfinite, s))):
-                reason = "the simulation became numerically invalid"
-            elif s[ta + 2] - fz < min_height:
-                reason = f"fell: torso {s[ta + 2] - fz:.2f} m above the stance foot"
-            elif up < cos_max_tilt:
-                reason = f"fell: torso tilted {math.degrees(math.acos(max(-1.0, min(1.0, up)))):.0f} deg"
-            elif ctl.swing_overdue(t):
+            reason = self._fall_reason(s, t, t_expected)
+            if reason:
+                st = ctl.state
                 gx, gy, _ = st.target
-                if not self.terrain.contains_at(gx, gy):
+                if reason.startswith(_LATE) and not self.terrain.contains_at(gx, gy):
                     self.watch.untraversable = f"step {self.watch.step} lands off the map"
                     outcomes.append(self._outcome(fell=False, reason=self.watch.untraversable, t=t))
                     return False
-                reason = f"fell: the swing foot did not land on footstep {st.stance_index + 1}"
-            if reason:
                 outcomes.append(self._outcome(fell=True, reason=reason, t=t))
                 return False
             landed = ctl.update(t, s)
@@ -229,10 +228,29 @@ class Robot:
                     return False
         return True
 
+    def _fall_reason(self, s: list[float], t: float, t_expected: float) -> str:
+        """Why the robot in the state `s` at `t` has fallen ('' while it walks): a physics step
+        that did not end at `t_expected`, a non-finite state, a torso too low over its stance
+        foot or too tilted, or a swing overdue (the reason then starts with `_LATE`)."""
+        lay, st = self.layout, self.controller.state
+        tq, ta = lay.torso_quat, lay.torso_position
+        fz = s[lay.foot[body_side(st.stance_side, st.mirrored)] + 2]
+        qx, qy = s[tq + 1], s[tq + 2]
+        up = 1.0 - 2.0 * (qx * qx + qy * qy)
+        if not (abs(self.data.time - t_expected) < 0.5 * self.model.opt.timestep and all(map(math.isfinite, s))):
+            return "the simulation became numerically invalid"
+        if s[ta + 2] - fz < self.config.min_torso_height_m:
+            return f"fell: torso {s[ta + 2] - fz:.2f} m above the stance foot"
+        if up < self.cos_max_tilt:
+            return f"fell: torso tilted {math.degrees(math.acos(max(-1.0, min(1.0, up)))):.0f} deg"
+        if self.controller.swing_overdue(t):
+            return f"{_LATE} footstep {st.stance_index + 1}"
+        return ""
+
     def _land(self, w: StepWatch, s: list[float], limits: SafetyLimits | None) -> None:
         """Record the touchdown of step w.step's foot (the new stance foot)."""
         st = self.controller.state
-        fa = self.layout.foot[st.stance_side]
+        fa = self.layout.foot[body_side(st.stance_side, st.mirrored)]
         x, y = s[fa], s[fa + 1]
         w.landed = True
         if self.terrain.contains_at(x, y):
@@ -251,7 +269,8 @@ class Robot:
         k1 = w.step + 1
         theta = float(self.plan.heading[k1])
         hx, hy = math.cos(theta), math.sin(theta)
-        fa = lay.foot[self.controller.state.stance_side]
+        st = self.controller.state
+        fa = lay.foot[body_side(st.stance_side, st.mirrored)]
         cx, cy, cz = s[lay.com], s[lay.com + 1], s[lay.com + 2]
         v_along = s[lay.com_velocity] * hx + s[lay.com_velocity + 1] * hy
         along = (cx - s[fa]) * hx + (cy - s[fa + 1]) * hy
@@ -293,7 +312,7 @@ class Robot:
         if apex is not None:
             tq = self.layout.torso_quat
             r = rotation_rows(*(float(v) for v in self.data.sensordata[tq: tq + 4]))
-            heading = math.atan2(r[3], r[0])
+            heading = math.atan2(r[3], r[0]) + (math.pi if self.controller.state.mirrored else 0.0)
         return StepOutcome(
             index=k, foot=plan.foot[k + 1],
             planned_apex_m=tuple(float(v) for v in planned_apex),
@@ -322,21 +341,92 @@ class Robot:
         saved, state, watch = snapshot
         self._resume(saved, copy.copy(state), copy.copy(watch), plan, terrain, 0.0)
 
-    def carry_on(self, snapshot, plan: StepPlan, terrain: Terrain) -> None:
+    def carry_on(self, snapshot, plan: StepPlan, terrain: Terrain,
+                 limits: SafetyLimits | None = None) -> StepOutcome | None:
         """Go back to `snapshot`, taken at an apex of an earlier plan, and walk `plan` from there:
         the stance foot becomes `plan`'s footstep 0 (its clock kept: the first swing lasts the
-        stance so far plus the plan's t1_0) and the swing under way is aimed at footstep 1."""
+        stance so far plus the plan's t1_0) and the swing under way is aimed at footstep 1. A
+        plan that sets off the other way (its heading 0 more than pi / 2 from the way the robot
+        faces) is walked after a turn-about (`reversal`), in the gait's other frame. Returns
+        None, or the failed outcome of step 0 when the turn-about fell or its bounce foot landed
+        off the map or above z_safe of `limits`."""
         saved, state, _ = snapshot
-        state = dataclasses.replace(state, stance_index=0)
-        time_s = float(saved.time)
-        self._resume(saved, state, StepWatch(step=0, start_time_s=time_s), plan, terrain,
-                     time_s - state.touchdown_time_s)
+        self.mujoco.mj_copyData(self.data, self.model, saved)
+        self.controller.state = copy.copy(state)
+        if abs(wrap_angle_at(float(plan.heading[0]) - self.facing_rad())) > 0.5 * math.pi:
+            failure = self._turn_about(plan, terrain, limits)
+            if failure is not None:
+                return failure
+        state = dataclasses.replace(self.controller.state, stance_index=0)
+        time_s = float(self.data.time)
+        self._track(state, StepWatch(step=0, start_time_s=time_s), plan, terrain, time_s - state.touchdown_time_s)
+        return None
+
+    def facing_rad(self) -> float:
+        """The torso's yaw in the gait's frame (turned by pi in the mirrored frame)."""
+        tq = self.layout.torso_quat
+        r = rotation_rows(*(float(v) for v in self.data.sensordata[tq: tq + 4]))
+        return math.atan2(r[3], r[0]) + (math.pi if self.controller.state.mirrored else 0.0)
+
+    def _turn_about(self, plan: StepPlan, terrain: Terrain, limits: SafetyLimits | None) -> StepOutcome | None:
+        """Walk `reversal.bounce_track` from the state now until the CoM passes over the stance
+        foot the other way, then swap the gait's frame; None, or the failed outcome of `plan`'s
+        step 0 (a fall, or a bounce foot off the map or above z_safe)."""
+        mj, m, d = self.mujoco, self.model, self.data
+        ctl, lay = self.controller, self.layout
+        st = ctl.state
+        self.plan, self.terrain = plan, terrain
+        self.watch = StepWatch(step=0, start_time_s=float(d.time))
+        s = d.sensordata.tolist()
+        heading = self.facing_rad()
+        fa = lay.foot[body_side(st.stance_side, st.mirrored)]
+        ctl.track = bounce_track(st.stance_side, (s[fa], s[fa + 1]), (s[lay.com], s[lay.com + 1]),
+                                 (s[lay.com_velocity], s[lay.com_velocity + 1]), heading, self.config.controller)
+        ctl.terrain = terrain
+        # The bounce swing is a fresh one, from where the swing foot is now.
+        sa = lay.foot[body_side(_other_side(st.stance_side), st.mirrored)]
+        st.stance_index, st.touchdown_time_s, st.swing_start = 0, float(d.time), (s[sa], s[sa + 1], s[sa + 2])
+        st.stance_prediction, st.previous_time_s = (), math.nan
+        ctl.plan_swing()
+        ctl.apply_gains()
+        back_x, back_y = -math.cos(heading), -math.sin(heading)
+        t_end = float(d.time) + TURN_ABOUT_MAX_S
+        dt = m.opt.timestep
+        nstep = self.config.control_substeps
+        while True:
+            t_expected = d.time + nstep * dt
+            mj.mj_step(m, d, nstep)
+            s = d.sensordata.tolist()
+            t = d.time - dt
+            reason = self._fall_reason(s, t, t_expected)
+            if not reason and d.time > t_end:
+                reason = f"fell: the turn-about did not end within {TURN_ABOUT_MAX_S} s"
+            if reason:
+                return self._outcome(fell=True, reason=f"turning about: {reason}", t=t)
+            if ctl.update(t, s):
+                fa = lay.foot[body_side(st.stance_side, st.mirrored)]
+                self._land(self.watch, s, limits)
+                if self.watch.untraversable:
+                    return self._outcome(fell=False, reason=f"turning about: {self.watch.untraversable}", t=t)
+                self.watch.landed = False
+                if st.stance_index == 1:
+                    ctl.track = retimed(ctl.track, (s[fa], s[fa + 1]), (s[lay.com], s[lay.com + 1]),
+                                        (s[lay.com_velocity], s[lay.com_velocity + 1]), self.config.controller.h_apex_m)
+            if st.stance_index == 2 and (s[lay.com] - s[fa]) * back_x + (s[lay.com + 1] - s[fa + 1]) * back_y >= 0.0:
+                break
+        st.mirrored = not st.mirrored
+        st.stance_side = _other_side(st.stance_side)
+        return None
 
     def _resume(self, saved, state, watch: StepWatch, plan: StepPlan, terrain: Terrain,
                 elapsed_stance_s: float) -> None:
-        """The MuJoCo data `saved`, the gait `state` and step `watch`, now tracking `plan` on
-        `terrain` (`PlanTrack.from_plan`'s `elapsed_stance_s`), its swing re-aimed."""
+        """The MuJoCo data `saved`, then `_track`."""
         self.mujoco.mj_copyData(self.data, self.model, saved)
+        self._track(state, watch, plan, terrain, elapsed_stance_s)
+
+    def _track(self, state, watch: StepWatch, plan: StepPlan, terrain: Terrain, elapsed_stance_s: float) -> None:
+        """The gait `state` and step `watch`, now tracking `plan` on `terrain`
+        (`PlanTrack.from_plan`'s `elapsed_stance_s`), its swing re-aimed."""
         self.plan, self.terrain, self.watch = plan, terrain, watch
         ctl = self.controller
         ctl.track = PlanTrack.from_plan(plan, self.config.controller, elapsed_stance_s=elapsed_stance_s)
