@@ -37,6 +37,7 @@ ground, or a step or epoch budget runs out (`verdicts.verdict`).
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import Any, Callable, NamedTuple, Protocol
 
@@ -311,6 +312,11 @@ class Navigator:
         `look_decides_first`, a first foot the look gives no height for is refused: only the
         look can confirm it."""
         lim = self.limits
+        bounce = self.walker.turn_about_foothold(sp)
+        if bounce is not None:
+            refused, seen = self._bounce_refused(bounce, robot, world)
+            if refused:
+                return Walk(0, robot, None, None, None, True), seen
         ahead = sp.footsteps[1:n_walk + 2]  # the feet it may walk onto and the one after them
         looked = None if self.look is None else self.look.samples(ahead[:, :2])
         z_look = None if looked is None else world.looked_heights(ahead[:, :2], *looked)
@@ -329,6 +335,26 @@ class Navigator:
         if walk.stopped and looked is not None and walk.walked < len(ahead):
             seen = (looked[0][walk.walked], looked[1][walk.walked])
         return walk, seen
+
+    def _bounce_refused(self, bounce_xy: np.ndarray, robot: RobotState,
+                        world: MapInForce) -> tuple[bool, tuple | None]:
+        """(refused, the look's samples there or None) for the bounce foot of a turn-about (the
+        walker's `turn_about_foothold`), tested as a step is: refused off the map, above z_safe
+        on the feet's map (`MapInForce.foot_height`), more than dz_safe from the height the
+        stance foot measured, or where a look shows it too high."""
+        lim = self.limits
+        xy = np.asarray(bounce_xy, np.float64).reshape(1, 2)
+        z = float(world.foot_height(xy[:, 0], xy[:, 1])[0])
+        stance_z = float(robot.footholds[-1, 2]) if len(robot.footholds) else math.nan
+        refused = not (math.isfinite(z) and z <= lim.z_safe) or \
+            (math.isfinite(stance_z) and abs(z - stance_z) > lim.dz_safe)
+        seen = None
+        if self.look is not None:
+            looked = self.look.samples(xy)
+            seen = (looked[0][0], looked[1][0])
+            z_look = world.looked_heights(xy, *looked)
+            refused = refused or world.walkable_steps(xy, np.zeros((0, 3)), lim.z_safe, z_look, self.look.std_m) == 0
+        return refused, seen
 
     def retrace(self, cornered: EpochPlan, robot: RobotState, world: MapInForce) -> EpochPlan | None:
         """The cornered epoch turned into a walk back over the robot's trail, or None (no retrace

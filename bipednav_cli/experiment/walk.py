@@ -103,3 +103,8 @@ class Walker(Protocol):
         """Walk steps 0 .. n_steps - 1 of `step_plan`, made through the apex waypoints `path`,
         stopping before the first step `check` refuses."""
         ...
+
+    def turn_about_foothold(self, step_plan: StepPlan) -> np.ndarray | None:
+        """Where the walk of `step_plan` would put a foot before its footstep 1 (a turn-about's
+        bounce foot, x and y), or None: the navigation loop checks it as it checks a step."""
+        ...

@@ -66,7 +66,10 @@ class SimulatorWalker:
     def walk(self, path: np.ndarray, step_plan: StepPlan, n_steps: int, epoch: int, robot: RobotState,
              check: StepCheck | None = None) -> Walk:
         """Walk the first `n_steps` steps, stopping before the first that `check` refuses; see the
-        module docstring."""
+        module docstring. A first step the check refuses is refused before the backend walks:
+        its verdict needs no foothold of the walk, and a robot carried on stays as it stands."""
+        if check is not None and n_steps and check(step_plan.footsteps[1:2], np.zeros((0, 3))) == 0:
+            return Walk(0, robot, None, None, None, True)
         ex = self.simulator.execute(step_plan, self.terrain, seed=epoch_seed(self.seed, epoch), limits=self.limits,
                                     max_steps=n_steps)
         walked = ex.steps
@@ -103,6 +106,15 @@ class SimulatorWalker:
         return Walk(len(walked), robot.walked_to(poses, velocity, stance, feet, offset), None, ex, None, stopped)
 
 
+    def turn_about_foothold(self, step_plan: StepPlan) -> np.ndarray | None:
+        """The backend's bounce foot before `step_plan` (`sim.CarriesState.turn_about_foothold`:
+        the robot carried on turns about first), or None."""
+        if not self.carries_state:
+            return None
+        xy = self.simulator.turn_about_foothold(step_plan, self.terrain)
+        return None if xy is None else np.asarray(xy, np.float64)
+
+
 class PlanWalker:
     """The plan walked as planned (see the module docstring)."""
 
@@ -120,3 +132,7 @@ class PlanWalker:
         after = robot.walked_to(path[1:n_steps + 1], float(step_plan.apex_velocity_m_s[n_steps]),
                                 step_plan.foot[n_steps], step_plan.footsteps[1:n_steps + 1])
         return Walk(n_steps, after, None, None)
+
+    def turn_about_foothold(self, step_plan: StepPlan) -> np.ndarray | None:
+        """None: the plan is walked as planned, with no foot off it."""
+        return None

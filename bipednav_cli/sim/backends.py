@@ -60,7 +60,7 @@ SIMULATORS.register("pipm", SimulatorSpec(
     "pipm", _make_pipm, records_video=False, uses_model_error=True, walks_backward=True,
     description="reduced order: the PIPM walks the plan, perturbed by the model-error GP"))
 SIMULATORS.register("mujoco", SimulatorSpec(
-    "mujoco", _make_mujoco, records_video=True, uses_model_error=False, walks_backward=False,
+    "mujoco", _make_mujoco, records_video=True, uses_model_error=False, walks_backward=True,
     description="full order: a prismatic-leg biped in MuJoCo tracks the plan"))
 
 

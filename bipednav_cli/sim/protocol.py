@@ -167,6 +167,12 @@ class CarriesState(Protocol):
         """The next `execute` starts afresh at its plan's apex 0."""
         ...
 
+    def turn_about_foothold(self, plan: StepPlan, terrain: Terrain) -> tuple[float, float] | None:
+        """Where the next `execute` of `plan` on `terrain` would first put a foot that is not one
+        of the plan's: the bounce foot of a turn-about, when the plan sets off the other way
+        from the robot carried on; None when there is none."""
+        ...
+
 
 def lateral_deviation_m(achieved_xy: np.ndarray, planned_xy: np.ndarray, heading_rad: np.ndarray) -> np.ndarray:
     """Delta y = -sin(theta) dx + cos(theta) dy with (dx, dy) = achieved - planned; broadcasts."""

@@ -148,6 +148,14 @@ class MujocoSimulator:
             raise ValueError(f"the last walk reached apexes 0 to {len(self._apexes) - 1}, not {apex}")
         self._resume_at = int(apex)
 
+    def turn_about_foothold(self, plan: StepPlan, terrain: Terrain) -> tuple[float, float] | None:
+        """Where the next `execute` of `plan` on `terrain` puts the bounce foot of a turn-about
+        (`robot.Robot.turn_about_foothold`): None when it goes on the way the robot faces, or
+        starts afresh."""
+        if self._resume_at is None or self._carried.terrain is not terrain or self._apexes[self._resume_at] is None:
+            return None
+        return self._carried.turn_about_foothold(self._apexes[self._resume_at], plan)
+
     def forget_state(self) -> None:
         """Drop the carried state: the next `execute` starts afresh at its plan's apex 0."""
         self._carried, self._apexes, self._resume_at = None, [], None

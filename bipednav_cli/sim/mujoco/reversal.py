@@ -64,29 +64,57 @@ def _flow(p: float, v: float, omega: float, tau: float) -> tuple[float, float]:
     return p * ch + v * sh / omega, p * omega * sh + v * ch
 
 
+@dataclasses.dataclass(frozen=True)
+class Bounce:
+    """The bounce of a turn-about in the heading frame of the stance foot A (s along the
+    heading, l across it to the left): the switch onto B, B itself and the time on it."""
+
+    switch_s: float
+    switch_l: float
+    switch_velocity_s: float
+    switch_velocity_l: float
+    foot_s: float
+    foot_l: float
+    time_on_b_s: float
+
+
+def bounce(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float, float],
+           com_velocity_xy: tuple[float, float], heading_rad: float, h_apex_m: float) -> Bounce:
+    """The turn-about's bounce (module docstring) of a robot standing on `stance` at `foot_xy`,
+    its CoM at `com_xy` moving at `com_velocity_xy`, facing `heading_rad`."""
+    omega = math.sqrt(GRAVITY_M_S2 / h_apex_m)
+    hx, hy = math.cos(heading_rad), math.sin(heading_rad)
+    dx, dy = com_xy[0] - foot_xy[0], com_xy[1] - foot_xy[1]
+    vx, vy = com_velocity_xy
+    s_sw, v_s = _flow(dx * hx + dy * hy, vx * hx + vy * hy, omega, SWITCH_AFTER_APEX_S)
+    l_sw, v_l = _flow(-dx * hy + dy * hx, -vx * hy + vy * hx, omega, SWITCH_AFTER_APEX_S)
+    v_s = max(v_s, 1e-3)
+    r_s = v_s / omega + MARGIN_M
+    sign = 1.0 if _other(stance) == "left" else -1.0
+    r_l = min(max(max(sign * v_l, 0.0) / omega + LATERAL_MARGIN_M, LATERAL_REACH_M[0]), LATERAL_REACH_M[1])
+    return Bounce(s_sw, l_sw, v_s, v_l, s_sw + r_s, l_sw + sign * r_l,
+                  2.0 * math.atanh(v_s / (omega * r_s)) / omega)
+
+
+def bounce_foothold(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float, float],
+                    com_velocity_xy: tuple[float, float], heading_rad: float, h_apex_m: float) -> tuple[float, float]:
+    """Where `bounce`'s foot B is planned to land, world (x, y)."""
+    b = bounce(stance, foot_xy, com_xy, com_velocity_xy, heading_rad, h_apex_m)
+    hx, hy = math.cos(heading_rad), math.sin(heading_rad)
+    return foot_xy[0] + b.foot_s * hx - b.foot_l * hy, foot_xy[1] + b.foot_s * hy + b.foot_l * hx
+
+
 def bounce_track(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float, float],
                  com_velocity_xy: tuple[float, float], heading_rad: float,
                  config: ControllerConfig) -> PlanTrack:
-    """The turn-about (module docstring) as a track of footsteps A, B, A and one step past A
-    the other way, all facing `heading_rad`: the robot stands on `stance` at `foot_xy`, its CoM
-    at `com_xy` moving at `com_velocity_xy`; the bounce swing starts now and lasts tau."""
+    """The turn-about (`bounce`) as a track of footsteps A, B, A and one step past A the other
+    way, all facing `heading_rad`; the bounce swing starts now and lasts tau."""
     omega = math.sqrt(GRAVITY_M_S2 / config.h_apex_m)
     hx, hy = math.cos(heading_rad), math.sin(heading_rad)
     ax, ay = foot_xy
-    dx, dy = com_xy[0] - ax, com_xy[1] - ay
-    vx, vy = com_velocity_xy
-    p_s, p_l = dx * hx + dy * hy, -dx * hy + dy * hx
-    v_s0, v_l0 = vx * hx + vy * hy, -vx * hy + vy * hx
+    b = bounce(stance, foot_xy, com_xy, com_velocity_xy, heading_rad, config.h_apex_m)
+    s_sw, l_sw, v_s, v_l, b_s, b_l = b.switch_s, b.switch_l, b.switch_velocity_s, b.switch_velocity_l, b.foot_s, b.foot_l
     tau = SWITCH_AFTER_APEX_S
-    s_sw, v_s = _flow(p_s, v_s0, omega, tau)
-    l_sw, v_l = _flow(p_l, v_l0, omega, tau)
-    v_s = max(v_s, 1e-3)
-    r_s = v_s / omega + MARGIN_M
-    t_half = math.atanh(v_s / (omega * r_s)) / omega
-    sign = 1.0 if _other(stance) == "left" else -1.0
-    towards = sign * v_l
-    r_l = min(max(max(towards, 0.0) / omega + LATERAL_MARGIN_M, LATERAL_REACH_M[0]), LATERAL_REACH_M[1])
-    b_s, b_l = s_sw + r_s, l_sw + sign * r_l
 
     def world(s: float, l: float) -> tuple[float, float]:
         return ax + s * hx - l * hy, ay + s * hy + l * hx
@@ -99,7 +127,7 @@ def bounce_track(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float,
     cx, cy = world(-b_s, b_l)
     sw = [world(s_sw, l_sw), world(s_sw, l_sw), world(-s_sw, l_sw)]
     sv = [velocity(v_s, v_l), velocity(-v_s, -v_l), velocity(-v_s, v_l)]
-    swing = [tau, 2.0 * t_half, 2.0 * tau, 2.0 * tau]
+    swing = [tau, b.time_on_b_s, 2.0 * tau, 2.0 * tau]
     kp_s, kv_s = placement_gains(swing[1:], omega, config.sagittal_poles)
     kp_l, kv_l = placement_gains(swing[1:], omega, config.lateral_poles)
     return PlanTrack(

@@ -39,7 +39,7 @@ from ...terrain import Terrain
 from ..protocol import StepOutcome, lateral_deviation_m
 from . import constants as c
 from .controller import WalkController, body_side
-from .reversal import bounce_track, retimed
+from .reversal import bounce_foothold, bounce_track, retimed
 from .controller_config import ControllerConfig
 from .kinematics import leg_angles, rotation_rows
 from .model import HfieldSpec
@@ -353,7 +353,7 @@ class Robot:
         saved, state, _ = snapshot
         self.mujoco.mj_copyData(self.data, self.model, saved)
         self.controller.state = copy.copy(state)
-        if abs(wrap_angle_at(float(plan.heading[0]) - self.facing_rad())) > 0.5 * math.pi:
+        if self.turn_about_foothold(snapshot, plan) is not None:
             failure = self._turn_about(plan, terrain, limits)
             if failure is not None:
                 return failure
@@ -362,11 +362,29 @@ class Robot:
         self._track(state, StepWatch(step=0, start_time_s=time_s), plan, terrain, time_s - state.touchdown_time_s)
         return None
 
-    def facing_rad(self) -> float:
-        """The torso's yaw in the gait's frame (turned by pi in the mirrored frame)."""
+    def facing_rad(self, data=None, state=None) -> float:
+        """The torso's yaw in the gait's frame (turned by pi in the mirrored frame), now or in a
+        snapshot's `data` and gait `state`."""
+        data = self.data if data is None else data
+        state = self.controller.state if state is None else state
         tq = self.layout.torso_quat
-        r = rotation_rows(*(float(v) for v in self.data.sensordata[tq: tq + 4]))
-        return math.atan2(r[3], r[0]) + (math.pi if self.controller.state.mirrored else 0.0)
+        r = rotation_rows(*(float(v) for v in data.sensordata[tq: tq + 4]))
+        return math.atan2(r[3], r[0]) + (math.pi if state.mirrored else 0.0)
+
+    def turn_about_foothold(self, snapshot, plan: StepPlan) -> tuple[float, float] | None:
+        """Where the bounce foot of the turn-about that `carry_on(snapshot, plan)` begins with
+        is planned to land (`reversal.bounce_foothold`), or None when `plan` sets off the way
+        the robot faces (no turn-about)."""
+        saved, state, _ = snapshot
+        heading = self.facing_rad(saved, state)
+        if abs(wrap_angle_at(float(plan.heading[0]) - heading)) <= 0.5 * math.pi:
+            return None
+        s, lay = saved.sensordata, self.layout
+        fa = lay.foot[body_side(state.stance_side, state.mirrored)]
+        return bounce_foothold(state.stance_side, (float(s[fa]), float(s[fa + 1])),
+                               (float(s[lay.com]), float(s[lay.com + 1])),
+                               (float(s[lay.com_velocity]), float(s[lay.com_velocity + 1])), heading,
+                               self.config.controller.h_apex_m)
 
     def _turn_about(self, plan: StepPlan, terrain: Terrain, limits: SafetyLimits | None) -> StepOutcome | None:
         """Walk `reversal.bounce_track` from the state now until the CoM passes over the stance
