@@ -162,8 +162,9 @@ def test_no_retrace_for_a_walker_that_cannot_walk_backward_nor_beyond_the_budget
 
 
 @pytest.mark.parametrize("backend", list(SIMULATORS))
-def test_the_backends_say_whether_they_walk_backward(backend):
-    assert SIMULATORS.get(backend).walks_backward is (backend == "pipm")
+def test_the_backends_walk_backward(backend):
+    """The point mass walks a backward plan as it walks any; the MuJoCo biped turns about first."""
+    assert SIMULATORS.get(backend).walks_backward is True
 
 
 def test_a_backward_plan_is_the_forward_plan_seen_from_behind():
@@ -186,10 +187,19 @@ def test_a_backward_plan_is_the_forward_plan_seen_from_behind():
 def test_max_retraces_is_refused_where_it_would_change_nothing():
     from bipednav_cli.experiment.episode import EpisodeConfig, ineffective_rules
 
-    assert "max_retraces" in ineffective_rules(EpisodeConfig(backend="mujoco"))
     assert "max_retraces" not in ineffective_rules(EpisodeConfig(backend="pipm"))
+    assert "max_retraces" not in ineffective_rules(EpisodeConfig(backend="mujoco"))
     with pytest.raises(Exception, match="max_retraces"):
         NavigationConfig(max_retraces=-1)
+
+
+def test_max_retraces_is_refused_with_a_backend_that_cannot_walk_backward(monkeypatch):
+    from bipednav_cli.experiment.episode import EpisodeConfig, ineffective_rules
+
+    forward_only = dataclasses.replace(SIMULATORS.get("mujoco"), walks_backward=False)
+    monkeypatch.setitem(SIMULATORS._items, "mujoco", forward_only)
+    rule = ineffective_rules(EpisodeConfig(backend="mujoco"))["max_retraces"]
+    assert "cannot walk backward" in rule and "only pipm can" in rule
 
 
 def test_measured_heights_read_the_height_a_foot_measured_near_a_foothold():
@@ -292,3 +302,51 @@ def test_where_a_foot_stood_its_measurement_outranks_the_look(pocket):
     ep = nav.epoch(0, robot, _world(pocket, cfg))
     assert ep.recovery == "retrace" and ep.failure is None and not ep.walk.stopped
     assert min(s.foothold_m[0] for s in ep.walk.execution.steps) < -0.7
+
+
+def _mujoco_in_pocket(pocket: Terrain, end_x: float):
+    """(config, walker, robot): the MuJoCo biped walked east along y = 0 into the pocket to x = end_x."""
+    pytest.importorskip("mujoco")
+    from bipednav_cli.sim.mujoco import MujocoSimulator
+
+    cfg = NavigationConfig()
+    lim = cfg.safety_limits()
+    walker = SimulatorWalker(MujocoSimulator(), pocket, lim, 0, cfg.locomotion, walks_backward=True)
+    xs = np.arange(-7.0, end_x + 1e-9, STEP_M)
+    trail = np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
+    sp = plan_steps(trail, lambda x, y: np.zeros_like(x), cfg.locomotion, limits=lim, first_stance="left")
+    walk = walker.walk(trail, sp, len(trail) - 1, 0, RobotState.at_start(trail[0], cfg.locomotion))
+    assert walk.walked == len(trail) - 1
+    return cfg, walker, walk.robot
+
+
+def test_a_cornered_mujoco_biped_turns_about_walks_back_and_sets_off_again(pocket):
+    cfg, walker, robot = _mujoco_in_pocket(pocket, 0.0)
+    world = _world(pocket, cfg)
+    nav = _navigator(cfg, pocket, walker)
+    ep = nav.epoch(0, robot, world)
+    assert ep.recovery == "retrace" and ep.failure is None and ep.walk.walked >= 4
+    assert not ep.walk.execution.fell
+    back = ep.walk.walked
+    np.testing.assert_allclose(ep.walk.robot.pose[:2], robot.trail[-1 - back, :2], atol=0.1)
+    # facing the way it faced then: the next plan is walked after a second turn-about
+    assert walker.turn_about_foothold(plan_steps(
+        np.array([ep.walk.robot.pose, ep.walk.robot.pose + [0.2, 0.0, 0.0]]), lambda x, y: np.zeros_like(x),
+        cfg.locomotion, limits=cfg.safety_limits(), first_stance=ep.walk.robot.stance)) is not None
+    on = nav.epoch(1, ep.walk.robot, world)
+    assert on.walk is not None and on.walk.walked > 0 and on.failure is None
+
+
+def test_a_bounce_foot_on_the_wall_leaves_the_mujoco_biped_cornered_where_it_stands(pocket):
+    cfg, walker, robot = _mujoco_in_pocket(pocket, 0.8)
+    asked = []
+    own = walker.turn_about_foothold
+
+    def recorded(sp):
+        asked.append(own(sp))
+        return asked[-1]
+
+    walker.turn_about_foothold = recorded
+    ep = _navigator(cfg, pocket, walker).epoch(0, robot, _world(pocket, cfg))
+    assert ep.category == "cornered" and ep.recovery is None
+    assert asked and asked[0] is not None and pocket.height(asked[0][None])[0] > cfg.safety_limits().z_safe

@@ -277,3 +277,130 @@ def test_a_walk_that_ended_on_untraversable_ground_goes_on_from_an_apex_before_t
     sim.stand_at(bad - 2)
     again = sim.execute(plan, wall, seed=0, limits=LIMITS, max_steps=1)
     assert np.linalg.norm(np.array(again.start_com_m[:2]) - ex.steps[bad - 3].achieved_apex_m[:2]) < 0.003
+
+
+# -- the turn-about -------------------------------------------------------------------------------
+def _lip(p: float, v: float, omega: float, t: float) -> tuple[float, float]:
+    """The LIP's exact flow, written out here independently of the package's."""
+    return p * math.cosh(omega * t) + v / omega * math.sinh(omega * t), \
+        p * omega * math.sinh(omega * t) + v * math.cosh(omega * t)
+
+
+def test_the_bounce_turns_a_lip_about_at_the_speed_it_came_with():
+    from bipednav_cli.sim.mujoco import reversal
+
+    omega = math.sqrt(9.81 / 1.01)
+    heading, v0 = 0.3, 0.4
+    hx, hy = math.cos(heading), math.sin(heading)
+    foot = (1.0, 2.0)
+    com = (foot[0] + 0.09 * hy, foot[1] - 0.09 * hx)  # right of the left stance foot
+    b = reversal.bounce("left", foot, com, (v0 * hx, v0 * hy), heading, 1.01)
+    # the bounce foot lies the margin beyond the capture point, on the right foot's side
+    assert b.foot_s == pytest.approx(b.switch_s + b.switch_velocity_s / omega + reversal.MARGIN_M)
+    assert b.foot_l < b.switch_l
+    # about B the CoM comes back to the switch point, its velocity reversed, after time_on_b ...
+    p, v = _lip(b.switch_s - b.foot_s, b.switch_velocity_s, omega, b.time_on_b_s)
+    assert p == pytest.approx(b.switch_s - b.foot_s, abs=1e-9) and v == pytest.approx(-b.switch_velocity_s, abs=1e-9)
+    # ... and on A it passes the apex at the speed it came with, the other way
+    p, v = _lip(b.switch_s, -b.switch_velocity_s, omega, reversal.SWITCH_AFTER_APEX_S)
+    assert p == pytest.approx(0.0, abs=1e-9) and v == pytest.approx(-v0, abs=1e-9)
+    x, y = reversal.bounce_foothold("left", foot, com, (v0 * hx, v0 * hy), heading, 1.01)
+    assert (x, y) == pytest.approx((foot[0] + b.foot_s * hx - b.foot_l * hy, foot[1] + b.foot_s * hy + b.foot_l * hx))
+
+
+def test_the_return_is_timed_from_where_the_bounce_foot_landed():
+    from bipednav_cli.sim.mujoco import reversal
+    from bipednav_cli.sim.mujoco.controller_config import ControllerConfig
+
+    omega = math.sqrt(9.81 / 1.01)
+    config = ControllerConfig()
+    track = reversal.bounce_track("left", (0.0, 0.1), (0.0, 0.01), (0.4, 0.0), 0.0, config)
+    assert track.foot == ("left", "right", "left", "right") and track.forward_range_m == reversal.REACH_M
+    # B landed 3 cm further on and the CoM comes in slower than planned, drifting right
+    b = (track.foot_x[1] + 0.03, track.foot_y[1])
+    com, vel = (track.switch_x[0], track.switch_y[0]), (0.9 * track.switch_vx[0], -0.05)
+    again = reversal.retimed(track, b, com, vel, config.h_apex_m)
+    t_b = again.swing_time_s[1]
+    assert t_b < track.swing_time_s[1]
+    s, vs = _lip(com[0] - b[0], vel[0], omega, t_b)
+    lat, vl = _lip(com[1] - b[1], vel[1], omega, t_b)
+    assert s == pytest.approx(com[0] - b[0], abs=1e-9) and vs == pytest.approx(-vel[0], abs=1e-9)
+    assert (again.switch_x[1], again.switch_vx[1]) == pytest.approx((b[0] + s, vs))
+    assert (again.switch_y[1], again.switch_vy[1]) == pytest.approx((b[1] + lat, vl))
+    # back onto A along the heading; across it, where the sway stops as the CoM passes over A
+    assert again.foot_x[2] == pytest.approx(0.0)
+    e_s, e_l = b[0] + s - again.foot_x[2], b[1] + lat - again.foot_y[2]
+    t_a = math.atanh(omega * e_s / -vs) / omega
+    assert _lip(e_s, vs, omega, t_a)[0] == pytest.approx(0.0, abs=1e-9)
+    assert _lip(e_l, vl, omega, t_a)[1] == pytest.approx(0.0, abs=1e-9)
+
+
+def _walked_in(sim, terrain: Terrain, n: int, step_m: float):
+    """A walker with `sim` on `terrain`, the robot it walked n steps east from the origin, and
+    the locomotion config; the walk's last apex is `walker.last_apex_m`."""
+    from bipednav_cli.experiment.walk import RobotState
+    from bipednav_cli.experiment.walkers import SimulatorWalker
+    from bipednav_cli.locomotion import LocomotionConfig
+
+    loc = LocomotionConfig()
+    walker = SimulatorWalker(sim, terrain, LIMITS, 3, loc, walks_backward=True)
+    wp = _waypoints(n + 3, step_m)
+    walk = walker.walk(wp, plan_steps(wp, lambda x, y: terrain.height(np.stack([x, y], axis=-1)), limits=LIMITS), n,
+                       0, RobotState.at_start(np.zeros(3), loc))
+    assert walk.walked == n
+    walker.last_apex_m = np.array(walk.execution.steps[-1].achieved_apex_m)
+    return walker, walk.robot, loc
+
+
+def _physical_yaw(sim) -> float:
+    from bipednav_cli.sim.mujoco.kinematics import rotation_rows
+
+    robot = sim._carried
+    tq = robot.layout.torso_quat
+    r = rotation_rows(*robot.data.sensordata[tq: tq + 4])
+    return math.atan2(r[3], r[0])
+
+
+@pytest.mark.parametrize("step_m", [0.146, 0.3, 0.45])
+def test_the_biped_turns_about_walks_back_over_its_trail_and_turns_about_again(step_m):
+    from bipednav_cli.experiment import recoveries
+    from bipednav_cli.experiment.walk import RobotState
+
+    sim = MujocoSimulator()
+    walker, robot, loc = _walked_in(sim, FLAT, 8, step_m)
+    yaw_before = _physical_yaw(sim)
+    path = np.array([recoveries.turned(p) for p in _waypoints(9, step_m)[::-1]])
+    back_plan = plan_steps(path, np.zeros(len(path)), limits=LIMITS, first_stance=recoveries.other_foot(robot.stance))
+    bounce = walker.turn_about_foothold(back_plan)
+    # the bounce foot lands ahead of the robot, the way it was going, beyond the capture point
+    ahead = (bounce - robot.footholds[-1, :2]) @ np.array([math.cos(robot.pose[2]), math.sin(robot.pose[2])])
+    assert robot.velocity_m_s / math.sqrt(9.81 / 1.01) < ahead < 0.6
+    behind = RobotState(path[0], loc.nominal_apex_velocity_m_s, recoveries.other_foot(robot.stance), robot.steps,
+                        footholds=robot.footholds)
+    back = walker.walk(path, back_plan, 8, 1, behind)
+    assert back.walked == 8 and back.failure is None
+    # it walked back to the start facing the way it came from, in the frame turned by pi: the
+    # body itself never turned round
+    assert np.linalg.norm(back.robot.pose[:2]) < 0.1
+    assert abs(math.cos(back.robot.pose[2] - math.pi)) > 0.99
+    assert abs(math.sin(_physical_yaw(sim) - yaw_before)) < 0.3 and math.cos(_physical_yaw(sim) - yaw_before) > 0
+    assert np.max(np.abs(back.execution.lateral_deviations_m())) < 0.1
+    # a plan that goes on the way it faces has no turn-about; one the other way has
+    assert walker.turn_about_foothold(_second_plan(back.robot, 4, step_m)) is None
+    pose = recoveries.turned(back.robot.pose)
+    again = RobotState(pose, loc.nominal_apex_velocity_m_s, recoveries.other_foot(back.robot.stance), back.robot.steps,
+                       footholds=back.robot.footholds)
+    forward = walker.walk(path[::-1], _second_plan(again, 6, step_m), 5, 2, again)
+    assert forward.walked == 5 and forward.failure is None
+
+
+def test_a_refused_first_step_leaves_the_carried_robot_as_it_stands():
+    sim = MujocoSimulator()
+    walker, robot, _ = _walked_in(sim, FLAT, 5, 0.146)
+    plan = _second_plan(robot, 6, 0.146)
+    refused = walker.walk(np.zeros((6, 3)), plan, 5, 1, robot, check=lambda planned, measured: 0)
+    assert refused.walked == 0 and refused.stopped and refused.execution is None and refused.robot is robot
+    # the next walk goes on from the apex the first one ended at (one control tick later)
+    walked = walker.walk(np.zeros((6, 3)), plan, 5, 2, robot)
+    assert walked.walked == 5
+    assert np.linalg.norm(np.array(walked.execution.start_com_m[:2]) - walker.last_apex_m[:2]) < 0.003
