@@ -94,6 +94,14 @@ class EpisodeConfig(NavigationConfig):
             raise ConfigError("map_data_margin_m must be non-negative")
 
 
+def mean_abs_deviation_m(executed: list[dict]) -> float:
+    """The mean |Delta y| over the executed steps that have one (a step the robot fell on, or
+    one that never reached its apex, has none: its record holds None or NaN); NaN when none has."""
+    dy = [abs(float(e["lateral_deviation_m"])) for e in executed if e["lateral_deviation_m"] is not None]
+    dy = [d for d in dy if np.isfinite(d)]
+    return float(np.mean(dy)) if dy else float("nan")
+
+
 def ineffective_rules(config: EpisodeConfig) -> dict[str, str]:
     """`navigation.ineffective_rules`, and `max_retraces` with a backend that cannot walk backward."""
     rules = navigation.ineffective_rules(config)
@@ -375,8 +383,7 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
                "retrain_every_steps": config.retrain_every if config.retrain_every > 0
                else (nav.robot.steps / learner.refits if learner.refits else float("nan")),
                "retrains": learner.refits,
-               "mean_abs_deviation_m": float(np.mean([abs(e["lateral_deviation_m"]) for e in executed]))
-               if executed else float("nan"),
+               "mean_abs_deviation_m": mean_abs_deviation_m(executed),
                "total_time_s": timings["total_s"]}
     return EpisodeResult(terrain, config, seed, start_a, goal_a, nav.reached_goal, nav.reason, nav.category, learner.rows,
                          executed, np.array(learner.com_path), np.array(learner.footholds).reshape(-1, 3),

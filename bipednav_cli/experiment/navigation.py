@@ -339,22 +339,27 @@ class Navigator:
     def _bounce_refused(self, bounce_xy: np.ndarray, robot: RobotState,
                         world: MapInForce) -> tuple[bool, tuple | None]:
         """(refused, the look's samples there or None) for the bounce foot of a turn-about (the
-        walker's `turn_about_foothold`), tested as a step is: refused off the map, above z_safe
-        on the feet's map (`MapInForce.foot_height`), more than dz_safe from the height the
-        stance foot measured, or where a look shows it too high."""
+        walker's `turn_about_foothold`), tested as a first step is: refused off the map; its
+        height is the look's where the look saw it (`MapInForce.looked_heights`, refused when
+        z_look + look_kappa sigma > z_safe), else the feet's map's (`MapInForce.foot_height`,
+        refused above z_safe); and refused more than dz_safe from the height the stance foot
+        measured."""
         lim = self.limits
         xy = np.asarray(bounce_xy, np.float64).reshape(1, 2)
         z = float(world.foot_height(xy[:, 0], xy[:, 1])[0])
-        stance_z = float(robot.footholds[-1, 2]) if len(robot.footholds) else math.nan
-        refused = not (math.isfinite(z) and z <= lim.z_safe) or \
-            (math.isfinite(stance_z) and abs(z - stance_z) > lim.dz_safe)
+        if not math.isfinite(z):
+            return True, None
+        refused = z > lim.z_safe
         seen = None
         if self.look is not None:
             looked = self.look.samples(xy)
             seen = (looked[0][0], looked[1][0])
             z_look = world.looked_heights(xy, *looked)
-            refused = refused or world.walkable_steps(xy, np.zeros((0, 3)), lim.z_safe, z_look, self.look.std_m) == 0
-        return refused, seen
+            if np.isfinite(z_look[0]):
+                z = float(z_look[0])
+                refused = world.walkable_steps(xy, np.zeros((0, 3)), lim.z_safe, z_look, self.look.std_m) == 0
+        stance_z = float(robot.footholds[-1, 2]) if len(robot.footholds) else math.nan
+        return refused or (math.isfinite(stance_z) and abs(z - stance_z) > lim.dz_safe), seen
 
     def retrace(self, cornered: EpochPlan, robot: RobotState, world: MapInForce) -> EpochPlan | None:
         """The cornered epoch turned into a walk back over the robot's trail, or None (no retrace

@@ -401,7 +401,9 @@ class Robot:
         ctl.track = bounce_track(st.stance_side, (s[fa], s[fa + 1]), (s[lay.com], s[lay.com + 1]),
                                  (s[lay.com_velocity], s[lay.com_velocity + 1]), heading, self.config.controller)
         ctl.terrain = terrain
-        # The bounce swing is a fresh one, from where the swing foot is now.
+        # The bounce swing is a fresh one, from where the swing foot is now; the bounce's steps
+        # are not the gait's, so its running model-error estimate is kept out of them.
+        gait_model_error = st.model_error
         sa = lay.foot[body_side(_other_side(st.stance_side), st.mirrored)]
         st.stance_index, st.touchdown_time_s, st.swing_start = 0, float(d.time), (s[sa], s[sa + 1], s[sa + 2])
         st.stance_prediction, st.previous_time_s = (), math.nan
@@ -434,6 +436,7 @@ class Robot:
                 break
         st.mirrored = not st.mirrored
         st.stance_side = _other_side(st.stance_side)
+        st.model_error, st.stance_prediction = gait_model_error, ()
         return None
 
     def _resume(self, saved, state, watch: StepWatch, plan: StepPlan, terrain: Terrain,
