@@ -221,3 +221,12 @@ def test_an_episode_with_a_small_map_window_walks_on_local_posteriors(rolling, m
     assert np.all(np.isfinite(res.final_mean)) and np.all(res.final_var >= 0.0)
     with pytest.raises(Exception, match="map_window_m"):
         _config("rbf", "map_window_m=0")
+
+
+def test_the_mean_deviation_skips_steps_without_one():
+    from bipednav_cli.experiment.episode import mean_abs_deviation_m
+
+    steps = [{"lateral_deviation_m": 0.01}, {"lateral_deviation_m": -0.03}, {"lateral_deviation_m": None},
+             {"lateral_deviation_m": float("nan")}]
+    assert mean_abs_deviation_m(steps) == pytest.approx(0.02)
+    assert np.isnan(mean_abs_deviation_m(steps[2:])) and np.isnan(mean_abs_deviation_m([]))

@@ -350,3 +350,34 @@ def test_a_bounce_foot_on_the_wall_leaves_the_mujoco_biped_cornered_where_it_sta
     ep = _navigator(cfg, pocket, walker).epoch(0, robot, _world(pocket, cfg))
     assert ep.category == "cornered" and ep.recovery is None
     assert asked and asked[0] is not None and pocket.height(asked[0][None])[0] > cfg.safety_limits().z_safe
+
+
+def test_a_bounce_foot_is_tested_as_a_first_step_its_height_the_looks_where_it_saw_it():
+    from bipednav_cli.experiment.navigation import Look
+
+    cfg = NavigationConfig()
+    lim = cfg.safety_limits()
+    z = np.full((50, 50), 0.14)  # 1 cm under z_safe: the feet's map, with its sigma, refuses it
+    z[:, 30:] = 0.30
+    ground = Terrain("shelf", z)
+    mean, var = ground.grid_heights(), np.full(2500, 0.015 ** 2)
+    world = MapInForce(ground, mean, var, GridMap.from_prediction(ground, mean, var),
+                       cfg.locomotion.lateral_foot_offset_m)
+    robot = RobotState(np.array([0.0, 0.0, 0.0]), 0.4, "left", 10, footholds=np.array([[0.0, 0.1, 0.14]]))
+    near, far = np.array([0.3, -0.1]), np.array([3.0, -0.1])  # on the 0.14 m floor; on the shelf
+    assert world.foot_height(near[:1], near[1:])[0] > lim.z_safe
+
+    def look_at(heights):
+        return Look(lambda pts: (np.repeat(pts[:, None, :], 3, axis=1), heights(pts)[:, None].repeat(3, axis=1)), 0.002)
+
+    truth = look_at(lambda pts: ground.height(pts))
+    assert not _navigator(cfg, ground, look=truth)._bounce_refused(near, robot, world)[0]
+    assert _navigator(cfg, ground, look=truth)._bounce_refused(far, robot, world)[0]
+    # without a look the feet's map decides; a look that saw nothing leaves it to the map
+    assert _navigator(cfg, ground)._bounce_refused(near, robot, world)[0]
+    blind = look_at(lambda pts: np.full(len(pts), np.nan))
+    assert _navigator(cfg, ground, look=blind)._bounce_refused(near, robot, world)[0]
+    # more than dz_safe from the stance foot's measured height, or off the map
+    lower = RobotState(robot.pose, 0.4, "left", 10, footholds=np.array([[0.0, 0.1, 0.14 - lim.dz_safe - 0.01]]))
+    assert _navigator(cfg, ground, look=truth)._bounce_refused(near, lower, world)[0]
+    assert _navigator(cfg, ground, look=truth)._bounce_refused(np.array([30.0, 0.0]), robot, world)[0]
