@@ -21,6 +21,12 @@ between the lift-off point and the target, moves across, and descends slightly i
 at the end of the planned swing, so touchdown comes at about the planned switch; the gravity and
 Coriolis forces of the leg are fed forward.
 
+Mirrored frame. With `GaitState.mirrored` the gait runs in the robot's frame turned by pi about
+the vertical with the legs' names swapped: the torso's yaw reads pi more, its x and y axes the
+other way, each gait side is played by the other leg, and that leg's hip roll and pitch targets
+change sign (yaw and slide do not). The biped is symmetric under the map, so a plan walked in
+this frame is walked backward by the body with the forward gait (`reversal` turns it about).
+
 The per-tick work is plain Python arithmetic on one copy of the sensor array; the servos run in
 MuJoCo at every physics step.
 """
@@ -94,9 +100,14 @@ class SensorLayout:
         self.qd = {s: [adr(f"{c.joint_name(s, j)}_qd") for j in c.LEG_JOINTS] for s in c.SIDES}
 
 
+def other_side(side: str) -> str:
+    """'right' for 'left' and 'left' for 'right'."""
+    return "right" if side == "left" else "left"
+
+
 def body_side(side: str, mirrored: bool) -> str:
     """The body's leg that plays `side` in the gait: the other one in the mirrored frame."""
-    return _other(side) if mirrored else side
+    return other_side(side) if mirrored else side
 
 
 def _smooth(u: float) -> float:
@@ -137,7 +148,7 @@ class WalkController:
         self.track = track
         self.terrain = terrain
         stance = track.foot[0]
-        swing = _other(stance)
+        swing = other_side(stance)
         f = self.layout.foot[swing]
         start = (sensors[f], sensors[f + 1], sensors[f + 2])
         fa = self.layout.foot[stance]  # a walk starts in the body's own frame
@@ -177,7 +188,7 @@ class WalkController:
         True when the swing foot has just landed."""
         cfg, tr, st, lay = self.config, self.track, self.state, self.layout
         k = st.stance_index
-        stance, swing = st.stance_side, _other(st.stance_side)
+        stance, swing = st.stance_side, other_side(st.stance_side)
         # The body's legs playing stance and swing, and the sign of a hip roll or pitch angle
         # in the gait's frame (both flip in the mirrored frame; yaw and slide do not).
         stance_body, swing_body = (swing, stance) if st.mirrored else (stance, swing)
@@ -345,7 +356,3 @@ class WalkController:
         """The swing has lasted `factor` times its planned time without landing."""
         st = self.state
         return time_s - st.touchdown_time_s > factor * self.track.swing_time_s[st.stance_index]
-
-
-def _other(side: str) -> str:
-    return "right" if side == "left" else "left"

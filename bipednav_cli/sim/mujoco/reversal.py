@@ -31,6 +31,7 @@ import dataclasses
 import math
 
 from ...locomotion.pipm import GRAVITY_M_S2
+from .controller import other_side
 from .controller_config import ControllerConfig
 from .placement import PlanTrack, placement_gains
 
@@ -52,10 +53,6 @@ REACH_M = (-0.65, 0.65)
 MAX_TURN_RATIO = 0.95
 """The largest v_s / (omega r_s) the return is timed for: a CoM at or past it would not stop
 before the bounce foot, and the return is timed as if at this ratio."""
-
-
-def _other(side: str) -> str:
-    return "right" if side == "left" else "left"
 
 
 def _flow(p: float, v: float, omega: float, tau: float) -> tuple[float, float]:
@@ -90,7 +87,7 @@ def bounce(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float, float
     l_sw, v_l = _flow(-dx * hy + dy * hx, -vx * hy + vy * hx, omega, SWITCH_AFTER_APEX_S)
     v_s = max(v_s, 1e-3)
     r_s = v_s / omega + MARGIN_M
-    sign = 1.0 if _other(stance) == "left" else -1.0
+    sign = 1.0 if other_side(stance) == "left" else -1.0
     r_l = min(max(max(sign * v_l, 0.0) / omega + LATERAL_MARGIN_M, LATERAL_REACH_M[0]), LATERAL_REACH_M[1])
     return Bounce(s_sw, l_sw, v_s, v_l, s_sw + r_s, l_sw + sign * r_l,
                   2.0 * math.atanh(v_s / (omega * r_s)) / omega)
@@ -132,7 +129,7 @@ def bounce_track(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float,
     kp_l, kv_l = placement_gains(swing[1:], omega, config.lateral_poles)
     return PlanTrack(
         n_footsteps=4,
-        foot=(stance, _other(stance), stance, _other(stance)),
+        foot=(stance, other_side(stance), stance, other_side(stance)),
         foot_x=[ax, bx, ax, cx],
         foot_y=[ay, by, ay, cy],
         heading=[heading_rad] * 4,

@@ -21,7 +21,8 @@ not land within 2.5 times its planned time. A foothold above z_safe (or off the 
 walk at that step's apex.
 `snapshot` and `restore` / `carry_on` keep and bring back the whole state (MuJoCo data, gait
 state, step watch): the step-pair experiment starts every sample from one saved gait, and the
-backend carries the robot from one plan to the next.
+backend carries the robot from one plan to the next. A carried plan that sets off the other way
+is walked after a turn-about (`reversal`), the gait then in the robot's mirrored frame.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from ...locomotion.features import wrap_angle_at
 from ...terrain import Terrain
 from ..protocol import StepOutcome, lateral_deviation_m
 from . import constants as c
-from .controller import WalkController, body_side
+from .controller import WalkController, body_side, other_side
 from .reversal import bounce_foothold, bounce_track, retimed
 from .controller_config import ControllerConfig
 from .kinematics import leg_angles, rotation_rows
@@ -47,10 +48,7 @@ from .placement import PlanTrack
 
 
 _LATE = "fell: the swing foot did not land on"
-
-def _other_side(side: str) -> str:
-    return "right" if side == "left" else "left"
-
+"""How `_fall_reason` begins the reason of a swing overdue."""
 
 TURN_ABOUT_MAX_S = 3.0
 """A turn-about still under way this long after it began counts as a fall."""
@@ -404,7 +402,7 @@ class Robot:
         # The bounce swing is a fresh one, from where the swing foot is now; the bounce's steps
         # are not the gait's, so its running model-error estimate is kept out of them.
         gait_model_error = st.model_error
-        sa = lay.foot[body_side(_other_side(st.stance_side), st.mirrored)]
+        sa = lay.foot[body_side(other_side(st.stance_side), st.mirrored)]
         st.stance_index, st.touchdown_time_s, st.swing_start = 0, float(d.time), (s[sa], s[sa + 1], s[sa + 2])
         st.stance_prediction, st.previous_time_s = (), math.nan
         ctl.plan_swing()
@@ -435,7 +433,7 @@ class Robot:
             if st.stance_index == 2 and (s[lay.com] - s[fa]) * back_x + (s[lay.com + 1] - s[fa + 1]) * back_y >= 0.0:
                 break
         st.mirrored = not st.mirrored
-        st.stance_side = _other_side(st.stance_side)
+        st.stance_side = other_side(st.stance_side)
         st.model_error, st.stance_prediction = gait_model_error, ()
         return None
 
