@@ -17,6 +17,7 @@ The robot, its start and its measurement of each step are `robot`'s.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from pathlib import Path
@@ -99,29 +100,27 @@ class MujocoSimulator:
             return Execution(self.name, (), n_planned, time.perf_counter() - t0, 0.0)
         if carried is not None:
             robot = carried
-            start_time_s = float(self._apexes[self._resume_at][0].time)
-            failure = robot.carry_on(self._apexes[self._resume_at], plan, terrain, limits)
-            if failure is not None:
-                self.forget_state()
-                return Execution(self.name, (failure,), n_planned, time.perf_counter() - t0,
-                                 float(robot.data.time) - start_time_s)
+            snapshot = self._apexes[self._resume_at]
+            robot.rewind(snapshot)
+            start_time_s = float(robot.data.time)
         else:
             spec = terrain_hfield_spec(terrain, self.config.hfield_resolution_m)
             robot = self._robot(spec, hfield_data(terrain, spec))
             robot.place(plan, terrain, self._perturbation(seed))
             start_time_s = float(robot.data.time)
-        sensors, lay = robot.data.sensordata, robot.layout
-        start_com = tuple(float(v) for v in sensors[lay.com: lay.com + 3])
-        start_velocity = tuple(float(v) for v in sensors[lay.com_velocity: lay.com_velocity + 3])
-        robot.apex_snapshots = [robot.snapshot()] if self.config.carry_state else None
         outcomes: list[StepOutcome] = []
-        if self.video is None:
-            robot.walk(m, limits, outcomes)
-        else:
-            from .video import VideoRecorder
-
-            with VideoRecorder(robot.model, robot.data, self._writer) as recorder:
-                robot.walk(m, limits, outcomes, frame=recorder.maybe_capture)
+        with self._recording(robot) as frame:
+            if carried is not None:
+                failure = robot.carry_on(snapshot, plan, terrain, limits, frame=frame)
+                if failure is not None:
+                    self.forget_state()
+                    return Execution(self.name, (failure,), n_planned, time.perf_counter() - t0,
+                                     float(robot.data.time) - start_time_s)
+            sensors, lay = robot.data.sensordata, robot.layout
+            start_com = tuple(float(v) for v in sensors[lay.com: lay.com + 3])
+            start_velocity = tuple(float(v) for v in sensors[lay.com_velocity: lay.com_velocity + 3])
+            robot.apex_snapshots = [robot.snapshot()] if self.config.carry_state else None
+            robot.walk(m, limits, outcomes, frame=frame)
         first_bad = next((i for i, o in enumerate(outcomes) if not o.ok), None)
         if first_bad is not None:
             outcomes = outcomes[: first_bad + 1]
@@ -136,6 +135,18 @@ class MujocoSimulator:
         robot.apex_snapshots = None
         return Execution(self.name, tuple(outcomes), n_planned, time.perf_counter() - t0, sim_time,
                          start_com, start_velocity)
+
+    @contextlib.contextmanager
+    def _recording(self, robot: Robot):
+        """The frame callback of a `VideoRecorder` on `robot` while the block runs (None without
+        a video)."""
+        if self.video is None:
+            yield None
+            return
+        from .video import VideoRecorder
+
+        with VideoRecorder(robot.model, robot.data, self._writer) as recorder:
+            yield recorder.maybe_capture
 
     def stand_at(self, apex: int) -> None:
         """The next `execute` on the same terrain goes on from the robot's state at apex `apex`

@@ -339,20 +339,25 @@ class Robot:
         saved, state, watch = snapshot
         self._resume(saved, copy.copy(state), copy.copy(watch), plan, terrain, 0.0)
 
+    def rewind(self, snapshot) -> None:
+        """Put the MuJoCo data back to `snapshot`'s (the gait state is `carry_on`'s to set)."""
+        self.mujoco.mj_copyData(self.data, self.model, snapshot[0])
+
     def carry_on(self, snapshot, plan: StepPlan, terrain: Terrain,
-                 limits: SafetyLimits | None = None) -> StepOutcome | None:
+                 limits: SafetyLimits | None = None, frame=None) -> StepOutcome | None:
         """Go back to `snapshot`, taken at an apex of an earlier plan, and walk `plan` from there:
         the stance foot becomes `plan`'s footstep 0 (its clock kept: the first swing lasts the
         stance so far plus the plan's t1_0) and the swing under way is aimed at footstep 1. A
         plan that sets off the other way (its heading 0 more than pi / 2 from the way the robot
-        faces) is walked after a turn-about (`reversal`), in the gait's other frame. Returns
-        None, or the failed outcome of step 0 when the turn-about fell or its bounce foot landed
-        off the map or above z_safe of `limits`."""
+        faces) is walked after a turn-about (`reversal`), in the gait's other frame; `frame`,
+        when given, is called with the simulated time after every physics step of it (`walk`'s).
+        Returns None, or the failed outcome of step 0 when the turn-about fell or its bounce
+        foot landed off the map or above z_safe of `limits`."""
         saved, state, _ = snapshot
-        self.mujoco.mj_copyData(self.data, self.model, saved)
+        self.rewind(snapshot)
         self.controller.state = copy.copy(state)
         if self.turn_about_foothold(snapshot, plan) is not None:
-            failure = self._turn_about(plan, terrain, limits)
+            failure = self._turn_about(plan, terrain, limits, frame)
             if failure is not None:
                 return failure
         state = dataclasses.replace(self.controller.state, stance_index=0)
@@ -384,7 +389,8 @@ class Robot:
                                (float(s[lay.com_velocity]), float(s[lay.com_velocity + 1])), heading,
                                self.config.controller.h_apex_m)
 
-    def _turn_about(self, plan: StepPlan, terrain: Terrain, limits: SafetyLimits | None) -> StepOutcome | None:
+    def _turn_about(self, plan: StepPlan, terrain: Terrain, limits: SafetyLimits | None,
+                    frame=None) -> StepOutcome | None:
         """Walk `reversal.bounce_track` from the state now until the CoM passes over the stance
         foot the other way, then swap the gait's frame; None, or the failed outcome of `plan`'s
         step 0 (a fall, or a bounce foot off the map or above z_safe)."""
@@ -416,6 +422,8 @@ class Robot:
             mj.mj_step(m, d, nstep)
             s = d.sensordata.tolist()
             t = d.time - dt
+            if frame is not None:
+                frame(d.time)
             reason = self._fall_reason(s, t, t_expected)
             if not reason and d.time > t_end:
                 reason = f"fell: the turn-about did not end within {TURN_ABOUT_MAX_S} s"
