@@ -4,14 +4,14 @@ Each trial walks the full-order biped forward (a random 4 to 13 steps of a rando
 0.5 m, turning a random -0.1 to 0.1 rad a step, from its plan's apex 0), then hands it a plan
 that sets off the other way (8 steps of another random length, the turn mirrored, the stance
 foot's name swapped, as the navigation loop's retrace does): the backend turns the robot about
-(`sim/mujoco/reversal.py`) and walks the plan in its mirrored frame. The terrains are Gaussian
-sums of sines (seeded) of the given peak-to-peak heights. Printed per terrain: the trials, those
+(`sim/mujoco/reversal.py`) and walks the plan in its mirrored frame. The terrains are the
+shipped `rolling` recipe's (seed 7) rescaled to the given peak-to-peak heights. Printed per terrain: the trials, those
 whose forward walk ended standing (a turn-about was tried), those that walked all 8 steps back
 without a fall, the largest |Delta y| of the first step after the
 turn-about (the handover) and of the rest, and the wall time per trial; then the whole count.
 The trial draws come from `--seed`, so a run is repeatable.
 
-    .venv/bin/python benchmarks/bench_turn_about.py                     # 30 trials on 0, 6, 12 cm
+    .venv/bin/python benchmarks/bench_turn_about.py                     # 30 trials on 0, 6, 12 cm rolling ground
     .venv/bin/python benchmarks/bench_turn_about.py --trials 60 --heights 0.0 0.2 --seed 1
 """
 
@@ -33,22 +33,17 @@ from bipednav_cli.experiment.walk import RobotState  # noqa: E402
 from bipednav_cli.experiment.walkers import SimulatorWalker  # noqa: E402
 from bipednav_cli.locomotion import LocomotionConfig, default_limits, plan_steps  # noqa: E402
 from bipednav_cli.sim.mujoco import MujocoSimulator  # noqa: E402
-from bipednav_cli.terrain import Terrain  # noqa: E402
+from bipednav_cli.terrain import Terrain, synthetic  # noqa: E402
 
 BACK_STEPS = 8
 
 
 def bumps(peak_to_peak_m: float, seed: int = 7) -> Terrain:
-    """A 16 m square of four seeded products of sines, scaled to `peak_to_peak_m`."""
-    draw = np.random.default_rng(seed)
-    x = np.linspace(-8.0, 8.0, 161)
-    gx, gy = np.meshgrid(x, x)
-    z = np.zeros_like(gx)
-    for _ in range(4):
-        kx, ky = draw.uniform(0.8, 2.0, 2)
-        z += np.sin(kx * gx + draw.uniform(0, 2 * np.pi)) * np.cos(ky * gy + draw.uniform(0, 2 * np.pi))
+    """The `rolling` recipe's terrain for `seed` over the paper's 20 m square, rescaled to
+    `peak_to_peak_m` (0: flat)."""
+    z = synthetic.make("rolling", seed)
     z = peak_to_peak_m * (z - z.min()) / max(float(np.ptp(z)), 1e-12)
-    return Terrain(f"bumps{peak_to_peak_m:g}", z, extent_m=(-8.0, 8.0, -8.0, 8.0))
+    return Terrain(f"rolling{peak_to_peak_m:g}", z, synthetic.EXTENT_M)
 
 
 def path_from(pose: np.ndarray, n: int, step_m: float, turn_rad: float) -> np.ndarray:
