@@ -377,7 +377,21 @@ def test_a_bounce_foot_is_tested_as_a_first_step_its_height_the_looks_where_it_s
     assert _navigator(cfg, ground)._bounce_refused(near, robot, world)[0]
     blind = look_at(lambda pts: np.full(len(pts), np.nan))
     assert _navigator(cfg, ground, look=blind)._bounce_refused(near, robot, world)[0]
-    # more than dz_safe from the stance foot's measured height, or off the map
-    lower = RobotState(robot.pose, 0.4, "left", 10, footholds=np.array([[0.0, 0.1, 0.14 - lim.dz_safe - 0.01]]))
-    assert _navigator(cfg, ground, look=truth)._bounce_refused(near, lower, world)[0]
+    # further from the stance foot's measured height than a step that short may change height
+    # (dz_safe itself from max_step_length_m on), or off the map
+    from bipednav_cli.locomotion import reachable_height_change_m
+
+    loc = cfg.locomotion
+    d = float(np.hypot(*(near - [0.0, 0.1])))
+    limit = lim.dz_safe * reachable_height_change_m(d, loc) / reachable_height_change_m(loc.max_step_length_m, loc)
+    assert limit > 1.5 * lim.dz_safe
+
+    def stood_at(z):
+        return RobotState(robot.pose, 0.4, "left", 10, footholds=np.array([[0.0, 0.1, z]]))
+
+    assert not _navigator(cfg, ground, look=truth)._bounce_refused(near, stood_at(0.14 - limit + 0.005), world)[0]
+    assert _navigator(cfg, ground, look=truth)._bounce_refused(near, stood_at(0.14 - limit - 0.005), world)[0]
+    beyond = np.array([0.0, 0.1 - loc.max_step_length_m - 0.1])
+    assert not _navigator(cfg, ground, look=truth)._bounce_refused(beyond, stood_at(0.14 - lim.dz_safe + 0.005), world)[0]
+    assert _navigator(cfg, ground, look=truth)._bounce_refused(beyond, stood_at(0.14 - lim.dz_safe - 0.005), world)[0]
     assert _navigator(cfg, ground, look=truth)._bounce_refused(np.array([30.0, 0.0]), robot, world)[0]

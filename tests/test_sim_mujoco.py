@@ -404,3 +404,28 @@ def test_a_refused_first_step_leaves_the_carried_robot_as_it_stands():
     walked = walker.walk(np.zeros((6, 3)), plan, 5, 2, robot)
     assert walked.walked == 5
     assert np.linalg.norm(np.array(walked.execution.start_com_m[:2]) - walker.last_apex_m[:2]) < 0.003
+
+
+def test_the_bounce_holds_the_com_on_the_plane_through_both_feet():
+    from bipednav_cli.sim.mujoco import reversal
+    from bipednav_cli.sim.mujoco.controller_config import ControllerConfig
+
+    def ground(x, y):
+        return 0.1 * x  # rising 10 cm a metre along the heading
+
+    flat = reversal.bounce_track("left", (0.0, 0.1), (0.0, 0.01), (0.4, 0.0), 0.0, ControllerConfig())
+    track = reversal.bounce_track("left", (0.0, 0.1), (0.0, 0.01), (0.4, 0.0), 0.0, ControllerConfig(), ground)
+    slope = (ground(track.foot_x[1], track.foot_y[1]) - ground(0.0, 0.1)) / track.foot_x[1]
+    assert slope == pytest.approx(0.1) and flat.slope_after == [0.0] * 4
+    # from A's ground on A (the CoM ahead of it), from B's on B (the CoM behind it)
+    assert track.slope_after[0] == track.slope_before[1] == track.slope_after[2] == pytest.approx(slope)
+    assert track.foot_x[:3] == flat.foot_x[:3]
+
+
+def test_the_trail_keeps_the_plans_headings_and_the_robots_own_last():
+    sim = MujocoSimulator()
+    _, robot, _ = _walked_in(sim, FLAT, 6, 0.3)
+    assert len(robot.trail) == 7
+    np.testing.assert_array_equal(robot.trail[:-1, 2], 0.0)  # the straight plan's heading
+    np.testing.assert_array_equal(robot.trail[-1], robot.pose)
+    assert robot.pose[2] != 0.0  # the body's own yaw, swaying about the plan's

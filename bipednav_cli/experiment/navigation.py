@@ -45,7 +45,8 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..gp.config import GPConfig
-from ..locomotion import LimitsConfig, LocomotionConfig, SafetyLimits, StepPlan, StepStatus, plan_steps
+from ..locomotion import (LimitsConfig, LocomotionConfig, SafetyLimits, StepPlan, StepStatus, plan_steps,
+                          reachable_height_change_m)
 from ..locomotion.features import ModelErrorPredictor
 from ..planning import (GlobalPlan, GlobalPlannerConfig, LocalPlan, LocalPlannerConfig, PlannerStatus, follow_route,
                         plan_global, plan_local)
@@ -342,8 +343,10 @@ class Navigator:
         walker's `turn_about_foothold`), tested as a first step is: refused off the map; its
         height is the look's where the look saw it (`MapInForce.looked_heights`, refused when
         z_look + look_kappa sigma > z_safe), else the feet's map's (`MapInForce.foot_height`,
-        refused above z_safe); and refused more than dz_safe from the height the stance foot
-        measured."""
+        refused above z_safe); and refused further from the height the stance foot measured than
+        a step as short as the bounce may change height, dz_safe dz_max(d) / dz_max(d_max)
+        (`locomotion.reachable_height_change_m`; d the bounce foot's distance from the stance
+        foot, at least d_max = max_step_length_m, where the bound is dz_safe itself)."""
         lim = self.limits
         xy = np.asarray(bounce_xy, np.float64).reshape(1, 2)
         z = float(world.foot_height(xy[:, 0], xy[:, 1])[0])
@@ -358,8 +361,12 @@ class Navigator:
             if np.isfinite(z_look[0]):
                 z = float(z_look[0])
                 refused = world.walkable_steps(xy, np.zeros((0, 3)), lim.z_safe, z_look, self.look.std_m) == 0
-        stance_z = float(robot.footholds[-1, 2]) if len(robot.footholds) else math.nan
-        return refused or (math.isfinite(stance_z) and abs(z - stance_z) > lim.dz_safe), seen
+        if not len(robot.footholds) or not math.isfinite(float(robot.footholds[-1, 2])):
+            return refused, seen
+        loc = self.config.locomotion
+        d = min(float(np.hypot(*(xy[0] - robot.footholds[-1, :2]))), loc.max_step_length_m)
+        dz_limit = lim.dz_safe * reachable_height_change_m(d, loc) / reachable_height_change_m(loc.max_step_length_m, loc)
+        return refused or abs(z - float(robot.footholds[-1, 2])) > dz_limit, seen
 
     def retrace(self, cornered: EpochPlan, robot: RobotState, world: MapInForce) -> EpochPlan | None:
         """The cornered epoch turned into a walk back over the robot's trail, or None (no retrace

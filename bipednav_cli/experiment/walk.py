@@ -27,7 +27,8 @@ class RobotState:
     """Steps walked so far."""
     trail: np.ndarray | None = None
     """(m, 3) the apex poses walked through, oldest first, `pose` last: ground the robot has
-    stood on (`recoveries.retrace_target`). None: `pose` alone."""
+    stood on (`recoveries.retrace_target`), each with the heading its plan had there (a body's
+    yaw sways from step to step about it), the last with the robot's own. None: `pose` alone."""
     footholds: np.ndarray | None = None
     """(f, 3) where its feet landed, (x, y) and the height each measured (`world.measured_heights`)."""
     foot_offset_m: float | None = None
@@ -42,14 +43,19 @@ class RobotState:
         self.footholds = np.zeros((0, 3)) if self.footholds is None else np.asarray(self.footholds, np.float64)
 
     def walked_to(self, poses: np.ndarray, velocity_m_s: float, stance: str,
-                  footholds: np.ndarray | None = None, foot_offset_m: float | None = None) -> "RobotState":
+                  footholds: np.ndarray | None = None, foot_offset_m: float | None = None,
+                  planned_headings_rad: np.ndarray | None = None) -> "RobotState":
         """The robot after walking one step to each of `poses` ((n, 3), n >= 1), the last its new
         pose, its feet landing at `footholds` ((n, 3) x, y, measured height; None: not known),
-        its stance foot `foot_offset_m` from the new pose (None: not measured)."""
+        its stance foot `foot_offset_m` from the new pose (None: not measured); the trail takes
+        `planned_headings_rad` (n,) as the headings of all but the last (None: the poses')."""
         poses = np.asarray(poses, np.float64).reshape(-1, 3)
+        trail = poses.copy()
+        if planned_headings_rad is not None:
+            trail[:-1, 2] = np.asarray(planned_headings_rad, np.float64)[:-1]
         feet = self.footholds if footholds is None else np.vstack([self.footholds, np.reshape(footholds, (-1, 3))])
         return RobotState(poses[-1].copy(), velocity_m_s, stance, self.steps + len(poses),
-                          np.vstack([self.trail, poses]), feet, foot_offset_m)
+                          np.vstack([self.trail, trail]), feet, foot_offset_m)
 
     @classmethod
     def at_start(cls, start: np.ndarray, locomotion: LocomotionConfig) -> "RobotState":

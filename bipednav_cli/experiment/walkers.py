@@ -3,7 +3,8 @@
 - `SimulatorWalker`: a simulator backend walks it on the TRUE terrain; the robot then stands at
   the achieved apex, x_k + (dx, dy) with (dx, dy) the backend's world-frame deviation, with the
   achieved apex velocity (clipped to the admissible range), the measured heading where the
-  backend has one (the plan's otherwise) and the plan's stance foot there; a backend that
+  backend has one (the plan's otherwise; the trail keeps the plan's headings at the apexes
+  before, `RobotState.trail`) and the plan's stance foot there; a backend that
   carries its robot from plan to plan (`sim.CarriesState`) is told the apex the walk ended at
   (`stand_at`), so the next plan's walk goes on from there;
   the walk fails at the first fall or untraversable foothold, and stops short (`Walk.stopped`)
@@ -103,7 +104,8 @@ class SimulatorWalker:
         stance = step_plan.foot[k[-1]]
         offset = stance_foot_offset_m(poses[-1], feet[-1], stance, self.locomotion) \
             if self.carries_state else None
-        return Walk(len(walked), robot.walked_to(poses, velocity, stance, feet, offset), None, ex, None, stopped)
+        return Walk(len(walked), robot.walked_to(poses, velocity, stance, feet, offset, wp[k, 2]), None, ex, None,
+                    stopped)
 
 
     def turn_about_foothold(self, step_plan: StepPlan) -> np.ndarray | None:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Callable
 
 from ...locomotion.pipm import GRAVITY_M_S2
 from .controller import other_side
@@ -103,9 +104,12 @@ def bounce_foothold(stance: str, foot_xy: tuple[float, float], com_xy: tuple[flo
 
 def bounce_track(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float, float],
                  com_velocity_xy: tuple[float, float], heading_rad: float,
-                 config: ControllerConfig) -> PlanTrack:
+                 config: ControllerConfig, ground_z_m: Callable[[float, float], float] | None = None) -> PlanTrack:
     """The turn-about (`bounce`) as a track of footsteps A, B, A and one step past A the other
-    way, all facing `heading_rad`; the bounce swing starts now and lasts tau."""
+    way, all facing `heading_rad`; the bounce swing starts now and lasts tau. With the ground's
+    height `ground_z_m(x, y)` the CoM is held on the plane through both feet, as a step's is:
+    slope a = (z_B - z_A) / b_s along the heading, from A's ground on A and B's on B, so the
+    height it is held at does not jump when B lands."""
     omega = math.sqrt(GRAVITY_M_S2 / config.h_apex_m)
     hx, hy = math.cos(heading_rad), math.sin(heading_rad)
     ax, ay = foot_xy
@@ -120,6 +124,7 @@ def bounce_track(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float,
         return s * hx - l * hy, s * hy + l * hx
 
     bx, by = world(b_s, b_l)
+    slope = 0.0 if ground_z_m is None else (ground_z_m(bx, by) - ground_z_m(ax, ay)) / b_s
     # Past A the other way: B's mirror image through A along the heading, on B's side.
     cx, cy = world(-b_s, b_l)
     sw = [world(s_sw, l_sw), world(s_sw, l_sw), world(-s_sw, l_sw)]
@@ -142,8 +147,8 @@ def bounce_track(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float,
         gain_v_sagittal=list(map(float, kv_s)) + [0.0],
         gain_p_lateral=list(map(float, kp_l)) + [1.0],
         gain_v_lateral=list(map(float, kv_l)) + [0.0],
-        slope_before=[0.0] * 4,
-        slope_after=[0.0] * 4,
+        slope_before=[0.0, slope, 0.0, 0.0],
+        slope_after=[slope, 0.0, slope, 0.0],
         forward_range_m=REACH_M,
     )
 

@@ -403,7 +403,8 @@ class Robot:
         heading = self.facing_rad()
         fa = lay.foot[body_side(st.stance_side, st.mirrored)]
         ctl.track = bounce_track(st.stance_side, (s[fa], s[fa + 1]), (s[lay.com], s[lay.com + 1]),
-                                 (s[lay.com_velocity], s[lay.com_velocity + 1]), heading, self.config.controller)
+                                 (s[lay.com_velocity], s[lay.com_velocity + 1]), heading, self.config.controller,
+                                 terrain.height_at)
         ctl.terrain = terrain
         # The bounce swing is a fresh one, from where the swing foot is now; the bounce's steps
         # are not the gait's, so its running model-error estimate is kept out of them.
