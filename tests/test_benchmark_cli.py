@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -465,3 +466,25 @@ def test_the_expected_remaining_time_comes_after_a_few_runs():
     assert time_left(100.0, 5, 50, 10) == "about 13 min left"
     assert time_left(30.0, 3, 6, 3) == "about 30 s left"
     assert time_left(30.0, 3, 3, 3) == "about 0 s left"
+
+
+def test_a_terrain_file_runs_under_its_stem(tmp_path, capsys):
+    from bipednav_cli.terrain import synthetic
+
+    folder = tmp_path / "ground"
+    folder.mkdir()
+    np.save(folder / "knolls.npy", synthetic.make("hills", 11))
+    out = tmp_path / "sweep"
+    code, _, err = run_cli(["benchmark", "--kernel", "rbf", "--terrain", str(folder / "knolls.npy"), "--seeds", "1",
+                            "--jobs", "1", "--out", str(out)] + SETS, capsys)
+    assert code in (0, 1), err
+    rows = pd.read_csv(out / "runs.csv")
+    assert list(rows["run_id"]) == ["rbf__knolls__seed0"] and rows.loc[0, "outcome"] != "error"
+    assert (out / "runs" / "rbf__knolls__seed0" / "run.json").is_file()
+    # two files of one stem would share their runs' folders: refused before anything runs
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    np.save(other / "knolls.npy", synthetic.make("hills", 12))
+    code, _, err = run_cli(["benchmark", "--kernel", "rbf", "--terrain", str(folder / "knolls.npy"), "--terrain",
+                            str(other / "knolls.npy"), "--seeds", "1", "--out", str(tmp_path / "twice")] + SETS, capsys)
+    assert code == 1 and "knolls" in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "twice").exists()

@@ -1,7 +1,8 @@
 """The benchmark sweep's definition: episodes over kernels x terrains x seeds, validated and named.
 
 `Sweep` checks a `SweepSpec` (what `bipednav benchmark` was asked), merges the base episode
-config, loads the terrains and names every job: run id `<kernel>__<terrain>__seed<k>`, plus
+config, loads the terrains and names every job: run id `<kernel>__<terrain>__seed<k>` (a terrain
+file by its stem, `run_label`), plus
 `__r<cadence>` under an adaptive protocol. The other parts of a sweep:
 - `sweep_scheduler`: the protocols (`fixed`, `paper`), the events and `run_sweep`, the loop
   that submits jobs to an executor and records each as it ends;
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import os
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +70,10 @@ class Sweep:
         refuse_ineffective(given_keys(config_file, list(spec.overrides)), ineffective_rules(self.base_config))
         self.terrains: dict[str, Terrain] = {name: load_named(name, rescale=spec.rescale_elevation)
                                              for name in spec.terrains}
+        labels = [run_label(name) for name in spec.terrains]
+        twice = sorted({label for label in labels if labels.count(label) > 1})
+        if twice:
+            raise ConfigError(f"two terrains would share the run name {twice[0]!r} (a file's stem): rename one")
         self.variants = variants(spec.vary)
         self.variant_configs = [merge(self.base_config, None, [f"{k}={v}" for k, v in variant])
                                 for variant in self.variants]
@@ -94,7 +100,7 @@ class Sweep:
         of variant `variant` (an index into `variants`)."""
         cadence = self.cadences[level]
         values = self.variants[variant]
-        run_id = (f"{kernel}__{terrain}__seed{seed}" + "".join(f"__{k}={v}" for k, v in values)
+        run_id = (f"{kernel}__{run_label(terrain)}__seed{seed}" + "".join(f"__{k}={v}" for k, v in values)
                   + (f"__r{cadence}" if self.protocol.adaptive else ""))
         base = self.variant_configs[variant]
         config = dataclasses.replace(base, gp=dataclasses.replace(base.gp, kernel=kernel), retrain_every=cadence)
@@ -146,6 +152,11 @@ def variant_label(values: tuple[tuple[str, str], ...]) -> str:
 
 def _terrain_hash(terrain: Terrain) -> str:
     return hashlib.sha256(terrain.elevation_m.tobytes()).hexdigest()[:16]
+
+
+def run_label(terrain: str) -> str:
+    """A terrain's part of a run id: its name, or a file's stem (a path holds separators)."""
+    return Path(terrain).stem if "/" in terrain or os.sep in terrain else terrain
 
 
 def sweep_terrains(names: list[str] | None) -> tuple[str, ...]:
