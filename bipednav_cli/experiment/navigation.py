@@ -283,7 +283,8 @@ class Navigator:
             n_walk = min(n_walk, budget)
         if self.max_steps is not None:
             n_walk = min(n_walk, self.max_steps - robot.steps)
-        n_walk = recoveries.steps_to_leave(world.grid, lplan.path, max(1, n_walk), cfg.global_planner.d_step, lim)
+        n_walk = recoveries.steps_to_leave(world.grid, lplan.path, max(1, n_walk), cfg.global_planner.d_step, lim,
+                                           self._turn_about_room(sp, world))
         # A walk up to a foot the map cannot confirm stops there: the map is to learn from what
         # the walk there sensed before the next plan.
         unconfirmed = looks_first or (infeasible is not None and n_walk == infeasible
@@ -337,6 +338,24 @@ class Navigator:
             seen = (looked[0][walk.walked], looked[1][walk.walked])
         return walk, seen
 
+    def _turn_about_room(self, sp: StepPlan, world: MapInForce) -> Callable[[int], bool] | None:
+        """For a walker whose turn-about puts a bounce foot down, whether a turn-about at the
+        plan's apex k would find room for it (its planned bounce foot at most z_safe on the
+        feet's map, within the bounce's height limit of foot k's planned height,
+        `bounce_height_limit_m`); None for a walker that turns about without one."""
+        if self.walker.planned_turn_about_foothold(sp, 0) is None:
+            return None
+        lim, loc = self.limits, self.config.locomotion
+
+        def room(k: int) -> bool:
+            b = self.walker.planned_turn_about_foothold(sp, k)
+            z = float(world.foot_height(b[:1], b[1:])[0])
+            stance = sp.footsteps[k]
+            limit = bounce_height_limit_m(float(np.hypot(*(b - stance[:2]))), lim, loc)
+            return math.isfinite(z) and z <= lim.z_safe and abs(z - float(stance[2])) <= limit
+
+        return room
+
     def _bounce_refused(self, bounce_xy: np.ndarray, robot: RobotState,
                         world: MapInForce) -> tuple[bool, tuple | None]:
         """(refused, the look's samples there or None) for the bounce foot of a turn-about (the
@@ -344,9 +363,7 @@ class Navigator:
         height is the look's where the look saw it (`MapInForce.looked_heights`, refused when
         z_look + look_kappa sigma > z_safe), else the feet's map's (`MapInForce.foot_height`,
         refused above z_safe); and refused further from the height the stance foot measured than
-        a step as short as the bounce may change height, dz_safe dz_max(d) / dz_max(d_max)
-        (`locomotion.reachable_height_change_m`; d the bounce foot's distance from the stance
-        foot, at least d_max = max_step_length_m, where the bound is dz_safe itself)."""
+        a step as long as the bounce may change height (`bounce_height_limit_m`)."""
         lim = self.limits
         xy = np.asarray(bounce_xy, np.float64).reshape(1, 2)
         z = float(world.foot_height(xy[:, 0], xy[:, 1])[0])
@@ -363,10 +380,8 @@ class Navigator:
                 refused = world.walkable_steps(xy, np.zeros((0, 3)), lim.z_safe, z_look, self.look.std_m) == 0
         if not len(robot.footholds) or not math.isfinite(float(robot.footholds[-1, 2])):
             return refused, seen
-        loc = self.config.locomotion
-        d = min(float(np.hypot(*(xy[0] - robot.footholds[-1, :2]))), loc.max_step_length_m)
-        dz_limit = lim.dz_safe * reachable_height_change_m(d, loc) / reachable_height_change_m(loc.max_step_length_m, loc)
-        return refused or abs(z - float(robot.footholds[-1, 2])) > dz_limit, seen
+        limit = bounce_height_limit_m(float(np.hypot(*(xy[0] - robot.footholds[-1, :2]))), lim, self.config.locomotion)
+        return refused or abs(z - float(robot.footholds[-1, 2])) > limit, seen
 
     def retrace(self, cornered: EpochPlan, robot: RobotState, world: MapInForce) -> EpochPlan | None:
         """The cornered epoch turned into a walk back over the robot's trail, or None (no retrace
@@ -444,6 +459,16 @@ class Navigator:
                                                   back.footholds))
         return cornered._replace(target=robot.trail[k, :2], step_plan=sp, walk=walk, failure=walk.failure,
                                  timings=timings, category=walk.category, recovery="retrace", looked=seen)
+
+
+def bounce_height_limit_m(distance_m: float, limits: SafetyLimits, locomotion: LocomotionConfig) -> float:
+    """How far a turn-about's bounce foot `distance_m` from the stance foot may lie above or
+    below it: the height limit of a step that long, dz_safe dz_max(d) / dz_max(d_max)
+    (`locomotion.reachable_height_change_m`, d at most d_max = max_step_length_m, where it is
+    dz_safe itself)."""
+    d = min(distance_m, locomotion.max_step_length_m)
+    return limits.dz_safe * reachable_height_change_m(d, locomotion) / \
+        reachable_height_change_m(locomotion.max_step_length_m, locomotion)
 
 
 def first_foot_unconfirmed(sp: StepPlan, limits: SafetyLimits, stance_measured: bool = False) -> bool:

@@ -202,11 +202,13 @@ def can_leave(grid: GridMap, pose: np.ndarray, d_step: float, limits: SafetyLimi
     return bool(np.any(np.all(ok, axis=1)))
 
 
-def steps_to_leave(grid: GridMap, path: np.ndarray, n_walk: int, d_step: float, limits: SafetyLimits) -> int:
+def steps_to_leave(grid: GridMap, path: np.ndarray, n_walk: int, d_step: float, limits: SafetyLimits,
+                   can_turn_about: Callable[[int], bool] | None = None) -> int:
     """The most steps, at most n_walk, after which the robot can still leave its pose
-    (`can_leave`); n_walk when no pose qualifies."""
+    (`can_leave`) and, with `can_turn_about`, turn about there (`can_turn_about(k)`); n_walk
+    when no pose qualifies."""
     for k in range(n_walk, 0, -1):
-        if can_leave(grid, path[k], d_step, limits):
+        if can_leave(grid, path[k], d_step, limits) and (can_turn_about is None or can_turn_about(k)):
             return k
     return n_walk
 

@@ -114,3 +114,8 @@ class Walker(Protocol):
         """Where the walk of `step_plan` would put a foot before its footstep 1 (a turn-about's
         bounce foot, x and y), or None: the navigation loop checks it as it checks a step."""
         ...
+
+    def planned_turn_about_foothold(self, step_plan: StepPlan, k: int) -> np.ndarray | None:
+        """Where a turn-about at the plan's apex k would put its bounce foot, or None (no bounce
+        foot: the navigation loop then keeps no room for one when it cuts a walk)."""
+        ...

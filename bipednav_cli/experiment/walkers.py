@@ -117,6 +117,15 @@ class SimulatorWalker:
         return None if xy is None else np.asarray(xy, np.float64)
 
 
+    def planned_turn_about_foothold(self, step_plan: StepPlan, k: int) -> np.ndarray | None:
+        """Where a turn-about at the plan's apex k would put its bounce foot
+        (`sim.CarriesState.planned_turn_about_foothold`), or None."""
+        if not self.carries_state:
+            return None
+        xy = self.simulator.planned_turn_about_foothold(step_plan, k)
+        return None if xy is None else np.asarray(xy, np.float64)
+
+
 class PlanWalker:
     """The plan walked as planned (see the module docstring)."""
 
@@ -137,4 +146,8 @@ class PlanWalker:
 
     def turn_about_foothold(self, step_plan: StepPlan) -> np.ndarray | None:
         """None: the plan is walked as planned, with no foot off it."""
+        return None
+
+    def planned_turn_about_foothold(self, step_plan: StepPlan, k: int) -> np.ndarray | None:
+        """None: it never turns about."""
         return None

@@ -173,6 +173,11 @@ class CarriesState(Protocol):
         from the robot carried on; None when there is none."""
         ...
 
+    def planned_turn_about_foothold(self, plan: StepPlan, k: int) -> tuple[float, float] | None:
+        """Where the bounce foot of a turn-about at `plan`'s apex k would land were the robot
+        there as planned; None for a backend that turns about without one."""
+        ...
+
 
 def lateral_deviation_m(achieved_xy: np.ndarray, planned_xy: np.ndarray, heading_rad: np.ndarray) -> np.ndarray:
     """Delta y = -sin(theta) dx + cos(theta) dy with (dx, dy) = achieved - planned; broadcasts."""

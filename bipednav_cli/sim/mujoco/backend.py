@@ -30,6 +30,7 @@ from ...terrain import Terrain
 from ..protocol import Execution, StepOutcome
 from ..step_pair import EXTENT_M, MEASURED_STEP, RESOLUTION_M, SHARED_APEX, StepPairResult, step_pair_case
 from .model import HfieldSpec, compile_model, hfield_data, hfield_spec, set_hfield, terrain_hfield_spec
+from .reversal import bounce_foothold
 from .robot import MujocoConfig, Robot
 
 __all__ = ["MujocoConfig", "MujocoSimulator", "STEP_PAIR_LEAD_IN_SAMPLE"]
@@ -166,6 +167,16 @@ class MujocoSimulator:
         if self._resume_at is None or self._carried.terrain is not terrain or self._apexes[self._resume_at] is None:
             return None
         return self._carried.turn_about_foothold(self._apexes[self._resume_at], plan)
+
+    def planned_turn_about_foothold(self, plan: StepPlan, k: int) -> tuple[float, float]:
+        """Where the bounce foot of a turn-about at `plan`'s apex k would land were the robot
+        there as planned (`reversal.bounce_foothold` from the plan's apex state)."""
+        theta = float(plan.heading[k])
+        hx, hy = np.cos(theta), np.sin(theta)
+        v, u = float(plan.apex_velocity_m_s[k]), float(np.nan_to_num(plan.apex_lateral_velocity_m_s[k]))
+        return bounce_foothold(plan.foot[k], (float(plan.footsteps[k, 0]), float(plan.footsteps[k, 1])),
+                               (float(plan.apex_position[k, 0]), float(plan.apex_position[k, 1])),
+                               (v * hx - u * hy, v * hy + u * hx), theta, self.config.controller.h_apex_m)
 
     def forget_state(self) -> None:
         """Drop the carried state: the next `execute` starts afresh at its plan's apex 0."""
