@@ -164,6 +164,21 @@ def test_steps_to_leave_stops_before_a_wall_too_near_to_turn_from():
     assert recoveries.steps_to_leave(open_grid, path, len(path) - 1, 0.3, LIMITS) == len(path) - 1
 
 
+def test_steps_to_leave_keeps_room_to_turn_about_where_asked():
+    open_grid = GridMap.true_map(_flat(), 0.015)
+    path = np.column_stack([np.arange(0.0, 1.0, 0.15), np.zeros(7), np.zeros(7)])
+    asked = []
+
+    def room(k):
+        asked.append(k)
+        return k <= 3
+
+    assert recoveries.steps_to_leave(open_grid, path, len(path) - 1, 0.3, LIMITS, room) == 3
+    assert asked == [6, 5, 4, 3]
+    # no pose with room: the walk as planned, as with no pose to leave from
+    assert recoveries.steps_to_leave(open_grid, path, len(path) - 1, 0.3, LIMITS, lambda k: False) == len(path) - 1
+
+
 def test_at_local_target_tells_the_goal_from_a_dead_end():
     pose = np.array([1.0, 1.0, 0.0])
     goal = np.array([1.05, 1.0])

@@ -395,3 +395,32 @@ def test_a_bounce_foot_is_tested_as_a_first_step_its_height_the_looks_where_it_s
     assert not _navigator(cfg, ground, look=truth)._bounce_refused(beyond, stood_at(0.14 - lim.dz_safe + 0.005), world)[0]
     assert _navigator(cfg, ground, look=truth)._bounce_refused(beyond, stood_at(0.14 - lim.dz_safe - 0.005), world)[0]
     assert _navigator(cfg, ground, look=truth)._bounce_refused(np.array([30.0, 0.0]), robot, world)[0]
+
+
+def test_a_mujoco_walk_is_cut_where_the_biped_could_turn_about(pocket):
+    """The planned bounce foot at each apex is the one the turn-about would put down there, and
+    a walk into the pocket stops before the apex whose bounce foot would land on the end wall."""
+    pytest.importorskip("mujoco")
+    from bipednav_cli.sim.mujoco import MujocoSimulator, reversal
+
+    cfg = NavigationConfig()
+    lim = cfg.safety_limits()
+    walker = SimulatorWalker(MujocoSimulator(), pocket, lim, 0, cfg.locomotion, walks_backward=True)
+    xs = np.arange(-1.0, 0.9, STEP_M)
+    path = np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
+    sp = plan_steps(path, lambda x, y: np.zeros_like(x), cfg.locomotion, limits=lim, first_stance="left")
+    k = 3
+    b = walker.planned_turn_about_foothold(sp, k)
+    v = float(sp.apex_velocity_m_s[k])
+    expected = reversal.bounce_foothold(sp.foot[k], tuple(sp.footsteps[k, :2]), tuple(sp.apex_position[k, :2]),
+                                        (v, float(sp.apex_lateral_velocity_m_s[k])), 0.0, 1.01)
+    np.testing.assert_allclose(b, expected)
+    assert 0.3 < b[0] - sp.footsteps[k, 0] < 0.5  # ahead, beyond the capture point
+    nav = _navigator(cfg, pocket, walker)
+    world = _world(pocket, cfg)
+    room = nav._turn_about_room(sp, world)
+    last = len(path) - 1
+    assert room(0) and not room(last)  # the last apex's bounce foot lands on the wall at x = 1
+    assert recoveries.steps_to_leave(world.grid, path, last, cfg.global_planner.d_step, lim, room) < last
+    # a walker that turns about without a bounce foot keeps no such room
+    assert _navigator(cfg, pocket)._turn_about_room(sp, world) is None
