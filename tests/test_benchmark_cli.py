@@ -488,3 +488,10 @@ def test_a_terrain_file_runs_under_its_stem(tmp_path, capsys):
     code, _, err = run_cli(["benchmark", "--kernel", "rbf", "--terrain", str(folder / "knolls.npy"), "--terrain",
                             str(other / "knolls.npy"), "--seeds", "1", "--out", str(tmp_path / "twice")] + SETS, capsys)
     assert code == 1 and "knolls" in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "twice").exists()
+
+
+def test_run_labels_are_names_or_file_stems():
+    from bipednav_cli.experiment.sweep import run_label
+
+    assert run_label("N37W112") == "N37W112" and run_label("knolls.npy") == "knolls"
+    assert run_label("/data/tiles/knolls.npy") == "knolls" and run_label("tiles/N24W102.tif") == "N24W102"

@@ -429,3 +429,36 @@ def test_the_trail_keeps_the_plans_headings_and_the_robots_own_last():
     np.testing.assert_array_equal(robot.trail[:-1, 2], 0.0)  # the straight plan's heading
     np.testing.assert_array_equal(robot.trail[-1], robot.pose)
     assert robot.pose[2] != 0.0  # the body's own yaw, swaying about the plan's
+
+
+def test_a_return_timed_for_a_com_already_coming_back_is_not_instant():
+    from bipednav_cli.sim.mujoco import reversal
+    from bipednav_cli.sim.mujoco.controller_config import ControllerConfig
+
+    config = ControllerConfig()
+    track = reversal.bounce_track("left", (0.0, 0.1), (0.0, 0.01), (0.4, 0.0), 0.0, config)
+    b = (track.foot_x[1], track.foot_y[1])
+    again = reversal.retimed(track, b, (track.switch_x[0], track.switch_y[0]), (-0.05, 0.0), config.h_apex_m)
+    assert again.swing_time_s[1] == reversal.MIN_TIME_ON_B_S
+
+
+def test_the_turn_about_hands_over_in_the_other_frame_with_the_gaits_own_estimate():
+    from bipednav_cli.experiment import recoveries
+
+    sim = MujocoSimulator()
+    plan = _plan(FLAT, 12, 0.3)
+    sim.execute(plan, FLAT, seed=0, limits=LIMITS, max_steps=8)
+    snapshot = sim._apexes[8]
+    before = snapshot[1]
+    path = np.array([recoveries.turned(p) for p in _waypoints(9, 0.3)[::-1]])
+    back = plan_steps(path, np.zeros(len(path)), limits=LIMITS, first_stance=recoveries.other_foot(before.stance_side))
+    robot = sim._carried
+    assert robot.carry_on(snapshot, back, FLAT, LIMITS) is None
+    after = robot.controller.state
+    assert after.mirrored and not before.mirrored and after.stance_side == back.foot[0] != before.stance_side
+    assert after.model_error == before.model_error and after.stance_prediction == ()
+    assert math.isnan(after.previous_time_s)  # no hip-rate feedforward across the frame's swap
+    assert abs(math.cos(robot.facing_rad() - back.heading[0])) > 0.95
+    # without carry_state every plan starts afresh: no turn-about, no bounce foot to keep room for
+    assert MujocoSimulator(MujocoConfig(carry_state=False)).planned_turn_about_foothold(back, 0) is None
+    assert sim.planned_turn_about_foothold(back, 0) is not None

@@ -359,7 +359,7 @@ class Navigator:
     def _bounce_refused(self, bounce_xy: np.ndarray, robot: RobotState,
                         world: MapInForce) -> tuple[bool, tuple | None]:
         """(refused, the look's samples there or None) for the bounce foot of a turn-about (the
-        walker's `turn_about_foothold`), tested as a first step is: refused off the map; its
+        walker's `turn_about_foothold`, ground ahead that no foot has stood on): refused off the map; its
         height is the look's where the look saw it (`MapInForce.looked_heights`, refused when
         z_look + look_kappa sigma > z_safe), else the feet's map's (`MapInForce.foot_height`,
         refused above z_safe); and refused further from the height the stance foot measured than

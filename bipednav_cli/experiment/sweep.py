@@ -155,8 +155,10 @@ def _terrain_hash(terrain: Terrain) -> str:
 
 
 def run_label(terrain: str) -> str:
-    """A terrain's part of a run id: its name, or a file's stem (a path holds separators)."""
-    return Path(terrain).stem if "/" in terrain or os.sep in terrain else terrain
+    """A terrain's part of a run id: its name, or a file's stem (a path: it holds a separator or
+    ends in a suffix)."""
+    path = Path(terrain)
+    return path.stem if "/" in terrain or os.sep in terrain or path.suffix else terrain
 
 
 def sweep_terrains(names: list[str] | None) -> tuple[str, ...]:

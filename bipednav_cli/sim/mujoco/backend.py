@@ -168,9 +168,12 @@ class MujocoSimulator:
             return None
         return self._carried.turn_about_foothold(self._apexes[self._resume_at], plan)
 
-    def planned_turn_about_foothold(self, plan: StepPlan, k: int) -> tuple[float, float]:
+    def planned_turn_about_foothold(self, plan: StepPlan, k: int) -> tuple[float, float] | None:
         """Where the bounce foot of a turn-about at `plan`'s apex k would land were the robot
-        there as planned (`reversal.bounce_foothold` from the plan's apex state)."""
+        there as planned (`reversal.bounce_foothold` from the plan's apex state); None without
+        `carry_state` (every plan then starts afresh, facing its own way: no turn-about)."""
+        if not self.config.carry_state:
+            return None
         theta = float(plan.heading[k])
         hx, hy = np.cos(theta), np.sin(theta)
         v, u = float(plan.apex_velocity_m_s[k]), float(np.nan_to_num(plan.apex_lateral_velocity_m_s[k]))

@@ -16,9 +16,10 @@ the CoM turns back at the instant T_B / 2 after the switch,
 The LIP is time-reversible: a switch back onto A T_B later, at the same point with the velocity
 reversed, brings the CoM over A again at the speed it came with, going the other way. T_B is
 planned again from the state at B's landing (`retimed`): it is sensitive to where B landed. Across the
-heading B is put so that the sway turns at the same instant: the CoM's lateral distance to B at
-the switch is r_l = v_l / (omega tanh(omega T_B / 2)) (v_l its lateral speed towards B's side),
-kept between `LATERAL_REACH_M`. The robot is then at an apex over the same foot, walking forward
+heading B lands a margin beyond the lateral capture point, r_l = max(v_l, 0) / omega +
+`LATERAL_MARGIN_M` from the CoM (v_l its lateral speed towards B's side), kept between
+`LATERAL_REACH_M`, and the return onto A is placed for whatever sway that leaves (`retimed`).
+The robot is then at an apex over the same foot, walking forward
 in the frame turned by pi with the legs' names swapped: the frame every backward plan is given in.
 The tracking controller walks the bounce as it walks a plan (`placement.PlanTrack`, its
 placement feedback correcting B and the return onto A), with the swing foot's reach along the
@@ -50,6 +51,9 @@ LATERAL_REACH_M = (0.08, 0.25)
 
 REACH_M = (-0.65, 0.65)
 """The swing foot's reach along the heading during the turn-about (the hips are symmetric)."""
+
+MIN_TIME_ON_B_S = 0.05
+"""The shortest time on B a return is planned for (a CoM already coming back when B lands)."""
 
 MAX_TURN_RATIO = 0.95
 """The largest v_s / (omega r_s) the return is timed for: a CoM at or past it would not stop
@@ -157,7 +161,8 @@ def retimed(track: PlanTrack, foot_b_xy: tuple[float, float], com_xy: tuple[floa
             com_velocity_xy: tuple[float, float], h_apex_m: float) -> PlanTrack:
     """`track` with the return onto A planned again from the state at the bounce foot's landing
     (foot B where it landed, the CoM at `com_xy` moving at `com_velocity_xy`). The CoM is back
-    there, its velocity reversed, T_B = (2 / omega) atanh(v_s / (omega r_s)) later: the return
+    there, its velocity reversed, T_B = (2 / omega) atanh(v_s / (omega r_s)) later (at least
+    `MIN_TIME_ON_B_S`): the return
     switch is planned then, at the LIP's state about B (position p, velocity p'). The return
     foot goes back to A along the heading; across it, to where the sway stops as the CoM passes
     over A, t_A = atanh(omega e_s / |p_s'|) / omega after the switch (e_s the CoM's distance
@@ -170,7 +175,7 @@ def retimed(track: PlanTrack, foot_b_xy: tuple[float, float], com_xy: tuple[floa
     p_s, p_l = dx * hx + dy * hy, -dx * hy + dy * hx
     v_s, v_l = vx * hx + vy * hy, -vx * hy + vy * hx
     ratio = MAX_TURN_RATIO if p_s >= 0.0 else min(max(v_s, 0.0) / (omega * -p_s), MAX_TURN_RATIO)
-    t_b = 2.0 * math.atanh(ratio) / omega
+    t_b = max(2.0 * math.atanh(ratio) / omega, MIN_TIME_ON_B_S)
     s1, vs1 = _flow(p_s, v_s, omega, t_b)
     l1, vl1 = _flow(p_l, v_l, omega, t_b)
     ax, ay = track.foot_x[0], track.foot_y[0]

@@ -407,7 +407,7 @@ class Robot:
                                  terrain.height_at)
         ctl.terrain = terrain
         # The bounce swing is a fresh one, from where the swing foot is now; the bounce's steps
-        # are not the gait's, so its running model-error estimate is kept out of them.
+        # are not the gait's, so the running model-error estimate they update is put back after.
         gait_model_error = st.model_error
         sa = lay.foot[body_side(other_side(st.stance_side), st.mirrored)]
         st.stance_index, st.touchdown_time_s, st.swing_start = 0, float(d.time), (s[sa], s[sa + 1], s[sa + 2])
@@ -429,7 +429,8 @@ class Robot:
             if not reason and d.time > t_end:
                 reason = f"fell: the turn-about did not end within {TURN_ABOUT_MAX_S} s"
             if reason:
-                return self._outcome(fell=True, reason=f"turning about: {reason}", t=t)
+                cause = reason[len("fell: "):] if reason.startswith("fell: ") else reason
+                return self._outcome(fell=True, reason=f"turning about: {cause}", t=t)
             if ctl.update(t, s):
                 fa = lay.foot[body_side(st.stance_side, st.mirrored)]
                 self._land(self.watch, s, limits)
@@ -439,11 +440,12 @@ class Robot:
                 if st.stance_index == 1:
                     ctl.track = retimed(ctl.track, (s[fa], s[fa + 1]), (s[lay.com], s[lay.com + 1]),
                                         (s[lay.com_velocity], s[lay.com_velocity + 1]), self.config.controller.h_apex_m)
-            if st.stance_index == 2 and (s[lay.com] - s[fa]) * back_x + (s[lay.com + 1] - s[fa + 1]) * back_y >= 0.0:
+            if st.stance_index >= 2 and (s[lay.com] - s[fa]) * back_x + (s[lay.com + 1] - s[fa + 1]) * back_y >= 0.0:
                 break
         st.mirrored = not st.mirrored
         st.stance_side = other_side(st.stance_side)
-        st.model_error, st.stance_prediction = gait_model_error, ()
+        # The hip targets change sign with the frame: no rate feedforward across the swap.
+        st.model_error, st.stance_prediction, st.previous_time_s = gait_model_error, (), math.nan
         return None
 
     def _resume(self, saved, state, watch: StepWatch, plan: StepPlan, terrain: Terrain,
