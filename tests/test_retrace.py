@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from bipednav_cli.experiment import recoveries
+from bipednav_cli.experiment import recoveries, turn_about
 from bipednav_cli.experiment.navigation import NavigationConfig, Navigator, RobotState, navigate
 from bipednav_cli.experiment.walkers import PlanWalker, SimulatorWalker
 from bipednav_cli.experiment.maps import GridMap
@@ -371,30 +371,33 @@ def test_a_bounce_foot_is_tested_as_a_first_step_its_height_the_looks_where_it_s
         return Look(lambda pts: (np.repeat(pts[:, None, :], 3, axis=1), heights(pts)[:, None].repeat(3, axis=1)), 0.002)
 
     truth = look_at(lambda pts: ground.height(pts))
-    assert not _navigator(cfg, ground, look=truth)._bounce_refused(near, robot, world)[0]
-    assert _navigator(cfg, ground, look=truth)._bounce_refused(far, robot, world)[0]
+    assert not turn_about.bounce_refused(near, robot, world, lim, cfg.locomotion, truth)[0]
+    assert turn_about.bounce_refused(far, robot, world, lim, cfg.locomotion, truth)[0]
     # without a look the feet's map decides; a look that saw nothing leaves it to the map
-    assert _navigator(cfg, ground)._bounce_refused(near, robot, world)[0]
+    assert turn_about.bounce_refused(near, robot, world, lim, cfg.locomotion, None)[0]
     blind = look_at(lambda pts: np.full(len(pts), np.nan))
-    assert _navigator(cfg, ground, look=blind)._bounce_refused(near, robot, world)[0]
+    assert turn_about.bounce_refused(near, robot, world, lim, cfg.locomotion, blind)[0]
     # further from the stance foot's measured height than a step that short may change height
     # (dz_safe itself from max_step_length_m on), or off the map
+    from bipednav_cli.experiment.turn_about import bounce_height_limit_m
     from bipednav_cli.locomotion import reachable_height_change_m
 
     loc = cfg.locomotion
     d = float(np.hypot(*(near - [0.0, 0.1])))
-    limit = lim.dz_safe * reachable_height_change_m(d, loc) / reachable_height_change_m(loc.max_step_length_m, loc)
-    assert limit > 1.5 * lim.dz_safe
+    limit = bounce_height_limit_m(d, lim, loc)
+    assert limit == pytest.approx(lim.dz_safe * reachable_height_change_m(d, loc)
+                                  / reachable_height_change_m(loc.max_step_length_m, loc))
+    assert limit > 1.5 * lim.dz_safe and bounce_height_limit_m(2.0, lim, loc) == pytest.approx(lim.dz_safe)
 
     def stood_at(z):
         return RobotState(robot.pose, 0.4, "left", 10, footholds=np.array([[0.0, 0.1, z]]))
 
-    assert not _navigator(cfg, ground, look=truth)._bounce_refused(near, stood_at(0.14 - limit + 0.005), world)[0]
-    assert _navigator(cfg, ground, look=truth)._bounce_refused(near, stood_at(0.14 - limit - 0.005), world)[0]
+    assert not turn_about.bounce_refused(near, stood_at(0.14 - limit + 0.005), world, lim, cfg.locomotion, truth)[0]
+    assert turn_about.bounce_refused(near, stood_at(0.14 - limit - 0.005), world, lim, cfg.locomotion, truth)[0]
     beyond = np.array([0.0, 0.1 - loc.max_step_length_m - 0.1])
-    assert not _navigator(cfg, ground, look=truth)._bounce_refused(beyond, stood_at(0.14 - lim.dz_safe + 0.005), world)[0]
-    assert _navigator(cfg, ground, look=truth)._bounce_refused(beyond, stood_at(0.14 - lim.dz_safe - 0.005), world)[0]
-    assert _navigator(cfg, ground, look=truth)._bounce_refused(np.array([30.0, 0.0]), robot, world)[0]
+    assert not turn_about.bounce_refused(beyond, stood_at(0.14 - lim.dz_safe + 0.005), world, lim, cfg.locomotion, truth)[0]
+    assert turn_about.bounce_refused(beyond, stood_at(0.14 - lim.dz_safe - 0.005), world, lim, cfg.locomotion, truth)[0]
+    assert turn_about.bounce_refused(np.array([30.0, 0.0]), robot, world, lim, cfg.locomotion, truth)[0]
 
 
 def test_a_mujoco_walk_is_cut_where_the_biped_could_turn_about(pocket):
@@ -416,11 +419,10 @@ def test_a_mujoco_walk_is_cut_where_the_biped_could_turn_about(pocket):
                                         (v, float(sp.apex_lateral_velocity_m_s[k])), 0.0, 1.01)
     np.testing.assert_allclose(b, expected)
     assert 0.3 < b[0] - sp.footsteps[k, 0] < 0.5  # ahead, beyond the capture point
-    nav = _navigator(cfg, pocket, walker)
     world = _world(pocket, cfg)
-    room = nav._turn_about_room(sp, world)
+    room = turn_about.room(walker, sp, world, lim, cfg.locomotion)
     last = len(path) - 1
     assert room(0) and not room(last)  # the last apex's bounce foot lands on the wall at x = 1
     assert recoveries.steps_to_leave(world.grid, path, last, cfg.global_planner.d_step, lim, room) < last
     # a walker that turns about without a bounce foot keeps no such room
-    assert _navigator(cfg, pocket)._turn_about_room(sp, world) is None
+    assert turn_about.room(_navigator(cfg, pocket).walker, sp, world, lim, cfg.locomotion) is None

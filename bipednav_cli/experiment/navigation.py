@@ -37,7 +37,6 @@ ground, or a step or epoch budget runs out (`verdicts.verdict`).
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from typing import Any, Callable, NamedTuple, Protocol
 
@@ -45,12 +44,11 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..gp.config import GPConfig
-from ..locomotion import (LimitsConfig, LocomotionConfig, SafetyLimits, StepPlan, StepStatus, plan_steps,
-                          reachable_height_change_m)
+from ..locomotion import LimitsConfig, LocomotionConfig, SafetyLimits, StepPlan, StepStatus, plan_steps
 from ..locomotion.features import ModelErrorPredictor
 from ..planning import (GlobalPlan, GlobalPlannerConfig, LocalPlan, LocalPlannerConfig, PlannerStatus, follow_route,
                         plan_global, plan_local)
-from . import recoveries
+from . import recoveries, turn_about
 from .epoch_plan import EpochPlan, epoch_fields
 from .mapping import SamplingConfig
 from .verdicts import status_category, verdict
@@ -284,7 +282,7 @@ class Navigator:
         if self.max_steps is not None:
             n_walk = min(n_walk, self.max_steps - robot.steps)
         n_walk = recoveries.steps_to_leave(world.grid, lplan.path, max(1, n_walk), cfg.global_planner.d_step, lim,
-                                           self._turn_about_room(sp, world))
+                                           turn_about.room(self.walker, sp, world, lim, cfg.locomotion))
         # A walk up to a foot the map cannot confirm stops there: the map is to learn from what
         # the walk there sensed before the next plan.
         unconfirmed = looks_first or (infeasible is not None and n_walk == infeasible
@@ -316,7 +314,7 @@ class Navigator:
         lim = self.limits
         bounce = self.walker.turn_about_foothold(sp)
         if bounce is not None:
-            refused, seen = self._bounce_refused(bounce, robot, world)
+            refused, seen = turn_about.bounce_refused(bounce, robot, world, lim, self.config.locomotion, self.look)
             if refused:
                 return Walk(0, robot, None, None, None, True), seen
         ahead = sp.footsteps[1:n_walk + 2]  # the feet it may walk onto and the one after them
@@ -337,51 +335,6 @@ class Navigator:
         if walk.stopped and looked is not None and walk.walked < len(ahead):
             seen = (looked[0][walk.walked], looked[1][walk.walked])
         return walk, seen
-
-    def _turn_about_room(self, sp: StepPlan, world: MapInForce) -> Callable[[int], bool] | None:
-        """For a walker whose turn-about puts a bounce foot down, whether a turn-about at the
-        plan's apex k would find room for it (its planned bounce foot at most z_safe on the
-        feet's map, within the bounce's height limit of foot k's planned height,
-        `bounce_height_limit_m`); None for a walker that turns about without one."""
-        if self.walker.planned_turn_about_foothold(sp, 0) is None:
-            return None
-        lim, loc = self.limits, self.config.locomotion
-
-        def room(k: int) -> bool:
-            b = self.walker.planned_turn_about_foothold(sp, k)
-            z = float(world.foot_height(b[:1], b[1:])[0])
-            stance = sp.footsteps[k]
-            limit = bounce_height_limit_m(float(np.hypot(*(b - stance[:2]))), lim, loc)
-            return math.isfinite(z) and z <= lim.z_safe and abs(z - float(stance[2])) <= limit
-
-        return room
-
-    def _bounce_refused(self, bounce_xy: np.ndarray, robot: RobotState,
-                        world: MapInForce) -> tuple[bool, tuple | None]:
-        """(refused, the look's samples there or None) for the bounce foot of a turn-about (the
-        walker's `turn_about_foothold`, ground ahead that no foot has stood on): refused off the map; its
-        height is the look's where the look saw it (`MapInForce.looked_heights`, refused when
-        z_look + look_kappa sigma > z_safe), else the feet's map's (`MapInForce.foot_height`,
-        refused above z_safe); and refused further from the height the stance foot measured than
-        a step as long as the bounce may change height (`bounce_height_limit_m`)."""
-        lim = self.limits
-        xy = np.asarray(bounce_xy, np.float64).reshape(1, 2)
-        z = float(world.foot_height(xy[:, 0], xy[:, 1])[0])
-        if not math.isfinite(z):
-            return True, None
-        refused = z > lim.z_safe
-        seen = None
-        if self.look is not None:
-            looked = self.look.samples(xy)
-            seen = (looked[0][0], looked[1][0])
-            z_look = world.looked_heights(xy, *looked)
-            if np.isfinite(z_look[0]):
-                z = float(z_look[0])
-                refused = world.walkable_steps(xy, np.zeros((0, 3)), lim.z_safe, z_look, self.look.std_m) == 0
-        if not len(robot.footholds) or not math.isfinite(float(robot.footholds[-1, 2])):
-            return refused, seen
-        limit = bounce_height_limit_m(float(np.hypot(*(xy[0] - robot.footholds[-1, :2]))), lim, self.config.locomotion)
-        return refused or abs(z - float(robot.footholds[-1, 2])) > limit, seen
 
     def retrace(self, cornered: EpochPlan, robot: RobotState, world: MapInForce) -> EpochPlan | None:
         """The cornered epoch turned into a walk back over the robot's trail, or None (no retrace
@@ -459,16 +412,6 @@ class Navigator:
                                                   back.footholds))
         return cornered._replace(target=robot.trail[k, :2], step_plan=sp, walk=walk, failure=walk.failure,
                                  timings=timings, category=walk.category, recovery="retrace", looked=seen)
-
-
-def bounce_height_limit_m(distance_m: float, limits: SafetyLimits, locomotion: LocomotionConfig) -> float:
-    """How far a turn-about's bounce foot `distance_m` from the stance foot may lie above or
-    below it: the height limit of a step that long, dz_safe dz_max(d) / dz_max(d_max)
-    (`locomotion.reachable_height_change_m`, d at most d_max = max_step_length_m, where it is
-    dz_safe itself)."""
-    d = min(distance_m, locomotion.max_step_length_m)
-    return limits.dz_safe * reachable_height_change_m(d, locomotion) / \
-        reachable_height_change_m(locomotion.max_step_length_m, locomotion)
 
 
 def first_foot_unconfirmed(sp: StepPlan, limits: SafetyLimits, stance_measured: bool = False) -> bool:
