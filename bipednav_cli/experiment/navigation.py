@@ -343,10 +343,11 @@ class Navigator:
         `recoveries.retrace_target`'s: one from which LDA-G-RRT* finds a route (EXACT, stopping at
         its first) with a reachable local waypoint, and LDA-L-RRT*, on 1 /
         `recoveries.RETRACE_CHECK_DIVISOR` of its iterations, an EXACT plan to it (a global path may
-        turn round where the feet cannot). The robot stops, walks `recoveries.backward_path` (set
-        off at the nominal apex velocity, its stance foot's name swapped, height changes up to
-        `recoveries.walked_height_change`'s) and, back there, faces the way it faced then and sets
-        off again at the nominal velocity."""
+        turn round where the feet cannot). The robot turns about (the backend's way: the point
+        mass where it stands, the MuJoCo biped with a bounce step whose foot `turn_about` tests),
+        walks `recoveries.backward_path` (set off at the nominal apex velocity, its stance foot's
+        name swapped, height changes up to `recoveries.walked_height_change`'s) and, back there,
+        faces the way it faced then and sets off again at the nominal velocity."""
         cfg, lim, loc = self.config, self.limits, self.config.locomotion
         if self.retraces >= cfg.max_retraces or not self.walker.walks_backward or len(robot.trail) < 2:
             return None
