@@ -111,19 +111,16 @@ class SimulatorWalker:
     def turn_about_foothold(self, step_plan: StepPlan) -> np.ndarray | None:
         """The backend's bounce foot before `step_plan` (`sim.CarriesState.turn_about_foothold`:
         the robot carried on turns about first), or None."""
-        if not self.carries_state:
-            return None
-        xy = self.simulator.turn_about_foothold(step_plan, self.terrain)
-        return None if xy is None else np.asarray(xy, np.float64)
-
+        return _xy(self.simulator.turn_about_foothold(step_plan, self.terrain)) if self.carries_state else None
 
     def planned_turn_about_foothold(self, step_plan: StepPlan, k: int) -> np.ndarray | None:
         """Where a turn-about at the plan's apex k would put its bounce foot
         (`sim.CarriesState.planned_turn_about_foothold`), or None."""
-        if not self.carries_state:
-            return None
-        xy = self.simulator.planned_turn_about_foothold(step_plan, k)
-        return None if xy is None else np.asarray(xy, np.float64)
+        return _xy(self.simulator.planned_turn_about_foothold(step_plan, k)) if self.carries_state else None
+
+
+def _xy(point: tuple[float, float] | None) -> np.ndarray | None:
+    return None if point is None else np.asarray(point, np.float64)
 
 
 class PlanWalker:

@@ -306,11 +306,7 @@ class Robot:
         d_world = (achieved[0] - planned_apex[0], achieved[1] - planned_apex[1])
         dy = float(lateral_deviation_m(np.array(achieved[:2]), planned_apex[:2], plan.heading[k + 1]))
         foothold = w.foothold if w.landed else (math.nan,) * 3
-        heading = math.nan
-        if apex is not None:
-            tq = self.layout.torso_quat
-            r = rotation_rows(*(float(v) for v in self.data.sensordata[tq: tq + 4]))
-            heading = math.atan2(r[3], r[0]) + (math.pi if self.controller.state.mirrored else 0.0)
+        heading = math.nan if apex is None else self.facing_rad()
         return StepOutcome(
             index=k, foot=plan.foot[k + 1],
             planned_apex_m=tuple(float(v) for v in planned_apex),
@@ -356,7 +352,7 @@ class Robot:
         saved, state, _ = snapshot
         self.rewind(snapshot)
         self.controller.state = copy.copy(state)
-        if self.turn_about_foothold(snapshot, plan) is not None:
+        if self._turns_about(snapshot, plan):
             failure = self._turn_about(plan, terrain, limits, frame)
             if failure is not None:
                 return failure
@@ -374,14 +370,20 @@ class Robot:
         r = rotation_rows(*(float(v) for v in data.sensordata[tq: tq + 4]))
         return math.atan2(r[3], r[0]) + (math.pi if state.mirrored else 0.0)
 
+    def _turns_about(self, snapshot, plan: StepPlan) -> bool:
+        """Whether `plan` sets off the other way from the robot of `snapshot`: its heading 0 more
+        than pi / 2 from the way the robot faces."""
+        saved, state, _ = snapshot
+        return abs(wrap_angle_at(float(plan.heading[0]) - self.facing_rad(saved, state))) > 0.5 * math.pi
+
     def turn_about_foothold(self, snapshot, plan: StepPlan) -> tuple[float, float] | None:
         """Where the bounce foot of the turn-about that `carry_on(snapshot, plan)` begins with
         is planned to land (`reversal.bounce_foothold`), or None when `plan` sets off the way
         the robot faces (no turn-about)."""
+        if not self._turns_about(snapshot, plan):
+            return None
         saved, state, _ = snapshot
         heading = self.facing_rad(saved, state)
-        if abs(wrap_angle_at(float(plan.heading[0]) - heading)) <= 0.5 * math.pi:
-            return None
         s, lay = saved.sensordata, self.layout
         fa = lay.foot[body_side(state.stance_side, state.mirrored)]
         return bounce_foothold(state.stance_side, (float(s[fa]), float(s[fa + 1])),
