@@ -20,6 +20,7 @@ test-slow:
 
 bench:
 	$(BIN)/python benchmarks/bench_gp.py
+	$(BIN)/python benchmarks/bench_gp_fit.py
 	$(BIN)/python benchmarks/bench_planning.py
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_episode.py

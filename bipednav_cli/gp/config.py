@@ -6,6 +6,8 @@ import dataclasses
 
 from .kernels import KERNELS
 
+OPTIMIZERS = ("adam", "lbfgs")
+
 
 @dataclasses.dataclass(frozen=True)
 class GPConfig:
@@ -13,8 +15,16 @@ class GPConfig:
 
     kernel: str = "ak"
     """A name registered in `kernels.KERNELS` (checked here, so the registry is the one list)."""
+    optimizer: str = "adam"
+    """`adam`: `iterations_initial` / `iterations_retrain` Adam steps (`fit.fit`, the research
+    code); `lbfgs`: L-BFGS to the tolerances below, those counts its iteration caps
+    (`fit.fit_lbfgs`)."""
     iterations_initial: int = 450
     iterations_retrain: int = 25
+    lbfgs_tolerance_grad: float = 1e-5
+    """L-BFGS stops where max |gradient| of the per-point objective is at most this."""
+    lbfgs_tolerance_change: float = 1e-7
+    """... or where the per-point objective, or every parameter, changed by at most this."""
     lr_hyper: float = 0.01
     lr_mlp: float = 0.001
     init_lengthscale: float = 0.1
@@ -41,6 +51,8 @@ class GPConfig:
     def __post_init__(self) -> None:
         if self.kernel not in KERNELS:
             raise ValueError(f"unknown kernel {self.kernel!r}; valid: {', '.join(KERNELS.names())}")
+        if self.optimizer not in OPTIMIZERS:
+            raise ValueError(f"unknown optimizer {self.optimizer!r}; valid: {', '.join(OPTIMIZERS)}")
         for name in ("iterations_initial", "num_inducing", "nn_clusters", "nn_neighbours",
                      "buckets_per_octave", "ak_num_lengthscales"):
             if getattr(self, name) < 1:
@@ -49,7 +61,8 @@ class GPConfig:
             raise ValueError("max_fit_points must be at least 1 (or None)")
         if self.iterations_retrain < 0:
             raise ValueError("iterations_retrain must be non-negative")
-        for name in ("lr_hyper", "lr_mlp", "init_lengthscale", "init_noise_variance"):
+        for name in ("lr_hyper", "lr_mlp", "init_lengthscale", "init_noise_variance",
+                     "lbfgs_tolerance_grad", "lbfgs_tolerance_change"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive")
         if self.nn_bias is not None and not self.nn_bias > 0:

@@ -1,9 +1,15 @@
-"""Fitting: maximise the marginal likelihood (exact) or the collapsed bound (SGPR) with Adam.
+"""Fitting: maximise the marginal likelihood (exact) or the collapsed bound (SGPR).
 
-The whole optimisation is one compiled `lax.scan`; positive hyperparameters are optimised as
-softplus^-1 or log of their value, as their kernel lists them (`transforms.py`). The Attentive
-Kernel's MLP weights take their own learning rate (its authors: 0.01 for amplitude and noise,
-0.001 for the network).
+Two optimisers, each one compiled loop over the unconstrained parameters (positive
+hyperparameters as softplus^-1 or log of their value, as their kernel lists them,
+`transforms.py`):
+
+* `fit`: a fixed number of Adam steps (`lax.scan`), the paper's research code. The Attentive
+  Kernel's MLP weights take their own learning rate (its authors: 0.01 for amplitude and noise,
+  0.001 for the network).
+* `fit_lbfgs`: L-BFGS with a strong-Wolfe (zoom) line search (`lax.while_loop`) until the
+  objective stops changing, the gradient vanishes, or an iteration cap; its stopping rules are
+  those of `torch.optim.LBFGS`, so a whole fit compares with a peer's at the same tolerance.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from functools import partial
 from typing import NamedTuple, Optional
 
 import jax
+import jax.numpy as jnp
 import optax
 
 from .exact import negative_log_likelihood
@@ -26,7 +33,11 @@ class FitResult(NamedTuple):
     model: GPModel
     """The fitted model (constrained, model space)."""
     losses: jax.Array
-    """Objective per point before each Adam step, (iterations,)."""
+    """Objective per point before each Adam step, (iterations,); for `fit_lbfgs`, at each
+    iterate and then the final one, (max_iterations + 1,), the final value repeated past the
+    stop so that the last entry is always the final objective."""
+    iterations: Optional[jax.Array] = None
+    """`fit_lbfgs` only: the L-BFGS iterations taken (`losses[:iterations + 1]` are real)."""
 
 
 def objective(model: GPModel, data: TrainData, Z: Optional[jax.Array] = None) -> jax.Array:
@@ -60,3 +71,46 @@ def fit(model: GPModel, data: TrainData, Z: Optional[jax.Array] = None, *, itera
 
     (raw, _), losses = jax.lax.scan(step, (raw, opt.init(raw)), None, length=iterations)
     return FitResult(constrain(raw), losses)
+
+
+@partial(jax.jit, static_argnames=("max_iterations", "tolerance_grad", "tolerance_change",
+                                   "memory_size"))
+def fit_lbfgs(model: GPModel, data: TrainData, Z: Optional[jax.Array] = None, *,
+              max_iterations: int, tolerance_grad: float = 1e-5, tolerance_change: float = 1e-7,
+              memory_size: int = 10) -> FitResult:
+    """L-BFGS on `objective` from `model` (warm), with a zoom line search (strong Wolfe).
+
+    Iterate k has objective f_k and gradient g_k (unconstrained parameters theta_k). The fit stops
+    at theta_k when max |g_k| <= tolerance_grad or |f_k - f_{k-1}| <= tolerance_change, after a
+    step when max |theta_{k+1} - theta_k| <= tolerance_change, or after `max_iterations` steps:
+    the rules of `torch.optim.LBFGS` (its `tolerance_grad`, `tolerance_change`)."""
+    raw = unconstrain(model)
+    value_fn = lambda r: objective(constrain(r), data, Z)
+    opt = optax.lbfgs(memory_size=memory_size)
+    value_and_grad = optax.value_and_grad_from_state(value_fn)
+
+    def largest(tree) -> jax.Array:
+        return optax.tree_utils.tree_max(jax.tree_util.tree_map(jnp.abs, tree))
+
+    def running(carry) -> jax.Array:
+        k, _, _, _, _, done = carry
+        return (k < max_iterations) & ~done
+
+    def step(carry):
+        k, params, state, previous, losses, _ = carry
+        value, grad = value_and_grad(params, state=state)
+        converged = (largest(grad) <= tolerance_grad) | (jnp.abs(previous - value) <= tolerance_change)
+        updates, new_state = opt.update(grad, state, params, value=value, grad=grad, value_fn=value_fn)
+        moved = optax.apply_updates(params, updates)
+        keep = lambda old, new: jax.tree_util.tree_map(lambda a, b: jnp.where(converged, a, b), old, new)
+        stalled = largest(updates) <= tolerance_change
+        return (k + jnp.where(converged, 0, 1), keep(params, moved), keep(state, new_state), value,
+                losses.at[k].set(value), converged | stalled)
+
+    losses = jnp.full((max_iterations + 1,), jnp.nan, dtype=jnp.result_type(float))
+    start = (jnp.asarray(0), raw, opt.init(raw), jnp.asarray(jnp.inf, losses.dtype), losses,
+             jnp.asarray(False))
+    k, raw, state, _, losses, _ = jax.lax.while_loop(running, step, start)
+    final, _ = value_and_grad(raw, state=state)
+    losses = jnp.where(jnp.arange(max_iterations + 1) >= k, final, losses)
+    return FitResult(constrain(raw), losses, k)

@@ -20,7 +20,7 @@ from ..runtime import enable_float64
 from ..seeding import jax_key, rng
 from .config import GPConfig
 from .exact import ExactPosterior, condition, extend_factor, predict, weights_from_factor
-from .fit import fit
+from .fit import FitResult, fit, fit_lbfgs
 from .initial import nugget_variance
 from .kernels import Attentive, NeuralNetwork, RBF, gram, make_kernel
 from .local import Clusters, cluster_queries, predict_local
@@ -211,19 +211,29 @@ class TerrainGP:
         c0 = self._compiled.seconds
         if iterations > 0:
             fit_data = self._fit_data(data)
-            results = [self._compiled(fit, start, fit_data, Z, iterations=iterations,
-                                      lr_hyper=self.config.lr_hyper, lr_mlp=self.config.lr_mlp)
-                       for start in starts]
+            results = [self._fit_from(start, fit_data, Z, iterations) for start in starts]
             # The likelihood of sparse terrain samples has an optimum that calls the bumps noise
             # beside the one that fits them, and which start reaches which depends on kernel and
             # data; the objective told them apart in every case measured (bench_maps, tests).
             best = min(results, key=lambda r: float(r.losses[-1]))
             self.model = best.model
-            self.losses.extend(np.asarray(best.losses).tolist())
+            real = len(best.losses) if best.iterations is None else int(best.iterations) + 1
+            self.losses.extend(np.asarray(best.losses[:real]).tolist())
         self._data = data
         self._condition()
         jax.block_until_ready(self._post)
         self._fit_s += time.perf_counter() - t0 - (self._compiled.seconds - c0)
+
+    def _fit_from(self, start: GPModel, data: TrainData, Z, iterations: int) -> FitResult:
+        """One fit from `start` with the configured optimiser, `iterations` its steps (Adam) or
+        its iteration cap (L-BFGS)."""
+        c = self.config
+        if c.optimizer == "lbfgs":
+            return self._compiled(fit_lbfgs, start, data, Z, max_iterations=iterations,
+                                  tolerance_grad=c.lbfgs_tolerance_grad,
+                                  tolerance_change=c.lbfgs_tolerance_change)
+        return self._compiled(fit, start, data, Z, iterations=iterations, lr_hyper=c.lr_hyper,
+                              lr_mlp=c.lr_mlp)
 
     def _fit_data(self, data: TrainData) -> TrainData:
         """The data the hyperparameters are fitted on: all of it (`data`, the conditioning set,
