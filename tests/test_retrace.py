@@ -371,12 +371,12 @@ def test_a_bounce_foot_is_tested_as_a_first_step_its_height_the_looks_where_it_s
         return Look(lambda pts: (np.repeat(pts[:, None, :], 3, axis=1), heights(pts)[:, None].repeat(3, axis=1)), 0.002)
 
     truth = look_at(lambda pts: ground.height(pts))
-    assert not turn_about.bounce_refused(near, robot, world, lim, cfg.locomotion, truth)[0]
-    assert turn_about.bounce_refused(far, robot, world, lim, cfg.locomotion, truth)[0]
+    assert not turn_about.bounce_refused(near, robot.footholds, world, lim, cfg.locomotion, truth)[0]
+    assert turn_about.bounce_refused(far, robot.footholds, world, lim, cfg.locomotion, truth)[0]
     # without a look the feet's map decides; a look that saw nothing leaves it to the map
-    assert turn_about.bounce_refused(near, robot, world, lim, cfg.locomotion, None)[0]
+    assert turn_about.bounce_refused(near, robot.footholds, world, lim, cfg.locomotion, None)[0]
     blind = look_at(lambda pts: np.full(len(pts), np.nan))
-    assert turn_about.bounce_refused(near, robot, world, lim, cfg.locomotion, blind)[0]
+    assert turn_about.bounce_refused(near, robot.footholds, world, lim, cfg.locomotion, blind)[0]
     # further from the stance foot's measured height than a step that short may change height
     # (dz_safe itself from max_step_length_m on), or off the map
     from bipednav_cli.experiment.turn_about import bounce_height_limit_m
@@ -390,14 +390,43 @@ def test_a_bounce_foot_is_tested_as_a_first_step_its_height_the_looks_where_it_s
     assert limit > 1.5 * lim.dz_safe and bounce_height_limit_m(2.0, lim, loc) == pytest.approx(lim.dz_safe)
 
     def stood_at(z):
-        return RobotState(robot.pose, 0.4, "left", 10, footholds=np.array([[0.0, 0.1, z]]))
+        return np.array([[0.0, 0.1, z]])
 
     assert not turn_about.bounce_refused(near, stood_at(0.14 - limit + 0.005), world, lim, cfg.locomotion, truth)[0]
     assert turn_about.bounce_refused(near, stood_at(0.14 - limit - 0.005), world, lim, cfg.locomotion, truth)[0]
     beyond = np.array([0.0, 0.1 - loc.max_step_length_m - 0.1])
     assert not turn_about.bounce_refused(beyond, stood_at(0.14 - lim.dz_safe + 0.005), world, lim, cfg.locomotion, truth)[0]
     assert turn_about.bounce_refused(beyond, stood_at(0.14 - lim.dz_safe - 0.005), world, lim, cfg.locomotion, truth)[0]
-    assert turn_about.bounce_refused(np.array([30.0, 0.0]), robot, world, lim, cfg.locomotion, truth)[0]
+    assert turn_about.bounce_refused(np.array([30.0, 0.0]), robot.footholds, world, lim, cfg.locomotion, truth)[0]
+
+
+def test_room_for_a_bounce_foot_is_the_turn_abouts_own_test_the_look_first():
+    """Measured on N37W112 at seed 0 before: the feet's map kept room for a bounce foot where the
+    look, at the turn-about, then saw ground above z_safe, and the robot stayed cornered."""
+    from bipednav_cli.experiment.navigation import Look
+
+    cfg = NavigationConfig()
+    lim = cfg.safety_limits()
+    ground = Terrain("floor", np.full((50, 50), 0.14))  # 1 cm under z_safe: the feet's map refuses it
+    mean, var = ground.grid_heights(), np.full(2500, 0.015 ** 2)
+    world = MapInForce(ground, mean, var, GridMap.from_prediction(ground, mean, var),
+                       cfg.locomotion.lateral_foot_offset_m)
+    xs = np.arange(-1.0, 0.5, STEP_M)
+    path = np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
+    sp = plan_steps(path, lambda x, y: np.full_like(x, 0.14), cfg.locomotion, limits=lim, first_stance="left")
+
+    class Bouncer:
+        def planned_turn_about_foothold(self, step_plan, k):
+            return step_plan.footsteps[k, :2] + np.array([0.35, 0.0])
+
+    def look_at(z):
+        return Look(lambda pts: (np.repeat(pts[:, None, :], 3, axis=1), np.full((len(pts), 3), z)), 0.002)
+
+    assert not turn_about.room(Bouncer(), sp, world, lim, cfg.locomotion, None)(2)  # the map alone
+    assert turn_about.room(Bouncer(), sp, world, lim, cfg.locomotion, look_at(0.14))(2)
+    assert not turn_about.room(Bouncer(), sp, world, lim, cfg.locomotion, look_at(0.16))(2)
+    # the height change to the bounce foot counts from foot k's planned height
+    assert not turn_about.room(Bouncer(), sp, world, lim, cfg.locomotion, look_at(0.14 - 0.2))(2)
 
 
 def test_a_mujoco_walk_is_cut_where_the_biped_could_turn_about(pocket):
@@ -420,9 +449,9 @@ def test_a_mujoco_walk_is_cut_where_the_biped_could_turn_about(pocket):
     np.testing.assert_allclose(b, expected)
     assert 0.3 < b[0] - sp.footsteps[k, 0] < 0.5  # ahead, beyond the capture point
     world = _world(pocket, cfg)
-    room = turn_about.room(walker, sp, world, lim, cfg.locomotion)
+    room = turn_about.room(walker, sp, world, lim, cfg.locomotion, None)
     last = len(path) - 1
     assert room(0) and not room(last)  # the last apex's bounce foot lands on the wall at x = 1
     assert recoveries.steps_to_leave(world.grid, path, last, cfg.global_planner.d_step, lim, room) < last
     # a walker that turns about without a bounce foot keeps no such room
-    assert turn_about.room(_navigator(cfg, pocket).walker, sp, world, lim, cfg.locomotion) is None
+    assert turn_about.room(_navigator(cfg, pocket).walker, sp, world, lim, cfg.locomotion, None) is None

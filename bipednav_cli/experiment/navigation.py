@@ -282,7 +282,7 @@ class Navigator:
         if self.max_steps is not None:
             n_walk = min(n_walk, self.max_steps - robot.steps)
         n_walk = recoveries.steps_to_leave(world.grid, lplan.path, max(1, n_walk), cfg.global_planner.d_step, lim,
-                                           turn_about.room(self.walker, sp, world, lim, cfg.locomotion))
+                                           turn_about.room(self.walker, sp, world, lim, cfg.locomotion, self.look))
         # A walk up to a foot the map cannot confirm stops there: the map is to learn from what
         # the walk there sensed before the next plan.
         unconfirmed = looks_first or (infeasible is not None and n_walk == infeasible
@@ -311,10 +311,10 @@ class Navigator:
         it stopped before (None: it did not stop, or there is no look). With
         `look_decides_first`, a first foot the look gives no height for is refused: only the
         look can confirm it."""
-        lim = self.limits
+        lim, loc = self.limits, self.config.locomotion
         bounce = self.walker.turn_about_foothold(sp)
         if bounce is not None:
-            refused, seen = turn_about.bounce_refused(bounce, robot, world, lim, self.config.locomotion, self.look)
+            refused, seen = turn_about.bounce_refused(bounce, robot.footholds, world, lim, loc, self.look)
             if refused:
                 return Walk(0, robot, None, None, None, True), seen
         ahead = sp.footsteps[1:n_walk + 2]  # the feet it may walk onto and the one after them

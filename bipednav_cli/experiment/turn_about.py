@@ -12,7 +12,7 @@ from typing import Callable
 import numpy as np
 
 from ..locomotion import LocomotionConfig, SafetyLimits, StepPlan, reachable_height_change_m
-from .walk import Look, RobotState, Walker
+from .walk import Look, Walker
 from .world import MapInForce
 
 
@@ -29,14 +29,15 @@ def bounce_height_limit_m(distance_m: float, limits: SafetyLimits, locomotion: L
         reachable_height_change_m(locomotion.max_step_length_m, locomotion)
 
 
-def bounce_refused(bounce_xy: np.ndarray, robot: RobotState, world: MapInForce, limits: SafetyLimits,
-                   locomotion: LocomotionConfig, look: Look | None) -> tuple[bool, tuple | None]:
-    """(refused, the look's samples there or None) for the bounce foot at `bounce_xy` (the
-    walker's `turn_about_foothold`, ground ahead that no foot has stood on): refused off the
-    map; its height is the look's where the look saw it (`MapInForce.looked_heights`, refused
-    when z_look + look_kappa sigma > z_safe), else the feet's map's (`MapInForce.foot_height`,
-    refused above z_safe); and refused further from the height the stance foot measured than
-    `bounce_height_limit_m` allows."""
+def bounce_refused(bounce_xy: np.ndarray, footholds: np.ndarray, world: MapInForce,
+                   limits: SafetyLimits, locomotion: LocomotionConfig, look: Look | None
+                   ) -> tuple[bool, tuple | None]:
+    """(refused, the look's samples there or None) for the bounce foot at `bounce_xy` (ground
+    ahead that no foot has stood on) beside the stance foot, the last of `footholds` ((f, 3)
+    x, y, z; none, or z NaN: its height unknown): refused off the map; its height is the look's where the look saw
+    it (`MapInForce.looked_heights`, refused when z_look + look_kappa sigma > z_safe), else the
+    feet's map's (`MapInForce.foot_height`, refused above z_safe); and refused further from the
+    stance foot's height than `bounce_height_limit_m` allows."""
     xy = np.asarray(bounce_xy, np.float64).reshape(1, 2)
     z = float(world.foot_height(xy[:, 0], xy[:, 1])[0])
     if not math.isfinite(z):
@@ -50,27 +51,25 @@ def bounce_refused(bounce_xy: np.ndarray, robot: RobotState, world: MapInForce, 
         if np.isfinite(z_look[0]):
             z = float(z_look[0])
             refused = world.walkable_steps(xy, np.zeros((0, 3)), limits.z_safe, z_look, look.std_m) == 0
-    if not len(robot.footholds) or not math.isfinite(float(robot.footholds[-1, 2])):
+    if not len(footholds) or not math.isfinite(float(footholds[-1, 2])):
         return refused, seen
-    limit = bounce_height_limit_m(float(np.hypot(*(xy[0] - robot.footholds[-1, :2]))), limits, locomotion)
-    return refused or abs(z - float(robot.footholds[-1, 2])) > limit, seen
+    limit = bounce_height_limit_m(float(np.hypot(*(xy[0] - footholds[-1, :2]))), limits, locomotion)
+    return refused or abs(z - float(footholds[-1, 2])) > limit, seen
 
 
 def room(walker: Walker, sp: StepPlan, world: MapInForce, limits: SafetyLimits,
-         locomotion: LocomotionConfig) -> Callable[[int], bool] | None:
+         locomotion: LocomotionConfig, look: Look | None) -> Callable[[int], bool] | None:
     """For a walker whose turn-about puts a bounce foot down, whether a turn-about at the plan's
     apex k would find room for it: its planned bounce foot (`Walker.planned_turn_about_foothold`)
-    at most z_safe on the feet's map, within `bounce_height_limit_m` of foot k's planned height;
-    None for a walker that turns about without one (`recoveries.steps_to_leave` then keeps no
-    such room)."""
+    passes the test the turn-about itself will put it to (`bounce_refused`, the look's height
+    where it sees the foot, else the feet's map's) beside foot k at its planned height; None
+    for a walker that turns about without one (`recoveries.steps_to_leave` then keeps no such
+    room)."""
     if walker.planned_turn_about_foothold(sp, 0) is None:
         return None
 
     def has_room(k: int) -> bool:
         b = walker.planned_turn_about_foothold(sp, k)
-        z = float(world.foot_height(b[:1], b[1:])[0])
-        stance = sp.footsteps[k]
-        limit = bounce_height_limit_m(float(np.hypot(*(b - stance[:2]))), limits, locomotion)
-        return math.isfinite(z) and z <= limits.z_safe and abs(z - float(stance[2])) <= limit
+        return not bounce_refused(b, sp.footsteps[k:k + 1], world, limits, locomotion, look)[0]
 
     return has_room
