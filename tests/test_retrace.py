@@ -398,6 +398,8 @@ def test_a_bounce_foot_is_tested_as_a_first_step_its_height_the_looks_where_it_s
     assert not turn_about.bounce_refused(beyond, stood_at(0.14 - lim.dz_safe + 0.005), world, lim, cfg.locomotion, truth)[0]
     assert turn_about.bounce_refused(beyond, stood_at(0.14 - lim.dz_safe - 0.005), world, lim, cfg.locomotion, truth)[0]
     assert turn_about.bounce_refused(np.array([30.0, 0.0]), robot.footholds, world, lim, cfg.locomotion, truth)[0]
+    # a walker that cannot turn about from its state plans its bounce foot nowhere
+    assert turn_about.bounce_refused(np.array([np.nan, np.nan]), robot.footholds, world, lim, cfg.locomotion, truth)[0]
 
 
 def test_room_for_a_bounce_foot_is_the_turn_abouts_own_test_the_look_first():

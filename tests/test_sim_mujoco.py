@@ -462,3 +462,28 @@ def test_the_turn_about_hands_over_in_the_other_frame_with_the_gaits_own_estimat
     # without carry_state every plan starts afresh: no turn-about, no bounce foot to keep room for
     assert MujocoSimulator(MujocoConfig(carry_state=False)).planned_turn_about_foothold(back, 0) is None
     assert sim.planned_turn_about_foothold(back, 0) is not None
+
+
+def test_a_turn_about_sets_off_only_from_the_range_it_was_measured_from():
+    """Its apex CoM speed along the heading at least `reversal.MIN_SPEED_M_S`, across it at most
+    `reversal.MAX_LATERAL_SPEED_M_S`; from a state outside that range no bounce foot is planned
+    (NaN), and the navigation loop refuses the turn-about as it refuses a foot off the map."""
+    from bipednav_cli.experiment import recoveries
+    from bipednav_cli.sim.mujoco import reversal
+
+    heading = 0.7
+    along, across = np.array([math.cos(heading), math.sin(heading)]), np.array([-math.sin(heading), math.cos(heading)])
+    ok = lambda v_s, v_l: reversal.in_range(tuple(v_s * along + v_l * across), heading)
+    assert ok(0.42, 0.05) and ok(0.42, -0.05) and ok(reversal.MIN_SPEED_M_S + 1e-9, 0.0)
+    assert not ok(0.24, 0.0) and not ok(0.42, 0.56) and not ok(0.42, -0.56) and not ok(-0.4, 0.0)
+
+    sim = MujocoSimulator()
+    walker, robot, _ = _walked_in(sim, FLAT, 8, 0.3)
+    path = np.array([recoveries.turned(p) for p in _waypoints(9, 0.3)[::-1]])
+    back_plan = plan_steps(path, np.zeros(len(path)), limits=LIMITS, first_stance=recoveries.other_foot(robot.stance))
+    assert np.all(np.isfinite(walker.turn_about_foothold(back_plan)))
+    saved, _, _ = sim._apexes[sim._resume_at]
+    lay = sim._carried.layout
+    saved.sensordata[lay.com_velocity:lay.com_velocity + 2] += 0.5 * np.array([-math.sin(robot.pose[2]),
+                                                                                math.cos(robot.pose[2])])
+    assert np.all(np.isnan(walker.turn_about_foothold(back_plan)))

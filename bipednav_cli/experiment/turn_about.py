@@ -33,12 +33,14 @@ def bounce_refused(bounce_xy: np.ndarray, footholds: np.ndarray, world: MapInFor
                    limits: SafetyLimits, locomotion: LocomotionConfig, look: Look | None
                    ) -> tuple[bool, tuple | None]:
     """(refused, the look's samples there or None) for the bounce foot at `bounce_xy` (ground
-    ahead that no foot has stood on) beside the stance foot, the last of `footholds` ((f, 3)
+    ahead that no foot has stood on; NaN: the walker cannot turn about from its state) beside the stance foot, the last of `footholds` ((f, 3)
     x, y, z; none, or z NaN: its height unknown): refused off the map; its height is the look's where the look saw
     it (`MapInForce.looked_heights`, refused when z_look + look_kappa sigma > z_safe), else the
     feet's map's (`MapInForce.foot_height`, refused above z_safe); and refused further from the
     stance foot's height than `bounce_height_limit_m` allows."""
     xy = np.asarray(bounce_xy, np.float64).reshape(1, 2)
+    if not np.all(np.isfinite(xy)):
+        return True, None  # the backend cannot turn about from the robot's state
     z = float(world.foot_height(xy[:, 0], xy[:, 1])[0])
     if not math.isfinite(z):
         return True, None

@@ -112,7 +112,8 @@ class Walker(Protocol):
 
     def turn_about_foothold(self, step_plan: StepPlan) -> np.ndarray | None:
         """Where the walk of `step_plan` would put a foot before its footstep 1 (a turn-about's
-        bounce foot, x and y), or None: the navigation loop checks it as it checks a step."""
+        bounce foot, x and y; NaN where it cannot turn about from the robot's state), or None:
+        the navigation loop checks it as it checks a step."""
         ...
 
     def planned_turn_about_foothold(self, step_plan: StepPlan, k: int) -> np.ndarray | None:

@@ -170,7 +170,8 @@ class CarriesState(Protocol):
     def turn_about_foothold(self, plan: StepPlan, terrain: Terrain) -> tuple[float, float] | None:
         """Where the next `execute` of `plan` on `terrain` would first put a foot that is not one
         of the plan's: the bounce foot of a turn-about, when the plan sets off the other way
-        from the robot carried on; None when there is none."""
+        from the robot carried on (NaN, NaN where it cannot turn about from the robot's state);
+        None when there is none."""
         ...
 
     def planned_turn_about_foothold(self, plan: StepPlan, k: int) -> tuple[float, float] | None:

@@ -162,8 +162,8 @@ class MujocoSimulator:
 
     def turn_about_foothold(self, plan: StepPlan, terrain: Terrain) -> tuple[float, float] | None:
         """Where the next `execute` of `plan` on `terrain` puts the bounce foot of a turn-about
-        (`robot.Robot.turn_about_foothold`): None when it goes on the way the robot faces, or
-        starts afresh."""
+        (`robot.Robot.turn_about_foothold`, NaN where it cannot set off from the robot's state):
+        None when it goes on the way the robot faces, or starts afresh."""
         if self._resume_at is None or self._carried.terrain is not terrain or self._apexes[self._resume_at] is None:
             return None
         return self._carried.turn_about_foothold(self._apexes[self._resume_at], plan)

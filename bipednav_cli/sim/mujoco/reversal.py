@@ -59,6 +59,25 @@ MAX_TURN_RATIO = 0.95
 """The largest v_s / (omega r_s) the return is timed for: a CoM at or past it would not stop
 before the bounce foot, and the return is timed as if at this ratio."""
 
+MIN_SPEED_M_S = 0.32
+"""The slowest CoM speed along the heading, at the apex, a turn-about sets off from."""
+
+MAX_LATERAL_SPEED_M_S = 0.14
+"""The fastest CoM speed across the heading, at the apex, a turn-about sets off from."""
+
+
+def in_range(com_velocity_xy: tuple[float, float], heading_rad: float) -> bool:
+    """Whether a turn-about may set off from an apex whose CoM velocity is c' (world x, y) at
+    heading h: c' . h >= `MIN_SPEED_M_S` and |c' . n| <= `MAX_LATERAL_SPEED_M_S`, n the heading
+    turned left by pi / 2. Measured: the 90 turn-abouts of `benchmarks/bench_turn_about.py` and
+    the 10 of the full-order sweep set off at 0.40 to 0.46 m/s with |c' . n| at most 0.05 m/s,
+    and all walked back; one on an unseen terrain, at the end of a walk back that had strayed
+    0.15 m sideways, set off at 0.24 m/s and 0.56 m/s across and fell. The bounds are 80 % of the
+    least speed measured and about three times the largest sideways one."""
+    hx, hy = math.cos(heading_rad), math.sin(heading_rad)
+    vx, vy = com_velocity_xy
+    return vx * hx + vy * hy >= MIN_SPEED_M_S and abs(-vx * hy + vy * hx) <= MAX_LATERAL_SPEED_M_S
+
 
 def _flow(p: float, v: float, omega: float, tau: float) -> tuple[float, float]:
     """The LIP flow of offset p and velocity v over tau: (p cosh + v/omega sinh, p omega sinh + v cosh)."""

@@ -40,7 +40,7 @@ from ...terrain import Terrain
 from ..protocol import StepOutcome, lateral_deviation_m
 from . import constants as c
 from .controller import WalkController, body_side, other_side
-from .reversal import bounce_foothold, bounce_track, retimed
+from .reversal import bounce_foothold, bounce_track, in_range, retimed
 from .controller_config import ControllerConfig
 from .kinematics import leg_angles, rotation_rows
 from .model import HfieldSpec
@@ -378,17 +378,20 @@ class Robot:
 
     def turn_about_foothold(self, snapshot, plan: StepPlan) -> tuple[float, float] | None:
         """Where the bounce foot of the turn-about that `carry_on(snapshot, plan)` begins with
-        is planned to land (`reversal.bounce_foothold`), or None when `plan` sets off the way
-        the robot faces (no turn-about)."""
+        is planned to land (`reversal.bounce_foothold`); None when `plan` sets off the way the
+        robot faces (no turn-about), and (NaN, NaN) when the robot's CoM velocity is outside
+        the range a turn-about sets off from (`reversal.in_range`): no foot can be put down."""
         if not self._turns_about(snapshot, plan):
             return None
         saved, state, _ = snapshot
         heading = self.facing_rad(saved, state)
         s, lay = saved.sensordata, self.layout
+        velocity = (float(s[lay.com_velocity]), float(s[lay.com_velocity + 1]))
+        if not in_range(velocity, heading):
+            return math.nan, math.nan
         fa = lay.foot[body_side(state.stance_side, state.mirrored)]
         return bounce_foothold(state.stance_side, (float(s[fa]), float(s[fa + 1])),
-                               (float(s[lay.com]), float(s[lay.com + 1])),
-                               (float(s[lay.com_velocity]), float(s[lay.com_velocity + 1])), heading,
+                               (float(s[lay.com]), float(s[lay.com + 1])), velocity, heading,
                                self.config.controller.h_apex_m)
 
     def _turn_about(self, plan: StepPlan, terrain: Terrain, limits: SafetyLimits | None,
