@@ -457,3 +457,27 @@ def test_a_mujoco_walk_is_cut_where_the_biped_could_turn_about(pocket):
     assert recoveries.steps_to_leave(world.grid, path, last, cfg.global_planner.d_step, lim, room) < last
     # a walker that turns about without a bounce foot keeps no such room
     assert turn_about.room(_navigator(cfg, pocket).walker, sp, world, lim, cfg.locomotion, None) is None
+
+
+@pytest.mark.parametrize("reason, expected", [
+    ("fell: torso 0.60 m above the stance foot", "fell: torso 0.60 m above the stance foot"),  # MuJoCo's
+    ("step 2 cannot be walked as planned", "fell: step 2 cannot be walked as planned"),  # pipm's
+])
+def test_a_fall_says_fell_once(reason, expected):
+    cfg = NavigationConfig()
+    flat = Terrain("flat", np.zeros((50, 50)))
+    sim = make_simulator("pipm", ZeroModelError())
+    own = sim.execute
+
+    def falls_on_the_last(*a, **k):
+        ex = own(*a, **k)
+        last = dataclasses.replace(ex.steps[-1], fell=True, reason=reason)
+        return dataclasses.replace(ex, steps=(*ex.steps[:-1], last))
+
+    sim.execute = falls_on_the_last
+    walker = SimulatorWalker(sim, flat, cfg.safety_limits(), 0, cfg.locomotion)
+    xs = np.arange(-1.0, 0.0, STEP_M)
+    path = np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
+    sp = plan_steps(path, lambda x, y: np.zeros_like(x), cfg.locomotion, limits=cfg.safety_limits(), first_stance="left")
+    walk = walker.walk(path, sp, 3, 0, RobotState(path[0], 0.4, "left", 0))
+    assert walk.failure == expected and walk.category == "unsafe_fell"

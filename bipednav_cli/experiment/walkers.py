@@ -91,8 +91,9 @@ class SimulatorWalker:
         last = walked[-1]
         if not last.ok:
             fell = last.fell
-            return Walk(len(walked), None, ("fell: " if fell else "untraversable: ") + last.reason, ex,
-                        "unsafe_fell" if fell else "unsafe_untraversable")
+            kind = "fell: " if fell else "untraversable: "
+            reason = last.reason if last.reason.startswith(kind) else kind + last.reason  # MuJoCo's say it
+            return Walk(len(walked), None, reason, ex, "unsafe_fell" if fell else "unsafe_untraversable")
         wp = plan_waypoints(step_plan)
         k = np.array([s.index + 1 for s in walked])
         measured = np.array([s.achieved_heading_rad for s in walked])
