@@ -8,7 +8,9 @@ foot's name swapped, as the navigation loop's retrace does): the backend turns t
 shipped `rolling` recipe's (seed 7) rescaled to the given peak-to-peak heights. Printed per terrain: the trials, those
 whose forward walk ended standing (a turn-about was tried), those that walked all 8 steps back
 without a fall, the largest |Delta y| of the first step after the
-turn-about (the handover) and of the rest, and the wall time per trial; then the whole count.
+turn-about (the handover) and of the rest, and the wall time per trial; then the whole count,
+and how many set off from within the range the navigation loop turns a robot about from
+(`reversal.in_range`; the trials turn it about either way).
 The trial draws come from `--seed`, so a run is repeatable.
 
     .venv/bin/python benchmarks/bench_turn_about.py                     # 30 trials on 0, 6, 12 cm rolling ground
@@ -57,9 +59,11 @@ def path_from(pose: np.ndarray, n: int, step_m: float, turn_rad: float) -> np.nd
     return np.array(out)
 
 
-def trial(terrain: Terrain, draw: np.random.Generator, index: int) -> tuple[bool | None, float, float, str]:
-    """(walked back, |Delta y| of the first step back, largest |Delta y| of the rest, failure);
-    walked back is None when the forward walk itself failed (no turn-about was tried)."""
+def trial(terrain: Terrain, draw: np.random.Generator, index: int) -> tuple[bool | None, float, float, str, bool]:
+    """(walked back, |Delta y| of the first step back, largest |Delta y| of the rest, failure,
+    whether the robot set off from within `reversal.in_range`: the navigation loop turns it about
+    only then, and this trial turns it about either way); walked back is None when the forward
+    walk itself failed (no turn-about was tried)."""
     limits, loc = default_limits(), LocomotionConfig()
     heights = lambda xs, ys: terrain.height(np.stack([xs, ys], axis=-1))  # noqa: E731
     forward_m, back_m = draw.uniform(0.15, 0.5, 2)
@@ -70,7 +74,7 @@ def trial(terrain: Terrain, draw: np.random.Generator, index: int) -> tuple[bool
     wp = path_from(start.pose, n_forward + 3, forward_m, turn)
     ahead = walker.walk(wp, plan_steps(wp, heights, limits=limits), n_forward, 0, start)
     if ahead.robot is None:
-        return None, math.nan, math.nan, f"the forward walk failed: {ahead.failure}"
+        return None, math.nan, math.nan, f"the forward walk failed: {ahead.failure}", False
     robot = ahead.robot
     pose = recoveries.turned(robot.pose)
     wp = path_from(pose, BACK_STEPS + 1, back_m, -turn)
@@ -78,11 +82,12 @@ def trial(terrain: Terrain, draw: np.random.Generator, index: int) -> tuple[bool
     back_plan = plan_steps(wp, heights, limits=limits, initial_apex_velocity_m_s=loc.nominal_apex_velocity_m_s,
                            first_stance=stance)
     behind = RobotState(pose, loc.nominal_apex_velocity_m_s, stance, robot.steps, footholds=robot.footholds)
+    in_range = bool(np.all(np.isfinite(walker.turn_about_foothold(back_plan))))
     back = walker.walk(wp, back_plan, BACK_STEPS, 1, behind)
     dy = np.abs([s.lateral_deviation_m for s in back.execution.steps]) if back.execution else np.array([])
     first = float(dy[0]) if len(dy) else math.nan
     rest = float(np.nanmax(dy[1:])) if len(dy) > 1 and np.isfinite(dy[1:]).any() else math.nan
-    return back.walked == BACK_STEPS and back.failure is None, first, rest, back.failure or ""
+    return back.walked == BACK_STEPS and back.failure is None, first, rest, back.failure or "", in_range
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -92,8 +97,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="peak-to-peak heights of the terrains, m")
     parser.add_argument("--seed", type=int, default=0, help="seed of the trials' draws")
     args = parser.parse_args(argv)
-    tried_total = ok_total = 0
-    print(f"{'terrain':>10} {'trials':>6} {'turned':>6} {'walked back':>11} {'max |dy| first':>14} "
+    tried_total = ok_total = in_range_total = 0
+    print(f"{'terrain':>10} {'trials':>6} {'turned':>6} {'in range':>8} {'walked back':>11} {'max |dy| first':>14} "
           f"{'max |dy| rest':>13} {'s/trial':>8}")
     for i, height in enumerate(args.heights):
         terrain = bumps(height)
@@ -105,12 +110,15 @@ def main(argv: list[str] | None = None) -> None:
         ok = sum(bool(r[0]) for r in tried)
         first = max((r[1] for r in tried if math.isfinite(r[1])), default=math.nan)
         rest = max((r[2] for r in tried if math.isfinite(r[2])), default=math.nan)
-        print(f"{terrain.name:>10} {args.trials:>6} {len(tried):>6} {ok:>11} {first:>14.3f} {rest:>13.3f} {wall:>8.2f}")
+        in_range = sum(r[4] for r in tried)
+        print(f"{terrain.name:>10} {args.trials:>6} {len(tried):>6} {in_range:>8} {ok:>11} {first:>14.3f} {rest:>13.3f} "
+              f"{wall:>8.2f}")
         for k, r in enumerate(results):
             if not r[0]:
                 print(f"{'':>10} trial {k}: {r[3]}")
-        tried_total, ok_total = tried_total + len(tried), ok_total + ok
-    print(f"walked back without a fall after turning about: {ok_total} of {tried_total}")
+        tried_total, ok_total, in_range_total = tried_total + len(tried), ok_total + ok, in_range_total + in_range
+    print(f"walked back without a fall after turning about: {ok_total} of {tried_total}; "
+          f"set off within reversal.in_range: {in_range_total} of {tried_total}")
 
 
 if __name__ == "__main__":
