@@ -67,7 +67,7 @@ def gpytorch_lbfgs(name: str, X, y, args) -> dict:
     def run() -> dict:
         model, likelihood, mll, _, tx, ty = build_gpytorch(name, X, y)
         opt = torch.optim.LBFGS(model.parameters(), lr=1.0, max_iter=args.max_iterations,
-                                max_eval=None, tolerance_grad=args.tolerance_grad,
+                                max_eval=10**9,  # no evaluation cap: ours has none tolerance_grad=args.tolerance_grad,
                                 tolerance_change=args.tolerance_change, history_size=10,
                                 line_search_fn="strong_wolfe")
         evaluations = [0]

@@ -82,7 +82,8 @@ def trial(terrain: Terrain, draw: np.random.Generator, index: int) -> tuple[bool
     back_plan = plan_steps(wp, heights, limits=limits, initial_apex_velocity_m_s=loc.nominal_apex_velocity_m_s,
                            first_stance=stance)
     behind = RobotState(pose, loc.nominal_apex_velocity_m_s, stance, robot.steps, footholds=robot.footholds)
-    in_range = bool(np.all(np.isfinite(walker.turn_about_foothold(back_plan))))
+    foot = walker.turn_about_foothold(back_plan)
+    in_range = foot is not None and bool(np.all(np.isfinite(foot)))
     back = walker.walk(wp, back_plan, BACK_STEPS, 1, behind)
     dy = np.abs([s.lateral_deviation_m for s in back.execution.steps]) if back.execution else np.array([])
     first = float(dy[0]) if len(dy) else math.nan

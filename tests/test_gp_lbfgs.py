@@ -81,7 +81,7 @@ def test_iteration_cap_binds(data):
 def test_a_converged_start_takes_no_step(data, rbf_fit):
     again = fit_lbfgs(rbf_fit.model, data, max_iterations=CAP, tolerance_grad=1e-3)
     assert int(again.iterations) == 0
-    assert trees_identical(again.model, rbf_fit.model)
+    assert trees_identical(again.model, constrain(unconstrain(rbf_fit.model)))  # the start, unmoved
 
 
 def test_attentive_kernel_fit_is_reproducible(data):

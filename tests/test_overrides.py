@@ -94,3 +94,15 @@ def test_the_record_shows_the_limits_once_and_resolved(default_plan):
     text = json.dumps(default_plan["config"])
     for name in ("z_safe", "d_safe", "dtheta_safe", "dz_safe"):
         assert text.count(f'"{name}"') == 1, name
+
+
+def test_a_number_in_e_notation_is_a_number():
+    """YAML 1.1 reads 1e-6 (no dot) as a string; a float key takes it as the number it is, and a
+    word stays an error."""
+    from bipednav_cli.config import ConfigError, merge
+    from bipednav_cli.experiment.navigation import NavigationConfig
+
+    cfg = merge(NavigationConfig(), None, ["gp.lbfgs_tolerance_grad=1e-6", "gp.optimizer=lbfgs"])
+    assert cfg.gp.lbfgs_tolerance_grad == 1e-6 and cfg.gp.optimizer == "lbfgs"
+    with pytest.raises(ConfigError, match="expected a number"):
+        merge(NavigationConfig(), None, ["gp.lbfgs_tolerance_grad=tiny"])

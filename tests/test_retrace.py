@@ -305,18 +305,21 @@ def test_where_a_foot_stood_its_measurement_outranks_the_look(pocket):
 
 
 def _mujoco_in_pocket(pocket: Terrain, end_x: float):
-    """(config, walker, robot): the MuJoCo biped walked east along y = 0 into the pocket to x = end_x."""
+    """(config, walker, robot): the MuJoCo biped walked east along y = 0 into the pocket to about
+    x = end_x in the local planner's steps (d_safe), stopped two apexes before its plan's end as
+    the navigation loop cuts a walk: a state a turn-about sets off from (`reversal.in_range`)."""
     pytest.importorskip("mujoco")
     from bipednav_cli.sim.mujoco import MujocoSimulator
 
     cfg = NavigationConfig()
     lim = cfg.safety_limits()
     walker = SimulatorWalker(MujocoSimulator(), pocket, lim, 0, cfg.locomotion, walks_backward=True)
-    xs = np.arange(-7.0, end_x + 1e-9, STEP_M)
-    trail = np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
-    sp = plan_steps(trail, lambda x, y: np.zeros_like(x), cfg.locomotion, limits=lim, first_stance="left")
-    walk = walker.walk(trail, sp, len(trail) - 1, 0, RobotState.at_start(trail[0], cfg.locomotion))
-    assert walk.walked == len(trail) - 1
+    step_m = lim.d_safe  # the local planner's step
+    xs = np.arange(-7.0, end_x + 2 * step_m + 1e-9, step_m)
+    path = np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
+    sp = plan_steps(path, lambda x, y: np.zeros_like(x), cfg.locomotion, limits=lim, first_stance="left")
+    walk = walker.walk(path, sp, len(path) - 3, 0, RobotState.at_start(path[0], cfg.locomotion))
+    assert walk.walked == len(path) - 3
     return cfg, walker, walk.robot
 
 
@@ -337,8 +340,11 @@ def test_a_cornered_mujoco_biped_turns_about_walks_back_and_sets_off_again(pocke
     assert on.walk is not None and on.walk.walked > 0 and on.failure is None
 
 
-def test_a_bounce_foot_on_the_wall_leaves_the_mujoco_biped_cornered_where_it_stands(pocket):
+def test_a_bounce_foot_on_the_wall_leaves_the_mujoco_biped_cornered_where_it_stands(pocket, monkeypatch):
     cfg, walker, robot = _mujoco_in_pocket(pocket, 0.8)
+    # this robot sets off sideways faster than `reversal.in_range` allows (tested on its own in
+    # test_sim_mujoco); here the bounce foot itself is refused, on the wall
+    monkeypatch.setattr("bipednav_cli.sim.mujoco.robot.in_range", lambda *_: True)
     asked = []
     own = walker.turn_about_foothold
 
@@ -427,8 +433,12 @@ def test_room_for_a_bounce_foot_is_the_turn_abouts_own_test_the_look_first():
     assert not turn_about.room(Bouncer(), sp, world, lim, cfg.locomotion, None)(2)  # the map alone
     assert turn_about.room(Bouncer(), sp, world, lim, cfg.locomotion, look_at(0.14))(2)
     assert not turn_about.room(Bouncer(), sp, world, lim, cfg.locomotion, look_at(0.16))(2)
-    # the height change to the bounce foot counts from foot k's planned height
+    # the height change to the bounce foot counts from foot k's planned height; a foot planned
+    # at no known height has no room beside it
     assert not turn_about.room(Bouncer(), sp, world, lim, cfg.locomotion, look_at(0.14 - 0.2))(2)
+    unknown = dataclasses.replace(sp, footsteps=sp.footsteps.copy())
+    unknown.footsteps[2, 2] = np.nan
+    assert not turn_about.room(Bouncer(), unknown, world, lim, cfg.locomotion, look_at(0.14))(2)
 
 
 def test_a_mujoco_walk_is_cut_where_the_biped_could_turn_about(pocket):

@@ -3,6 +3,7 @@ step-pair experiment and video."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import subprocess
@@ -461,7 +462,10 @@ def test_the_turn_about_hands_over_in_the_other_frame_with_the_gaits_own_estimat
     assert abs(math.cos(robot.facing_rad() - back.heading[0])) > 0.95
     # without carry_state every plan starts afresh: no turn-about, no bounce foot to keep room for
     assert MujocoSimulator(MujocoConfig(carry_state=False)).planned_turn_about_foothold(back, 0) is None
-    assert sim.planned_turn_about_foothold(back, 0) is not None
+    assert np.all(np.isfinite(sim.planned_turn_about_foothold(back, 0)))
+    # an apex planned slower than a turn-about sets off from has no bounce foot (`room` refuses it)
+    slow = dataclasses.replace(back, apex_velocity_m_s=np.full_like(back.apex_velocity_m_s, 0.25))
+    assert np.all(np.isnan(sim.planned_turn_about_foothold(slow, 0)))
 
 
 def test_a_turn_about_sets_off_only_from_the_range_it_was_measured_from():

@@ -33,9 +33,10 @@ def bounce_refused(bounce_xy: np.ndarray, footholds: np.ndarray, world: MapInFor
                    limits: SafetyLimits, locomotion: LocomotionConfig, look: Look | None
                    ) -> tuple[bool, tuple | None]:
     """(refused, the look's samples there or None) for the bounce foot at `bounce_xy` (ground
-    ahead that no foot has stood on; NaN: the walker cannot turn about from its state) beside the stance foot, the last of `footholds` ((f, 3)
-    x, y, z; none, or z NaN: its height unknown): refused off the map; its height is the look's where the look saw
-    it (`MapInForce.looked_heights`, refused when z_look + look_kappa sigma > z_safe), else the
+    ahead that no foot has stood on; NaN: the walker cannot turn about from its state) beside
+    the stance foot, the last of `footholds` ((f, 3) x, y, z; none, or z NaN: its height
+    unknown): refused off the map; its height is the look's where the look saw it
+    (`MapInForce.looked_heights`, refused when z_look + look_kappa sigma > z_safe), else the
     feet's map's (`MapInForce.foot_height`, refused above z_safe); and refused further from the
     stance foot's height than `bounce_height_limit_m` allows."""
     xy = np.asarray(bounce_xy, np.float64).reshape(1, 2)
@@ -64,14 +65,17 @@ def room(walker: Walker, sp: StepPlan, world: MapInForce, limits: SafetyLimits,
     """For a walker whose turn-about puts a bounce foot down, whether a turn-about at the plan's
     apex k would find room for it: its planned bounce foot (`Walker.planned_turn_about_foothold`)
     passes the test the turn-about itself will put it to (`bounce_refused`, the look's height
-    where it sees the foot, else the feet's map's) beside foot k at its planned height; None
-    for a walker that turns about without one (`recoveries.steps_to_leave` then keeps no such
-    room)."""
+    where it sees the foot, else the feet's map's) beside foot k at its planned height (no room
+    beside a foot planned off the map; none at an apex the walker cannot turn about from, whose
+    planned bounce foot is NaN); None for a walker that turns about without one
+    (`recoveries.steps_to_leave` then keeps no such room)."""
     if walker.planned_turn_about_foothold(sp, 0) is None:
         return None
 
     def has_room(k: int) -> bool:
         b = walker.planned_turn_about_foothold(sp, k)
+        if not math.isfinite(float(sp.footsteps[k, 2])):
+            return False
         return not bounce_refused(b, sp.footsteps[k:k + 1], world, limits, locomotion, look)[0]
 
     return has_room

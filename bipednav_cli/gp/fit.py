@@ -100,12 +100,15 @@ def fit_lbfgs(model: GPModel, data: TrainData, Z: Optional[jax.Array] = None, *,
         k, params, state, previous, losses, _ = carry
         value, grad = value_and_grad(params, state=state)
         converged = (largest(grad) <= tolerance_grad) | (jnp.abs(previous - value) <= tolerance_change)
-        updates, new_state = opt.update(grad, state, params, value=value, grad=grad, value_fn=value_fn)
-        moved = optax.apply_updates(params, updates)
-        keep = lambda old, new: jax.tree_util.tree_map(lambda a, b: jnp.where(converged, a, b), old, new)
-        stalled = largest(updates) <= tolerance_change
-        return (k + jnp.where(converged, 0, 1), keep(params, moved), keep(state, new_state), value,
-                losses.at[k].set(value), converged | stalled)
+
+        def move(_):
+            updates, new_state = opt.update(grad, state, params, value=value, grad=grad, value_fn=value_fn)
+            return optax.apply_updates(params, updates), new_state, largest(updates) <= tolerance_change
+
+        # A converged iterate takes no step, so it spends no line search either.
+        params, state, stalled = jax.lax.cond(converged, lambda _: (params, state, jnp.asarray(True)), move, None)
+        return (k + jnp.where(converged, 0, 1), params, state, value, losses.at[k].set(value),
+                converged | stalled)
 
     losses = jnp.full((max_iterations + 1,), jnp.nan, dtype=jnp.result_type(float))
     start = (jnp.asarray(0), raw, opt.init(raw), jnp.asarray(jnp.inf, losses.dtype), losses,

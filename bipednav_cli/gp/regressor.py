@@ -203,8 +203,9 @@ class TerrainGP:
         self.retrain(iterations)
 
     def _train(self, iterations: int, starts: list[GPModel]) -> None:
-        """`iterations` Adam steps from each model in `starts` on the same data; the fit whose
-        last objective is lowest becomes the model."""
+        """A fit from each model in `starts` on the same data (`_fit_from`: `iterations` Adam
+        steps, or L-BFGS capped at `iterations`); the fit whose last objective is lowest
+        becomes the model."""
         data = self._padded()
         Z = self._choose_inducing() if self.config.sparse else None
         t0 = time.perf_counter()
