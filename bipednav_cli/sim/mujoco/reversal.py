@@ -74,9 +74,13 @@ def in_range(com_velocity_xy: tuple[float, float], heading_rad: float) -> bool:
     and all walked back; one on an unseen terrain, at the end of a walk back that had strayed
     0.15 m sideways, set off at 0.24 m/s and 0.56 m/s across and fell. The bounds are 80 % of the
     least speed measured and about three times the largest sideways one."""
-    hx, hy = math.cos(heading_rad), math.sin(heading_rad)
-    vx, vy = com_velocity_xy
-    return vx * hx + vy * hy >= MIN_SPEED_M_S and abs(-vx * hy + vy * hx) <= MAX_LATERAL_SPEED_M_S
+    along, across = _heading_frame(*com_velocity_xy, math.cos(heading_rad), math.sin(heading_rad))
+    return along >= MIN_SPEED_M_S and abs(across) <= MAX_LATERAL_SPEED_M_S
+
+
+def _heading_frame(x: float, y: float, hx: float, hy: float) -> tuple[float, float]:
+    """A world vector (x, y) in the heading frame (hx, hy): (along, across to the left)."""
+    return x * hx + y * hy, -x * hy + y * hx
 
 
 def _flow(p: float, v: float, omega: float, tau: float) -> tuple[float, float]:
@@ -105,10 +109,10 @@ def bounce(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float, float
     its CoM at `com_xy` moving at `com_velocity_xy`, facing `heading_rad`."""
     omega = math.sqrt(GRAVITY_M_S2 / h_apex_m)
     hx, hy = math.cos(heading_rad), math.sin(heading_rad)
-    dx, dy = com_xy[0] - foot_xy[0], com_xy[1] - foot_xy[1]
-    vx, vy = com_velocity_xy
-    s_sw, v_s = _flow(dx * hx + dy * hy, vx * hx + vy * hy, omega, SWITCH_AFTER_APEX_S)
-    l_sw, v_l = _flow(-dx * hy + dy * hx, -vx * hy + vy * hx, omega, SWITCH_AFTER_APEX_S)
+    p_s, p_l = _heading_frame(com_xy[0] - foot_xy[0], com_xy[1] - foot_xy[1], hx, hy)
+    v_s, v_l = _heading_frame(*com_velocity_xy, hx, hy)
+    s_sw, v_s = _flow(p_s, v_s, omega, SWITCH_AFTER_APEX_S)
+    l_sw, v_l = _flow(p_l, v_l, omega, SWITCH_AFTER_APEX_S)
     v_s = max(v_s, 1e-3)
     r_s = v_s / omega + MARGIN_M
     sign = 1.0 if other_side(stance) == "left" else -1.0
@@ -189,10 +193,8 @@ def retimed(track: PlanTrack, foot_b_xy: tuple[float, float], com_xy: tuple[floa
     omega = math.sqrt(GRAVITY_M_S2 / h_apex_m)
     hx, hy = math.cos(track.heading[1]), math.sin(track.heading[1])
     bx, by = foot_b_xy
-    dx, dy = com_xy[0] - bx, com_xy[1] - by
-    vx, vy = com_velocity_xy
-    p_s, p_l = dx * hx + dy * hy, -dx * hy + dy * hx
-    v_s, v_l = vx * hx + vy * hy, -vx * hy + vy * hx
+    p_s, p_l = _heading_frame(com_xy[0] - bx, com_xy[1] - by, hx, hy)
+    v_s, v_l = _heading_frame(*com_velocity_xy, hx, hy)
     ratio = MAX_TURN_RATIO if p_s >= 0.0 else min(max(v_s, 0.0) / (omega * -p_s), MAX_TURN_RATIO)
     t_b = max(2.0 * math.atanh(ratio) / omega, MIN_TIME_ON_B_S)
     s1, vs1 = _flow(p_s, v_s, omega, t_b)
