@@ -1,23 +1,28 @@
 """Cost per step and peak memory of a whole episode as the map grows: 20, 50 and 100 m squares.
 
-Each map is a synthetic terrain of ours at the paper's resolution (n = side / 0.4 m nodes a
-side: 50, 125 and 250; 62,500 cells at 100 m), drawn for this benchmark from its seed: standalone
-Gaussian hills at the density of the shipped `hills` recipe (one per 18 m^2 on average, centres
-at least 3 m apart, widths 0.5 to 0.9 m), normalised to 0 to 0.5 m, none within 2 m of the start
-or the goal. Every map is centred on the origin and the task is the paper's, start (-5, -6)
-heading 45 deg, goal (6, 6), so the route has the same length at every size and what grows is
-only the map the GP and the planners see (an 8-connected traversable route between the two is
-required). The episode is the default one (`EpisodeConfig()`: AK, pipm, 500 prior samples over
-the whole map), run in a fresh process per size (its own peak resident memory, ru_maxrss).
+The maps are nested: one synthetic terrain of ours is drawn over the largest side at the paper's
+resolution (n = side / 0.4 m nodes a side: 50, 125 and 250; 62,500 cells at 100 m) from the
+seed: standalone Gaussian hills at the density of the shipped `hills` recipe (one per 18 m^2 on
+average, centres at least 3 m apart, widths 0.5 to 0.9 m), normalised to 0 to 0.5 m, none within
+2 m of the start or the goal. Each smaller map is its middle n x n nodes, so every map holds the
+same ground around the route and only the extent grows. The task is the paper's, start (-5, -6)
+heading 45 deg, goal (6, 6), near the centre (an 8-connected traversable route between the two
+is required on every map). The robot knows the same at the start on every map: its 500 prior
+samples are drawn among the nodes within 10 m of the centre (`sampling.box_m`;
+`--prior-half-side-m 0` draws them over each whole map, as `EpisodeConfig()` does, which leaves
+a 100 m map 25 times sparser where the robot walks). Otherwise the episode is the default one
+(`EpisodeConfig()`: AK, pipm, with `--set` overrides), run in a fresh process per size (its own
+peak resident memory, ru_maxrss).
 
-Printed per size: outcome, steps, wall, seconds per step and its split (GP fit, predict,
-compile, global plan, local plan, the rest), training points at the end, peak memory; then the
-cost per step at each size over the 20 m one, measured in the same run, with the compilation
-left out (each size compiles its own array shapes once, cached or not; the target: flat, and
-memory under 4 GB).
+Printed per size: outcome, steps, epochs, global searches, wall, seconds per step and its split
+(GP fit, predict, compile, global plan, local plan, the rest), training points at the end, peak
+memory; then the cost per step at each size over the first one, measured in the same run, with
+the compilation left out (each size compiles its own array shapes once, cached or not; the
+target: flat, and memory under 4 GB).
 
     .venv/bin/python benchmarks/bench_scale.py                    # 20, 50, 100 m; seed 0
     .venv/bin/python benchmarks/bench_scale.py --sides 20 50 --seed 1
+    .venv/bin/python benchmarks/bench_scale.py --set map_window_m=10 --set global_planner.window_margin_m=5
 """
 
 from __future__ import annotations
@@ -43,58 +48,91 @@ HILL_DENSITY_PER_M2 = 22.5 / 400.0
 SPLIT = ("fit_s", "predict_s", "compile_s", "global_plan_s", "local_plan_s")
 
 
-def hills_at_scale(side_m: float, seed: int):
-    """A `Terrain` of side `side_m` (see the module docstring), the first draw of the seed's
-    stream with a traversable route from START to GOAL."""
+def hill_field(side_m: float, gen: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centres (h, 2), widths (h,), amplitudes (h,)) of the standalone Gaussian hills of a
+    `side_m` square centred on the origin, drawn from `gen` (see the module docstring)."""
+    half = side_m / 2
+    keep_clear = np.array([START[:2], GOAL])
+    count = int(gen.poisson(HILL_DENSITY_PER_M2 * side_m * side_m))
+    centres: list[np.ndarray] = []
+    for c in gen.uniform(-half + 1.0, half - 1.0, size=(20 * count, 2)):
+        if np.min(np.hypot(*(keep_clear - c).T)) < 2.0:
+            continue
+        if centres and np.min(np.hypot(*(np.array(centres) - c).T)) < 3.0:
+            continue
+        centres.append(c)
+        if len(centres) == count:
+            break
+    return np.array(centres).reshape(-1, 2), gen.uniform(0.5, 0.9, len(centres)), gen.uniform(0.6, 1.0, len(centres))
+
+
+def field_on_grid(field: tuple[np.ndarray, np.ndarray, np.ndarray], side_m: float) -> np.ndarray:
+    """f(x, y) = sum_h a_h exp(-|(x, y) - c_h|^2 / (2 s_h^2)) at the nodes of the `side_m` map
+    (n = side / 0.4 m a side, as a manifest lays a map out), each hill summed within 4 s_h."""
+    from bipednav_cli.terrain.manifest import GRID_SPACING_M
+
+    n = int(round(side_m / GRID_SPACING_M))
+    axis = np.linspace(-side_m / 2, side_m / 2, n)
+    x, y = np.meshgrid(axis, axis)
+    f = np.zeros_like(x)
+    for (cx, cy), s, a in zip(*field):
+        near = (np.abs(x - cx) < 4 * s) & (np.abs(y - cy) < 4 * s)
+        f[near] += a * np.exp(-((x[near] - cx) ** 2 + (y[near] - cy) ** 2) / (2 * s * s))
+    return f
+
+
+def nested_maps(sides: list[float], seed: int) -> dict[float, "Terrain"]:
+    """One `Terrain` per side, all centre crops of one map drawn over the largest side: the same
+    nodes and heights (z = 0.5 f / max f over the largest map, rounded to the micrometre), so a
+    smaller map is the larger one's middle n x n nodes (n = side / 0.4 m) and only the extent
+    differs. Fields are drawn from the seed's stream, one after another, until every map has an
+    8-connected traversable route from START to GOAL."""
     from bipednav_cli.seeding import rng
     from bipednav_cli.terrain.grid import Terrain
     from bipednav_cli.terrain.manifest import GRID_SPACING_M
     from bipednav_cli.terrain.synthetic import Z_SAFE, feasible_path_exists
 
+    largest = max(sides)
     gen = rng(seed, "bench_scale")
-    n = int(round(side_m / GRID_SPACING_M))  # as a manifest's side_m lays a map out
-    half = side_m / 2
-    axis = np.linspace(-half, half, n)
-    x, y = np.meshgrid(axis, axis)
-    keep_clear = np.array([START[:2], GOAL])
-    for _ in range(100):
-        count = int(gen.poisson(HILL_DENSITY_PER_M2 * side_m * side_m))
-        candidates = gen.uniform(-half + 1.0, half - 1.0, size=(20 * count, 2))
-        centres: list[np.ndarray] = []
-        for c in candidates:
-            if np.min(np.hypot(*(keep_clear - c).T)) < 2.0:
-                continue
-            if centres and np.min(np.hypot(*(np.array(centres) - c).T)) < 3.0:
-                continue
-            centres.append(c)
-            if len(centres) == count:
-                break
-        f = np.zeros_like(x)
-        for (cx, cy), s, a in zip(centres, gen.uniform(0.5, 0.9, len(centres)), gen.uniform(0.6, 1.0, len(centres))):
-            near = (np.abs(x - cx) < 4 * s) & (np.abs(y - cy) < 4 * s)
-            f[near] += a * np.exp(-((x[near] - cx) ** 2 + (y[near] - cy) ** 2) / (2 * s * s))
-        z = np.round(0.5 * (f - f.min()) / (f.max() - f.min()), 6)
-        terrain = Terrain(f"hills{int(side_m)}m", z, (-half, half, -half, half),
-                          source=f"bench_scale side={side_m} seed={seed}")
-        if feasible_path_exists(terrain, START[:2], GOAL, Z_SAFE):
-            return terrain
-    raise SystemExit(f"bench_scale: no {side_m} m map with a route in 100 draws of seed {seed}")
+    for draw in range(100):
+        f = field_on_grid(hill_field(largest, gen), largest)
+        z_all = np.round(0.5 * f / f.max(), 6)
+        axis = np.linspace(-largest / 2, largest / 2, f.shape[0])
+        maps = {}
+        for side in sides:
+            n = int(round(side / GRID_SPACING_M))
+            i0 = (f.shape[0] - n) // 2
+            lo, hi = float(axis[i0]), float(axis[i0 + n - 1])
+            maps[side] = Terrain(f"hills{int(side)}m", z_all[i0:i0 + n, i0:i0 + n].copy(), (lo, hi, lo, hi),
+                                 source=f"bench_scale side={side} crop of {largest} seed={seed} draw={draw}")
+        if all(feasible_path_exists(t, START[:2], GOAL, Z_SAFE) for t in maps.values()):
+            return maps
+    raise SystemExit(f"bench_scale: no hill field with a route on every map in 100 draws of seed {seed}")
 
 
-def one(side_m: float, seed: int) -> dict:
-    """One episode on the `side_m` map, in this process; its figures."""
+def one(side_m: float, field_side_m: float, seed: int, prior_half_side_m: float, overrides: list[str]) -> dict:
+    """One episode on the `side_m` map cut from the `field_side_m` field, under `EpisodeConfig()`
+    with the `overrides` (KEY=VALUE, as `--set` takes them), in this process; its figures."""
+    import dataclasses
+
+    from bipednav_cli.config import merge
     from bipednav_cli.experiment.episode import EpisodeConfig, run_episode
     from bipednav_cli.runtime import enable_compilation_cache, enable_float64, keep_freed_memory
 
     keep_freed_memory()
     enable_float64()
     enable_compilation_cache()
-    terrain = hills_at_scale(side_m, seed)
+    terrain = nested_maps(sorted({side_m, field_side_m}), seed)[side_m]
+    config = merge(EpisodeConfig(), None, overrides)
+    if prior_half_side_m > 0:
+        box = (-prior_half_side_m, prior_half_side_m, -prior_half_side_m, prior_half_side_m)
+        config = dataclasses.replace(config, sampling=dataclasses.replace(config.sampling, box_m=box))
     t0 = time.perf_counter()
-    res = run_episode(terrain, EpisodeConfig(), seed, start=START, goal=GOAL)
+    res = run_episode(terrain, config, seed, start=START, goal=GOAL)
     wall = time.perf_counter() - t0
     return {"side_m": side_m, "nodes": terrain.shape[0] * terrain.shape[1], "reached": bool(res.reached_goal),
             "reason": res.reason, "steps": int(res.metrics["steps"]), "wall_s": wall,
+            "epochs": int(res.metrics["epochs"]), "global_searches": sum(1 for r in res.epochs if not r["global_kept"]),
             "n_train": int(res.epochs[-1]["n_train"]) if res.epochs else 0,
             "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
             **{k: float(res.timings[k]) for k in SPLIT}}
@@ -104,18 +142,32 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sides", type=float, nargs="+", default=[20.0, 50.0, 100.0])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--prior-half-side-m", type=float, default=10.0,
+                        help="prior samples among the nodes within this of the centre, on every map "
+                             "(sampling.box_m); 0: over each whole map, as EpisodeConfig() draws them")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="a config override for every size, as `bipednav simulate --set` takes it")
     parser.add_argument("--one", type=float, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--field", type=float, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    field_side = max(args.sides) if args.field is None else args.field
     if args.one is not None:
-        print(json.dumps(one(args.one, args.seed)))
+        print(json.dumps(one(args.one, field_side, args.seed, args.prior_half_side_m, args.overrides)))
         return
+    prior = ("over each whole map" if args.prior_half_side_m <= 0 else
+             f"within |x|, |y| <= {args.prior_half_side_m:g} m on every map")
     print(f"{os.cpu_count()} cores; AK, pipm, seed {args.seed}; the paper's task (start (-5, -6), goal (6, 6)) "
-          f"at the centre of each map; one fresh process per size")
-    print(f"{'side m':>6} {'nodes':>6} {'reached':>7} {'steps':>5} {'wall s':>7} {'s/step':>7} "
-          + " ".join(f"{k[:-2] + '/step':>16}" for k in SPLIT) + f" {'other/step':>10} {'n_train':>7} {'peak GB':>7}")
+          f"at the centre of each map; every map cut from one {field_side:g} m hill field; "
+          f"500 prior samples {prior}; one fresh process per size"
+          + (f"; --set {' '.join(args.overrides)}" if args.overrides else ""))
+    print(f"{'side m':>6} {'nodes':>6} {'reached':>7} {'steps':>5} {'epochs':>6} {'global':>6} {'wall s':>7} "
+          f"{'s/step':>7} " + " ".join(f"{k[:-2] + '/step':>16}" for k in SPLIT)
+          + f" {'other/step':>10} {'n_train':>7} {'peak GB':>7}")
     rows = []
     for side in args.sides:
-        done = subprocess.run([sys.executable, __file__, "--one", str(side), "--seed", str(args.seed)],
+        done = subprocess.run([sys.executable, __file__, "--one", str(side), "--field", str(field_side),
+                               "--seed", str(args.seed), "--prior-half-side-m", str(args.prior_half_side_m),
+                               *(a for o in args.overrides for a in ("--set", o))],
                               capture_output=True, text=True)
         if done.returncode != 0:
             print(f"{side:>6.0f} failed: {done.stderr.strip().splitlines()[-1] if done.stderr.strip() else done.returncode}")
@@ -123,8 +175,9 @@ def main() -> None:
         r = json.loads(done.stdout.strip().splitlines()[-1])
         steps = max(r["steps"], 1)
         other = r["wall_s"] - sum(r[k] for k in SPLIT)
-        print(f"{side:>6.0f} {r['nodes']:>6} {str(r['reached']):>7} {r['steps']:>5} {r['wall_s']:>7.1f} "
-              f"{r['wall_s'] / steps:>7.3f} " + " ".join(f"{r[k] / steps:>16.3f}" for k in SPLIT)
+        print(f"{side:>6.0f} {r['nodes']:>6} {str(r['reached']):>7} {r['steps']:>5} {r['epochs']:>6} "
+              f"{r['global_searches']:>6} {r['wall_s']:>7.1f} {r['wall_s'] / steps:>7.3f} "
+              + " ".join(f"{r[k] / steps:>16.3f}" for k in SPLIT)
               + f" {other / steps:>10.3f} {r['n_train']:>7} {r['peak_gb']:>7.2f}", flush=True)
         print(f"{'':>6} {r['reason']}")
         rows.append(r)
@@ -135,6 +188,7 @@ def main() -> None:
         ratios = ", ".join(f"{r['side_m']:.0f} m {per_step(r) / per_step(rows[0]):.2f}x" for r in rows)
         print(f"cost per step, compilation left out, over the {rows[0]['side_m']:.0f} m map's: {ratios} "
               f"(target: flat); peak memory {max(r['peak_gb'] for r in rows):.2f} GB (target: < 4 GB)")
+        print("global: epochs that searched for a global route (the others kept theirs)")
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ import pytest
 from cli_helpers import run_cli
 
 from bipednav_cli.config import merge
-from bipednav_cli.experiment.mapping import prior_samples
+from bipednav_cli.experiment.mapping import SamplingConfig, prior_samples
 from bipednav_cli.records import SUMMARY_COLUMNS, summary_row
 from bipednav_cli.experiment.episode import (
     EPOCH_COLUMNS,
@@ -86,7 +86,7 @@ def test_observed_cells_are_scored_as_predicted_never_as_observed(rbf_run, rolli
     """The env error scores the GP's prediction at every grid cell, the observed ones included:
     a map whose sampled cells were overwritten by their noisy samples would equal them there."""
     cfg = rbf_run.config
-    X0, y0 = prior_samples(rolling, cfg.sampling.samples, cfg.sampling.noise_std_m, rbf_run.seed)
+    X0, y0 = prior_samples(rolling, cfg.sampling, rbf_run.seed)
     nodes = rolling.grid_points()
     index = [int(np.argmin(np.hypot(*(nodes - x).T))) for x in X0]
     np.testing.assert_allclose(nodes[index], X0)
@@ -188,7 +188,7 @@ def test_a_retrain_predicts_the_map_within_its_window_and_keeps_the_rest(rolling
     assert map_window(rolling, np.array([1.0, -2.0]), None) is None
     assert map_window(rolling, np.array([1.0, -2.0]), 3.0) == (-2.0, 4.0, -5.0, 1.0)
     cfg = _config("rbf")
-    X, y = prior_samples(rolling, 200, 0.015, 0)
+    X, y = prior_samples(rolling, SamplingConfig(samples=200), 0)
     before, after = TerrainGP(cfg.gp, rolling.extent_m, 0), TerrainGP(cfg.gp, rolling.extent_m, 1)
     before.fit(X, y)
     after.fit(X[:120], y[:120])

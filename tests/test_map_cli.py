@@ -12,6 +12,7 @@ import pytest
 from cli_helpers import run_cli
 
 from bipednav_cli.commands.app import main
+from bipednav_cli.errors import ConfigError
 from bipednav_cli.experiment.mapping import MapConfig, SamplingConfig, map_metrics, prior_samples, run_map
 from bipednav_cli.gp.config import GPConfig
 from bipednav_cli.gp.kernels import KERNELS
@@ -64,15 +65,47 @@ def test_same_seed_same_map_different_seed_different_samples():
     a, b = run_map(terrain, cfg, 7), run_map(terrain, cfg, 7)
     np.testing.assert_array_equal(a.X_train, b.X_train)
     np.testing.assert_array_equal(a.mean, b.mean)
-    X_other, _ = prior_samples(terrain, 60, 0.015, 8)
+    X_other, _ = prior_samples(terrain, SamplingConfig(samples=60), 8)
     assert not np.array_equal(a.X_train, X_other)
 
 
 def test_prior_samples_are_distinct_grid_nodes():
     terrain = load_named("ridge")
-    X, y = prior_samples(terrain, 500, 0.0, 0)
+    X, y = prior_samples(terrain, SamplingConfig(samples=500, noise_std_m=0.0), 0)
     assert len({tuple(p) for p in X}) == 500
     np.testing.assert_allclose(y, terrain.height(X, method="nearest"))
+
+
+def test_prior_samples_keep_to_the_box_and_the_whole_map_draw_is_unchanged():
+    """With box_m the nodes come from inside it; without, the draw is the one over every node
+    (a box holding the whole map draws the same nodes, since the pool is every index in order)."""
+    terrain = load_named("ridge")
+    box = (-3.0, 5.0, -8.0, -1.0)
+    X, _ = prior_samples(terrain, SamplingConfig(samples=150, box_m=box), 2)
+    assert len({tuple(p) for p in X}) == 150
+    assert np.all((X[:, 0] >= box[0]) & (X[:, 0] <= box[1]) & (X[:, 1] >= box[2]) & (X[:, 1] <= box[3]))
+    whole, _ = prior_samples(terrain, SamplingConfig(samples=150), 2)
+    covering, _ = prior_samples(terrain, SamplingConfig(samples=150, box_m=(-11.0, 11.0, -11.0, 11.0)), 2)
+    np.testing.assert_array_equal(whole, covering)
+    assert not np.all((whole[:, 0] >= box[0]) & (whole[:, 0] <= box[1]))
+    with pytest.raises(ConfigError, match="inside sampling.box_m"):
+        prior_samples(terrain, SamplingConfig(samples=500, box_m=(0.0, 1.0, 0.0, 1.0)), 2)
+    with pytest.raises(ValueError, match="box_m"):
+        SamplingConfig(box_m=(1.0, 0.0, 0.0, 1.0))
+
+
+def test_map_cli_box_m_is_a_config_key(tmp_path, capsys):
+    rc, out, err = run_cli(["map", "--terrain", "ridge", "--kernel", "rbf", "--samples", "40", "--seed", "1",
+                            "--set", "gp.iterations_initial=2", "--set", "sampling.box_m=[-2, 2, -2, 2]",
+                            "--out", str(tmp_path / "m")], capsys)
+    assert rc == 0, err
+    X = np.load(tmp_path / "m" / "predictions.npz")["X_train"]
+    assert len(X) == 40 and np.all(np.abs(X) <= 2.0)
+    rc, out, err = run_cli(["map", "--terrain", "ridge", "--kernel", "rbf", "--samples", "40", "--seed", "1",
+                            "--set", "sampling.box_m=[2, -2, -2, 2]", "--out", str(tmp_path / "bad")], capsys)
+    assert rc != 0 and "box_m" in err and "Traceback" not in out + err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "bad").exists()
 
 
 def test_map_metrics_by_hand():

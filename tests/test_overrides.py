@@ -39,6 +39,7 @@ def _footsteps(record: dict) -> list:
     ("local_planner.first_foot=right", "local_planner.first_foot"),
     ("gp.iterations_initial=5", "gp.iterations_initial"),
     ("sampling.samples=100", "sampling.samples"),
+    ("sampling.box_m=[0, 1, 0, 1]", "sampling.box_m"),
     ("max_epochs=3", "max_epochs"),
 ])
 def test_a_key_without_effect_is_refused(override, key, tmp_path, capsys):

@@ -354,7 +354,7 @@ def run_episode(terrain: Terrain, config: EpisodeConfig, seed: int, *,
 
     # The robot senses where it stands before its first plan, as after every step.
     sensor = RangeSensor(terrain, config.sensor, rng(seed, "sensor"), rng(seed, "look"))
-    X0, y0 = prior_samples(terrain, config.sampling.samples, config.sampling.noise_std_m, seed)
+    X0, y0 = prior_samples(terrain, config.sampling, seed)
     Xs, ys = sensor.sense(start_a[None, :2])
     X0, y0 = np.vstack([X0, Xs]), np.concatenate([y0, ys])
     gp = TerrainGP(config.gp, terrain.extent_m, seed)

@@ -1,7 +1,8 @@
 """`bipednav map`: the terrain GP on its own, fitted to random noisy samples of a terrain.
 
 The prior samples are `samples` grid nodes drawn without replacement from the seed's
-`prior_samples` stream, observed as z + e, e ~ N(0, noise_std_m^2). The map is then predicted at
+`prior_samples` stream (among the nodes inside `box_m` where one is given), observed as z + e,
+e ~ N(0, noise_std_m^2). The map is then predicted at
 every grid node and scored against the true heights (metric definitions in `map_metrics`).
 """
 
@@ -31,12 +32,18 @@ class SamplingConfig:
 
     samples: int = 500
     noise_std_m: float = 0.015
+    box_m: tuple[float, float, float, float] | None = None
+    """(x_min, x_max, y_min, y_max): the nodes are drawn among those inside this box (a survey
+    that covered part of the map); None: among all of the map's nodes."""
 
     def __post_init__(self) -> None:
         if self.samples < 1:
             raise ValueError("samples must be at least 1")
         if self.noise_std_m < 0:
             raise ValueError("noise_std_m must be non-negative")
+        if self.box_m is not None and not (len(self.box_m) == 4 and self.box_m[0] < self.box_m[1]
+                                           and self.box_m[2] < self.box_m[3]):
+            raise ValueError("box_m must be [x_min, x_max, y_min, y_max] with x_min < x_max and y_min < y_max")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,14 +77,22 @@ class MapResult(NamedTuple):
     hyperparameters: dict[str, Any]
 
 
-def prior_samples(terrain: Terrain, samples: int, noise_std_m: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """`samples` distinct grid nodes from the seed's `prior_samples` stream, with N(0, noise^2) noise."""
+def prior_samples(terrain: Terrain, sampling: SamplingConfig, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """`sampling.samples` distinct grid nodes from the seed's `prior_samples` stream (among the
+    nodes inside `sampling.box_m`, edges included, when it is given), observed as z + e with
+    e ~ N(0, noise_std_m^2)."""
     points = terrain.grid_points()
-    if samples > len(points):
-        raise ConfigError(f"samples must be at most the {len(points)} grid points of {terrain.name}")
+    pool = np.arange(len(points))
+    where = f"grid points of {terrain.name}"
+    if sampling.box_m is not None:
+        x0, x1, y0, y1 = sampling.box_m
+        pool = np.flatnonzero((points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1))
+        where = f"grid points of {terrain.name} inside sampling.box_m"
+    if sampling.samples > len(pool):
+        raise ConfigError(f"samples must be at most the {len(pool)} {where}")
     gen = rng(seed, "prior_samples")
-    idx = gen.choice(len(points), size=samples, replace=False)
-    noise = noise_std_m * gen.standard_normal(samples)
+    idx = pool[gen.choice(len(pool), size=sampling.samples, replace=False)]
+    noise = sampling.noise_std_m * gen.standard_normal(sampling.samples)
     return points[idx], terrain.grid_heights()[idx] + noise
 
 
@@ -102,7 +117,7 @@ def map_metrics(z_true: np.ndarray, mean: np.ndarray, var: np.ndarray, noise_var
 
 def run_map(terrain: Terrain, config: MapConfig, seed: int) -> MapResult:
     """Fit the terrain GP to prior samples of `terrain` and predict the whole grid."""
-    X, y = prior_samples(terrain, config.sampling.samples, config.sampling.noise_std_m, seed)
+    X, y = prior_samples(terrain, config.sampling, seed)
     t0 = time.perf_counter()
     gp = TerrainGP(config.gp, terrain.extent_m, seed)
     gp.fit(X, y)

@@ -90,7 +90,7 @@ def build_map(terrain: Terrain, map_kind: str, config: PlanConfig, seed: int) ->
     from ..gp.kernels import KERNELS
 
     KERNELS.get(map_kind)
-    X, y = prior_samples(terrain, config.sampling.samples, config.sampling.noise_std_m, seed)
+    X, y = prior_samples(terrain, config.sampling, seed)
     gp = TerrainGP(dataclasses.replace(config.gp, kernel=map_kind), terrain.extent_m, seed)
     gp.fit(X, y)
     pred = gp.predict(terrain.grid_points())
