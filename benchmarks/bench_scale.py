@@ -110,9 +110,9 @@ def nested_maps(sides: list[float], seed: int) -> dict[float, "Terrain"]:
     raise SystemExit(f"bench_scale: no hill field with a route on every map in 100 draws of seed {seed}")
 
 
-def one(side_m: float, field_side_m: float, seed: int, prior_half_side_m: float, overrides: list[str]) -> dict:
-    """One episode on the `side_m` map cut from the `field_side_m` field, under `EpisodeConfig()`
-    with the `overrides` (KEY=VALUE, as `--set` takes them), in this process; its figures."""
+def one(side_m: float, sides: list[float], seed: int, prior_half_side_m: float, overrides: list[str]) -> dict:
+    """One episode on the `side_m` map of `nested_maps(sides, seed)`, under `EpisodeConfig()` with
+    the `overrides` (KEY=VALUE, as `--set` takes them), in this process; its figures."""
     import dataclasses
 
     from bipednav_cli.config import merge
@@ -122,7 +122,7 @@ def one(side_m: float, field_side_m: float, seed: int, prior_half_side_m: float,
     keep_freed_memory()
     enable_float64()
     enable_compilation_cache()
-    terrain = nested_maps(sorted({side_m, field_side_m}), seed)[side_m]
+    terrain = nested_maps(sides, seed)[side_m]
     config = merge(EpisodeConfig(), None, overrides)
     if prior_half_side_m > 0:
         box = (-prior_half_side_m, prior_half_side_m, -prior_half_side_m, prior_half_side_m)
@@ -148,16 +148,14 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="a config override for every size, as `bipednav simulate --set` takes it")
     parser.add_argument("--one", type=float, default=None, help=argparse.SUPPRESS)
-    parser.add_argument("--field", type=float, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
-    field_side = max(args.sides) if args.field is None else args.field
     if args.one is not None:
-        print(json.dumps(one(args.one, field_side, args.seed, args.prior_half_side_m, args.overrides)))
+        print(json.dumps(one(args.one, args.sides, args.seed, args.prior_half_side_m, args.overrides)))
         return
     prior = ("over each whole map" if args.prior_half_side_m <= 0 else
              f"within |x|, |y| <= {args.prior_half_side_m:g} m on every map")
     print(f"{os.cpu_count()} cores; AK, pipm, seed {args.seed}; the paper's task (start (-5, -6), goal (6, 6)) "
-          f"at the centre of each map; every map cut from one {field_side:g} m hill field; "
+          f"at the centre of each map; every map cut from one {max(args.sides):g} m hill field; "
           f"500 prior samples {prior}; one fresh process per size"
           + (f"; --set {' '.join(args.overrides)}" if args.overrides else ""))
     print(f"{'side m':>6} {'nodes':>6} {'reached':>7} {'steps':>5} {'epochs':>6} {'global':>6} {'wall s':>7} "
@@ -165,7 +163,7 @@ def main() -> None:
           + f" {'other/step':>10} {'n_train':>7} {'peak GB':>7}")
     rows = []
     for side in args.sides:
-        done = subprocess.run([sys.executable, __file__, "--one", str(side), "--field", str(field_side),
+        done = subprocess.run([sys.executable, __file__, "--one", str(side), "--sides", *map(str, args.sides),
                                "--seed", str(args.seed), "--prior-half-side-m", str(args.prior_half_side_m),
                                *(a for o in args.overrides for a in ("--set", o))],
                               capture_output=True, text=True)
