@@ -5,14 +5,16 @@ resolution (n = side / 0.4 m nodes a side: 50, 125 and 250; 62,500 cells at 100 
 seed: standalone Gaussian hills at the density of the shipped `hills` recipe (one per 18 m^2 on
 average, centres at least 3 m apart, widths 0.5 to 0.9 m), normalised to 0 to 0.5 m, none within
 2 m of the start or the goal. Each smaller map is its middle n x n nodes, so every map holds the
-same ground around the route and only the extent grows. The task is the paper's, start (-5, -6)
-heading 45 deg, goal (6, 6), near the centre (an 8-connected traversable route between the two
-is required on every map). The robot knows the same at the start on every map: its 500 prior
-samples are drawn among the nodes within 10 m of the centre (`sampling.box_m`;
-`--prior-half-side-m 0` draws them over each whole map, as `EpisodeConfig()` does, which leaves
-a 100 m map 25 times sparser where the robot walks). Otherwise the episode is the default one
-(`EpisodeConfig()`: AK, pipm, with `--set` overrides), run in a fresh process per size (its own
-peak resident memory, ru_maxrss).
+same ground around the route and only the extent grows. At the 100 m map's spacing (100 / 249 =
+0.4016 m) the "20 m" map spans 19.68 m (+-9.84 m) and the "50 m" map 49.80 m, 0.2 m off centre
+(250 - 125 nodes is odd). The maps depend on the whole list of sides: `--sides 20` alone draws a
+20 m field of its own. The task is the paper's, start (-5, -6) heading 45 deg, goal (6, 6), near
+the centre (an 8-connected traversable route between the two is required on every map). The
+robot knows the same at the start on every map: its prior samples are drawn among the nodes
+within 10 m of the centre (`sampling.box_m`; `--prior-half-side-m 0` draws them over each whole
+map, as `EpisodeConfig()` does, which leaves a 100 m map 25 times sparser where the robot walks).
+Otherwise the episode is the default one (`EpisodeConfig()`: AK, pipm, with `--set` overrides),
+run in a fresh process per size (its own peak resident memory, ru_maxrss).
 
 Printed per size: outcome, steps, epochs, global searches, wall, seconds per step and its split
 (GP fit, predict, compile, global plan, local plan, the rest), training points at the end, peak
@@ -107,7 +109,8 @@ def nested_maps(sides: list[float], seed: int) -> dict[float, "Terrain"]:
                                  source=f"bench_scale side={side} crop of {largest} seed={seed} draw={draw}")
         if all(feasible_path_exists(t, START[:2], GOAL, Z_SAFE) for t in maps.values()):
             return maps
-    raise SystemExit(f"bench_scale: no hill field with a route on every map in 100 draws of seed {seed}")
+    raise SystemExit(f"bench_scale: no hill field in 100 draws of seed {seed} gives every map of sides {sides} "
+                     f"a traversable route from {START[:2]} to {GOAL} (on the map, away from hills)")
 
 
 def one(side_m: float, sides: list[float], seed: int, prior_half_side_m: float, overrides: list[str]) -> dict:
@@ -138,25 +141,43 @@ def one(side_m: float, sides: list[float], seed: int, prior_half_side_m: float, 
             **{k: float(res.timings[k]) for k in SPLIT}}
 
 
+def _half_side(text: str) -> float:
+    value = float(text)
+    if not (np.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sides", type=float, nargs="+", default=[20.0, 50.0, 100.0])
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--prior-half-side-m", type=float, default=10.0,
+    parser.add_argument("--prior-half-side-m", type=_half_side, default=10.0,
                         help="prior samples among the nodes within this of the centre, on every map "
                              "(sampling.box_m); 0: over each whole map, as EpisodeConfig() draws them")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="a config override for every size, as `bipednav simulate --set` takes it")
     parser.add_argument("--one", type=float, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if any(o.split("=", 1)[0].strip() == "sampling.box_m" for o in args.overrides):
+        parser.error("the prior's box is --prior-half-side-m's (a square about the centre on every map), "
+                     "not --set sampling.box_m")
     if args.one is not None:
         print(json.dumps(one(args.one, args.sides, args.seed, args.prior_half_side_m, args.overrides)))
         return
+    from bipednav_cli.config import merge
+    from bipednav_cli.errors import ConfigError
+    from bipednav_cli.experiment.episode import EpisodeConfig
+
+    try:
+        config = merge(EpisodeConfig(), None, args.overrides)
+    except ConfigError as exc:
+        parser.error(str(exc))
     prior = ("over each whole map" if args.prior_half_side_m <= 0 else
              f"within |x|, |y| <= {args.prior_half_side_m:g} m on every map")
-    print(f"{os.cpu_count()} cores; AK, pipm, seed {args.seed}; the paper's task (start (-5, -6), goal (6, 6)) "
-          f"at the centre of each map; every map cut from one {max(args.sides):g} m hill field; "
-          f"500 prior samples {prior}; one fresh process per size"
+    print(f"{os.cpu_count()} cores; {config.gp.kernel}, {config.backend}, seed {args.seed}; the paper's task "
+          f"(start (-5, -6), goal (6, 6)) near the centre of each map; every map cut from one "
+          f"{max(args.sides):g} m hill field; {config.sampling.samples} prior samples {prior}; one fresh process per size"
           + (f"; --set {' '.join(args.overrides)}" if args.overrides else ""))
     print(f"{'side m':>6} {'nodes':>6} {'reached':>7} {'steps':>5} {'epochs':>6} {'global':>6} {'wall s':>7} "
           f"{'s/step':>7} " + " ".join(f"{k[:-2] + '/step':>16}" for k in SPLIT)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
@@ -90,8 +91,11 @@ def test_prior_samples_keep_to_the_box_and_the_whole_map_draw_is_unchanged():
     assert not np.all((whole[:, 0] >= box[0]) & (whole[:, 0] <= box[1]))
     with pytest.raises(ConfigError, match="inside sampling.box_m"):
         prior_samples(terrain, SamplingConfig(samples=500, box_m=(0.0, 1.0, 0.0, 1.0)), 2)
-    with pytest.raises(ValueError, match="box_m"):
-        SamplingConfig(box_m=(1.0, 0.0, 0.0, 1.0))
+    with pytest.raises(ConfigError, match="holds no grid point"):
+        prior_samples(terrain, SamplingConfig(samples=5, box_m=(30.0, 31.0, 0.0, 1.0)), 2)
+    for bad in [(1.0, 0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (-math.inf, math.inf, 0.0, 1.0), (math.nan, 1.0, 0.0, 1.0)]:
+        with pytest.raises(ValueError, match="box_m"):
+            SamplingConfig(box_m=bad)
 
 
 def test_map_cli_box_m_is_a_config_key(tmp_path, capsys):

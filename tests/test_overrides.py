@@ -107,3 +107,14 @@ def test_a_number_in_e_notation_is_a_number():
     assert cfg.gp.lbfgs_tolerance_grad == 1e-6 and cfg.gp.optimizer == "lbfgs"
     with pytest.raises(ConfigError, match="expected a number"):
         merge(NavigationConfig(), None, ["gp.lbfgs_tolerance_grad=tiny"])
+
+
+def test_the_noise_is_the_true_maps_std_and_is_not_refused(tmp_path, capsys):
+    """With --map true the sensor noise is the true map's constant std, so under kappa > 0 it
+    raises the planners' heights: the key has an effect and is taken."""
+    _, err, cautious = _plan(tmp_path, capsys, "a", "--set", "traversability.kappa=2")
+    _, err_noisy, noisy = _plan(tmp_path, capsys, "b", "--set", "traversability.kappa=2",
+                                "--set", "sampling.noise_std_m=0.05")
+    assert cautious is not None and noisy is not None, err + err_noisy
+    assert noisy["config"]["sampling"]["noise_std_m"] == 0.05
+    assert _footsteps(noisy) != _footsteps(cautious)

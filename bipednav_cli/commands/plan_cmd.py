@@ -52,7 +52,8 @@ def plan_command(
     cfg = merge(PlanConfig(), config, flags)
     rules = ineffective_rules(cfg)
     if map_kind == "true":
-        rules.update({"gp.": "with --map true (no GP is fitted)", "sampling.": "with --map true (no prior samples)"})
+        rules.update({"gp.": "with --map true (no GP is fitted)", "sampling.samples": "with --map true (no prior samples)",
+                      "sampling.box_m": "with --map true (no prior samples)"})
     if not all_targets:
         rules["max_epochs"] = "without --all (one epoch is planned)"
     rules["max_retraces"] = "for plan (its answer is one forward plan; retracing is the episode's recovery)"

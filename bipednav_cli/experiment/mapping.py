@@ -41,9 +41,9 @@ class SamplingConfig:
             raise ValueError("samples must be at least 1")
         if self.noise_std_m < 0:
             raise ValueError("noise_std_m must be non-negative")
-        if self.box_m is not None and not (len(self.box_m) == 4 and self.box_m[0] < self.box_m[1]
-                                           and self.box_m[2] < self.box_m[3]):
-            raise ValueError("box_m must be [x_min, x_max, y_min, y_max] with x_min < x_max and y_min < y_max")
+        if self.box_m is not None and not (len(self.box_m) == 4 and all(math.isfinite(v) for v in self.box_m)
+                                           and self.box_m[0] < self.box_m[1] and self.box_m[2] < self.box_m[3]):
+            raise ValueError("box_m must be [x_min, x_max, y_min, y_max], finite, with x_min < x_max and y_min < y_max")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,6 +88,9 @@ def prior_samples(terrain: Terrain, sampling: SamplingConfig, seed: int) -> tupl
         x0, x1, y0, y1 = sampling.box_m
         pool = np.flatnonzero((points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1))
         where = f"grid points of {terrain.name} inside sampling.box_m"
+        if not len(pool):
+            raise ConfigError(f"sampling.box_m {list(sampling.box_m)} holds no grid point of {terrain.name} "
+                              f"(its extent is {list(terrain.extent_m)})")
     if sampling.samples > len(pool):
         raise ConfigError(f"samples must be at most the {len(pool)} {where}")
     gen = rng(seed, "prior_samples")
