@@ -18,12 +18,14 @@ run in a fresh process per size (its own peak resident memory, ru_maxrss).
 
 Printed per size: outcome, steps, epochs, global searches, wall, seconds per step and its split
 (GP fit, predict, compile, global plan, local plan, the rest), training points at the end, peak
-memory; then the cost per step at each size over the first one, measured in the same run, with
-the compilation left out (each size compiles its own array shapes once, cached or not; the
-target: flat, and memory under 4 GB).
+memory; then the cost per step at each size over the first one, measured in the same run (with
+`--repeats`, the sizes interleaved and the medians compared), with the compilation left out
+(each size compiles its own array shapes once, cached or not; the target: flat, and memory
+under 4 GB).
 
     .venv/bin/python benchmarks/bench_scale.py                    # 20, 50, 100 m; seed 0
     .venv/bin/python benchmarks/bench_scale.py --sides 20 50 --seed 1
+    .venv/bin/python benchmarks/bench_scale.py --repeats 3               # medians; about 12 min
     .venv/bin/python benchmarks/bench_scale.py --set map_window_m=10 --set global_planner.window_margin_m=5
 """
 
@@ -157,8 +159,12 @@ def main() -> None:
                              "(sampling.box_m); 0: over each whole map, as EpisodeConfig() draws them")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="a config override for every size, as `bipednav simulate --set` takes it")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="runs of every size, interleaved (20, 50, 100, 20, ...); the ratios are of medians")
     parser.add_argument("--one", type=float, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error("--repeats must be at least 1")
     if any(o.split("=", 1)[0].strip() == "sampling.box_m" for o in args.overrides):
         parser.error("the prior's box is --prior-half-side-m's (a square about the centre on every map), "
                      "not --set sampling.box_m")
@@ -182,32 +188,43 @@ def main() -> None:
     print(f"{'side m':>6} {'nodes':>6} {'reached':>7} {'steps':>5} {'epochs':>6} {'global':>6} {'wall s':>7} "
           f"{'s/step':>7} " + " ".join(f"{k[:-2] + '/step':>16}" for k in SPLIT)
           + f" {'other/step':>10} {'n_train':>7} {'peak GB':>7}")
-    rows = []
-    for side in args.sides:
-        done = subprocess.run([sys.executable, __file__, "--one", str(side), "--sides", *map(str, args.sides),
-                               "--seed", str(args.seed), "--prior-half-side-m", str(args.prior_half_side_m),
-                               *(a for o in args.overrides for a in ("--set", o))],
-                              capture_output=True, text=True)
-        if done.returncode != 0:
-            print(f"{side:>6.0f} failed: {done.stderr.strip().splitlines()[-1] if done.stderr.strip() else done.returncode}")
-            continue
-        r = json.loads(done.stdout.strip().splitlines()[-1])
-        steps = max(r["steps"], 1)
-        other = r["wall_s"] - sum(r[k] for k in SPLIT)
-        print(f"{side:>6.0f} {r['nodes']:>6} {str(r['reached']):>7} {r['steps']:>5} {r['epochs']:>6} "
-              f"{r['global_searches']:>6} {r['wall_s']:>7.1f} {r['wall_s'] / steps:>7.3f} "
-              + " ".join(f"{r[k] / steps:>16.3f}" for k in SPLIT)
-              + f" {other / steps:>10.3f} {r['n_train']:>7} {r['peak_gb']:>7.2f}", flush=True)
-        print(f"{'':>6} {r['reason']}")
-        rows.append(r)
-    if rows:
+    per_side: dict[float, list[dict]] = {side: [] for side in args.sides}
+    for _ in range(args.repeats):
+        for side in args.sides:
+            r = _run_child(side, args)
+            if r is not None:
+                per_side[side].append(r)
+    done = [side for side in args.sides if per_side[side]]
+    if done:
         def per_step(r: dict) -> float:
             return (r["wall_s"] - r["compile_s"]) / max(r["steps"], 1)
 
-        ratios = ", ".join(f"{r['side_m']:.0f} m {per_step(r) / per_step(rows[0]):.2f}x" for r in rows)
-        print(f"cost per step, compilation left out, over the {rows[0]['side_m']:.0f} m map's: {ratios} "
-              f"(target: flat); peak memory {max(r['peak_gb'] for r in rows):.2f} GB (target: < 4 GB)")
+        median = {side: float(np.median([per_step(r) for r in per_side[side]])) for side in done}
+        ratios = ", ".join(f"{side:.0f} m {median[side] / median[done[0]]:.2f}x" for side in done)
+        print(f"cost per step, compilation left out ({'median of ' + str(args.repeats) + ' runs, ' if args.repeats > 1 else ''}"
+              f"sizes interleaved), over the {done[0]:.0f} m map's: {ratios} (target: flat); peak memory "
+              f"{max(r['peak_gb'] for rs in per_side.values() for r in rs):.2f} GB (target: < 4 GB)")
         print("global: epochs that searched for a global route (the others kept theirs)")
+
+
+def _run_child(side: float, args: argparse.Namespace) -> dict | None:
+    """One size in a fresh process; prints its row and returns its figures (None if it failed)."""
+    done = subprocess.run([sys.executable, __file__, "--one", str(side), "--sides", *map(str, args.sides),
+                           "--seed", str(args.seed), "--prior-half-side-m", str(args.prior_half_side_m),
+                           *(a for o in args.overrides for a in ("--set", o))],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        print(f"{side:>6.0f} failed: {done.stderr.strip().splitlines()[-1] if done.stderr.strip() else done.returncode}")
+        return None
+    r = json.loads(done.stdout.strip().splitlines()[-1])
+    steps = max(r["steps"], 1)
+    other = r["wall_s"] - sum(r[k] for k in SPLIT)
+    print(f"{side:>6.0f} {r['nodes']:>6} {str(r['reached']):>7} {r['steps']:>5} {r['epochs']:>6} "
+          f"{r['global_searches']:>6} {r['wall_s']:>7.1f} {r['wall_s'] / steps:>7.3f} "
+          + " ".join(f"{r[k] / steps:>16.3f}" for k in SPLIT)
+          + f" {other / steps:>10.3f} {r['n_train']:>7} {r['peak_gb']:>7.2f}", flush=True)
+    print(f"{'':>6} {r['reason']}")
+    return r
 
 
 if __name__ == "__main__":
