@@ -197,6 +197,28 @@ def test_video_writes_an_mp4(tmp_path):
     assert not [p for p in tmp_path.iterdir() if "partial" in p.name]
 
 
+def test_an_mp4_starts_ffmpeg_without_python_in_the_forked_child(tmp_path):
+    """With JAX's threads running, a fork that runs Python in the child can deadlock and JAX
+    warns of it; the writer starts ffmpeg without imageio-ffmpeg's preexec hook."""
+    pytest.importorskip("imageio_ffmpeg")
+    import warnings
+
+    import jax.numpy as jnp
+
+    from bipednav_cli.sim.mujoco.video import VideoWriter
+
+    jnp.ones(3).block_until_ready()
+    before = os.environ.get("IMAGEIO_FFMPEG_NO_PREVENT_SIGINT")
+    writer = VideoWriter(tmp_path / "v.mp4", fps=4.0, size=(16, 16))
+    with warnings.catch_warnings(record=True) as heard:
+        warnings.simplefilter("always")
+        writer.add(np.zeros((16, 16, 3), dtype=np.uint8))
+    assert not [w for w in heard if "fork" in str(w.message)]
+    assert os.environ.get("IMAGEIO_FFMPEG_NO_PREVENT_SIGINT") == before
+    assert writer.close() == tmp_path / "v.mp4"
+    assert (tmp_path / "v.mp4").read_bytes()[4:8] == b"ftyp"
+
+
 def test_unsupported_video_suffix_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match="unsupported video format"):
         make_simulator("mujoco", video=tmp_path / "walk.avi")

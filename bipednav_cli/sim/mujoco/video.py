@@ -3,6 +3,7 @@ Pillow, MP4 through imageio-ffmpeg; the file appears atomically when the writer 
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
@@ -13,6 +14,24 @@ from ...outputs import atomic_file
 from . import constants as c
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
+_NO_PREVENT_SIGINT = "IMAGEIO_FFMPEG_NO_PREVENT_SIGINT"
+
+
+@contextlib.contextmanager
+def _no_python_in_forked_child():
+    """Start ffmpeg without imageio-ffmpeg's `preexec_fn` (its own switch for this): that hook
+    runs Python in the forked child, and with JAX's threads running a fork that runs Python can
+    deadlock (JAX warns so). ffmpeg then shares the process group, so a Ctrl-C stops it too;
+    the video's temporary file is removed as for any unfinished video."""
+    before = os.environ.get(_NO_PREVENT_SIGINT)
+    os.environ[_NO_PREVENT_SIGINT] = "1"
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(_NO_PREVENT_SIGINT, None)
+        else:
+            os.environ[_NO_PREVENT_SIGINT] = before
 
 
 def check_video_path(path: Path) -> None:
@@ -60,7 +79,8 @@ class VideoWriter:
             self._tmp = Path(name)
             self._ffmpeg = imageio_ffmpeg.write_frames(str(self._tmp), (self.width, self.height), fps=self.fps,
                                                        macro_block_size=1, output_params=["-f", "mp4"])
-            self._ffmpeg.send(None)
+            with _no_python_in_forked_child():
+                self._ffmpeg.send(None)  # starts ffmpeg
         self._ffmpeg.send(np.ascontiguousarray(frame))
 
     def close(self) -> Path | None:
