@@ -118,8 +118,6 @@ def nested_maps(sides: list[float], seed: int) -> dict[float, "Terrain"]:
 def one(side_m: float, sides: list[float], seed: int, prior_half_side_m: float, overrides: list[str]) -> dict:
     """One episode on the `side_m` map of `nested_maps(sides, seed)`, under `EpisodeConfig()` with
     the `overrides` (KEY=VALUE, as `--set` takes them), in this process; its figures."""
-    import dataclasses
-
     from bipednav_cli.config import merge
     from bipednav_cli.experiment.episode import EpisodeConfig, run_episode
     from bipednav_cli.runtime import enable_compilation_cache, enable_float64, keep_freed_memory
@@ -128,10 +126,8 @@ def one(side_m: float, sides: list[float], seed: int, prior_half_side_m: float, 
     enable_float64()
     enable_compilation_cache()
     terrain = nested_maps(sides, seed)[side_m]
-    config = merge(EpisodeConfig(), None, overrides)
-    if prior_half_side_m > 0:
-        box = (-prior_half_side_m, prior_half_side_m, -prior_half_side_m, prior_half_side_m)
-        config = dataclasses.replace(config, sampling=dataclasses.replace(config.sampling, box_m=box))
+    h = prior_half_side_m
+    config = merge(EpisodeConfig(), None, [*overrides, *([f"sampling.box_m=[{-h}, {h}, {-h}, {h}]"] if h > 0 else [])])
     t0 = time.perf_counter()
     res = run_episode(terrain, config, seed, start=START, goal=GOAL)
     wall = time.perf_counter() - t0

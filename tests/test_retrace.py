@@ -344,7 +344,7 @@ def test_a_bounce_foot_on_the_wall_leaves_the_mujoco_biped_cornered_where_it_sta
     cfg, walker, robot = _mujoco_in_pocket(pocket, 0.8)
     # this robot sets off sideways faster than `reversal.in_range` allows (tested on its own in
     # test_sim_mujoco); here the bounce foot itself is refused, on the wall
-    monkeypatch.setattr("bipednav_cli.sim.mujoco.robot.in_range", lambda *_: True)
+    monkeypatch.setattr("bipednav_cli.sim.mujoco.reversal.in_range", lambda *_: True)
     asked = []
     own = walker.turn_about_foothold
 

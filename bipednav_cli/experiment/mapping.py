@@ -2,8 +2,8 @@
 
 The prior samples are `samples` grid nodes drawn without replacement from the seed's
 `prior_samples` stream (among the nodes inside `box_m` where one is given), observed as z + e,
-e ~ N(0, noise_std_m^2). The map is then predicted at
-every grid node and scored against the true heights (metric definitions in `map_metrics`).
+e ~ N(0, noise_std_m^2). The map is then predicted at every grid node and scored against the
+true heights (metric definitions in `map_metrics`).
 """
 
 from __future__ import annotations

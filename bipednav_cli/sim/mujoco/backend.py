@@ -18,7 +18,6 @@ The robot, its start and its measurement of each step are `robot`'s.
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import time
 from pathlib import Path
@@ -31,7 +30,7 @@ from ...terrain import Terrain
 from ..protocol import Execution, StepOutcome
 from ..step_pair import EXTENT_M, MEASURED_STEP, RESOLUTION_M, SHARED_APEX, StepPairResult, step_pair_case
 from .model import HfieldSpec, compile_model, hfield_data, hfield_spec, set_hfield, terrain_hfield_spec
-from .reversal import bounce_foothold, in_range
+from .reversal import bounce_foothold
 from .robot import MujocoConfig, Robot
 
 __all__ = ["MujocoConfig", "MujocoSimulator", "STEP_PAIR_LEAD_IN_SAMPLE"]
@@ -179,12 +178,9 @@ class MujocoSimulator:
         theta = float(plan.heading[k])
         hx, hy = np.cos(theta), np.sin(theta)
         v, u = float(plan.apex_velocity_m_s[k]), float(np.nan_to_num(plan.apex_lateral_velocity_m_s[k]))
-        velocity = (v * hx - u * hy, v * hy + u * hx)
-        if not in_range(velocity, theta):
-            return math.nan, math.nan
         return bounce_foothold(plan.foot[k], (float(plan.footsteps[k, 0]), float(plan.footsteps[k, 1])),
-                               (float(plan.apex_position[k, 0]), float(plan.apex_position[k, 1])), velocity,
-                               theta, self.config.controller.h_apex_m)
+                               (float(plan.apex_position[k, 0]), float(plan.apex_position[k, 1])),
+                               (v * hx - u * hy, v * hy + u * hx), theta, self.config.controller.h_apex_m)
 
     def forget_state(self) -> None:
         """Drop the carried state: the next `execute` starts afresh at its plan's apex 0."""

@@ -123,7 +123,10 @@ def bounce(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float, float
 
 def bounce_foothold(stance: str, foot_xy: tuple[float, float], com_xy: tuple[float, float],
                     com_velocity_xy: tuple[float, float], heading_rad: float, h_apex_m: float) -> tuple[float, float]:
-    """Where `bounce`'s foot B is planned to land, world (x, y)."""
+    """Where `bounce`'s foot B is planned to land, world (x, y); (NaN, NaN) where the CoM velocity
+    is outside the range a turn-about sets off from (`in_range`): no foot can be put down."""
+    if not in_range(com_velocity_xy, heading_rad):
+        return math.nan, math.nan
     b = bounce(stance, foot_xy, com_xy, com_velocity_xy, heading_rad, h_apex_m)
     hx, hy = math.cos(heading_rad), math.sin(heading_rad)
     return foot_xy[0] + b.foot_s * hx - b.foot_l * hy, foot_xy[1] + b.foot_s * hy + b.foot_l * hx

@@ -40,7 +40,7 @@ from ...terrain import Terrain
 from ..protocol import StepOutcome, lateral_deviation_m
 from . import constants as c
 from .controller import WalkController, body_side, other_side
-from .reversal import bounce_foothold, bounce_track, in_range, retimed
+from .reversal import bounce_foothold, bounce_track, retimed
 from .controller_config import ControllerConfig
 from .kinematics import leg_angles, rotation_rows
 from .model import HfieldSpec
@@ -386,12 +386,10 @@ class Robot:
         saved, state, _ = snapshot
         heading = self.facing_rad(saved, state)
         s, lay = saved.sensordata, self.layout
-        velocity = (float(s[lay.com_velocity]), float(s[lay.com_velocity + 1]))
-        if not in_range(velocity, heading):
-            return math.nan, math.nan
         fa = lay.foot[body_side(state.stance_side, state.mirrored)]
         return bounce_foothold(state.stance_side, (float(s[fa]), float(s[fa + 1])),
-                               (float(s[lay.com]), float(s[lay.com + 1])), velocity, heading,
+                               (float(s[lay.com]), float(s[lay.com + 1])),
+                               (float(s[lay.com_velocity]), float(s[lay.com_velocity + 1])), heading,
                                self.config.controller.h_apex_m)
 
     def _turn_about(self, plan: StepPlan, terrain: Terrain, limits: SafetyLimits | None,
