@@ -45,6 +45,11 @@ class GridMap:
         """`contains` for the one point (x, y)."""
         return self.mean.contains_at(x, y)
 
+    @property
+    def bilinear_grid(self) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+        """The believed heights' nodes and extent (`Terrain.bilinear_grid`)."""
+        return self.mean.bilinear_grid
+
     def contains(self, xy: np.ndarray) -> np.ndarray:
         """Whether xy lies inside the map's extent."""
         return self.mean.contains(xy)

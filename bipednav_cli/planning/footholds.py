@@ -46,14 +46,16 @@ find its targets but no steps to them. The local planner still checks its own fo
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable
 
 import numpy as np
 
 from ..locomotion.safety import SafetyLimits
+from . import grid_walk
 from .geometry import has_point_lookup, segment_samples
-from .protocols import DilatedHeightMap, HeightMap
+from .protocols import BilinearGridMap, DilatedHeightMap, HeightMap
 
 # probe offsets of one foot in its waypoint's frame, in units of r: the foot, then ahead, behind
 # and to either side
@@ -84,6 +86,9 @@ class FootholdRule:
         self._point_lookup = has_point_lookup(self.height_map)
         self._z_at = getattr(self.height_map, "point_height", None) or getattr(self.height_map, "height_at", None)
         self._cache: dict[tuple[float, float, float], tuple[float, float, float, float]] = {}
+        self.grid = _grid_of(self.height_map)
+        """(z, x_min, y_min, width, height) of a bilinear foothold map, for `grid_walk`; None
+        for any other map."""
 
     def _probe_points(self, states: np.ndarray) -> np.ndarray:
         """(n, 2, 5, 2) probe points of the feet f_+, f_- of waypoints (n, 3)."""
@@ -189,7 +194,7 @@ def edges_walkable(
     b = np.atleast_2d(np.asarray(b, dtype=np.float64))
     if a.shape[0] == 0:
         return np.ones(0, dtype=bool)
-    if a.shape[0] == 1 and rule._point_lookup:
+    if a.shape[0] == 1 and rule.grid is not None:
         return np.array([_edge_walkable_at(rule, *a[0].tolist(), *b[0].tolist(), d_safe, resolution_m)])
     delta = b - a
     length = np.hypot(delta[:, 0], delta[:, 1])
@@ -199,6 +204,9 @@ def edges_walkable(
     # the step from station s_j ends at min(s_j + d_safe, L); stations past L - d_safe repeat
     # the last full step, so every segment has k + 1 pairs and one vectorised lookup serves all
     reach = np.minimum(d_safe / np.where(length > 0.0, length, np.inf), 1.0)
+    if rule.grid is not None:
+        return grid_walk.walk_edges(*rule.grid, a, delta, np.cos(theta), np.sin(theta), reach, fraction,
+                                    rule.offset_m, rule.radius_m, rule.dz_safe)
     begin = np.minimum(fraction[None, :], 1.0 - reach[:, None])
     end = begin + reach[:, None]
 
@@ -212,23 +220,27 @@ def edges_walkable(
 
 def _edge_walkable_at(rule: FootholdRule, ax: float, ay: float, bx: float, by: float, d_safe: float,
                       resolution_m: float) -> bool:
-    """`edges_walkable` of one segment in Python floats through the map's one-point lookups (the
-    same stations; the tree grows one edge at a time, where array set-up would cost more than
-    the lookups), stopping at the first step that breaks the rule."""
+    """`edges_walkable` of one segment on a bilinear foothold map (`grid_walk.walk_edge`), its
+    stations j / k of its own k (the tree grows one edge at a time, where the vectorised set-up
+    would cost more than the walk) and its direction, length and reach in Python floats."""
     dx, dy = bx - ax, by - ay
     length = math.hypot(dx, dy)
     theta = math.atan2(dy, dx)
     k = max(1, math.ceil(length / resolution_m))
     reach = min(d_safe / length, 1.0) if length > 0.0 else 1.0
-    ground = rule.ground_along(math.cos(theta), math.sin(theta))
-    dz = rule.dz_safe
-    for j in range(k + 1):
-        begin = min(j / k, 1.0 - reach)
-        end = begin + reach
-        az_p, ar_p, az_m, ar_m = ground(ax + begin * dx, ay + begin * dy)
-        if not (ar_p <= dz and ar_m <= dz):
-            return False
-        bz_p, br_p, bz_m, br_m = ground(ax + end * dx, ay + end * dy)
-        if not (br_p <= dz and br_m <= dz and abs(az_p - bz_m) <= dz and abs(az_m - bz_p) <= dz):
-            return False
-    return True
+    return grid_walk.walk_edge(*rule.grid, ax, ay, dx, dy, math.cos(theta), math.sin(theta), reach,
+                               _stations(k), rule.offset_m, rule.radius_m, rule.dz_safe)
+
+
+@functools.lru_cache(maxsize=64)
+def _stations(k: int) -> np.ndarray:
+    """j / k for j = 0, ..., k (shared: not to be written to)."""
+    return np.array([j / k for j in range(k + 1)])
+
+
+def _grid_of(height_map: HeightMap) -> tuple[np.ndarray, float, float, float, float] | None:
+    """(z, x_min, y_min, x_max - x_min, y_max - y_min) of a `BilinearGridMap`, else None."""
+    if not isinstance(height_map, BilinearGridMap):
+        return None
+    z, (x_min, x_max, y_min, y_max) = height_map.bilinear_grid
+    return z, float(x_min), float(y_min), float(x_max - x_min), float(y_max - y_min)

@@ -86,6 +86,19 @@ class GriddedHeightMap(HeightMap, BoundedMap, Protocol):
 
 
 @runtime_checkable
+class BilinearGridMap(HeightMap, Protocol):
+    """A height map that is the bilinear interpolation of a node grid, clamped at its edges
+    (`Terrain.height`'s formula), and hands the grid over: compiled look-ups
+    (`grid_walk`) then read the nodes themselves, with the same arithmetic."""
+
+    @property
+    def bilinear_grid(self) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+        """(z, extent): heights z (ny, nx) in metres, float64 and C-contiguous, at the nodes
+        `linspace(x_min, x_max, nx)` x `linspace(y_min, y_max, ny)`, and (x_min, x_max, y_min, y_max)."""
+        ...
+
+
+@runtime_checkable
 class UncertaintyMap(Protocol):
     """The terrain belief's standard deviation sigma_z(x, y) in metres."""
 

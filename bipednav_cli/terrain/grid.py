@@ -195,6 +195,12 @@ class Terrain:
 
         return z_at
 
+    @property
+    def bilinear_grid(self) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+        """(elevation_m as float64 C-contiguous, extent_m): the nodes `height` interpolates
+        (`planning.protocols.BilinearGridMap`)."""
+        return np.ascontiguousarray(self.elevation_m, dtype=np.float64), tuple(self.extent_m)
+
     def __getstate__(self) -> dict:
         """The fields, without the `point_height` function (a closure does not pickle)."""
         state = dict(self.__dict__)
