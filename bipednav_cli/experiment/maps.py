@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from ..terrain import Terrain
+from ..terrain.grid import GridLookup
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -45,10 +46,10 @@ class GridMap:
         """`contains` for the one point (x, y)."""
         return self.mean.contains_at(x, y)
 
-    @property
-    def bilinear_grid(self) -> tuple[np.ndarray, tuple[float, float, float, float]]:
-        """The believed heights' nodes and extent (`Terrain.bilinear_grid`)."""
-        return self.mean.bilinear_grid
+    @functools.cached_property
+    def grid_lookup(self) -> GridLookup:
+        """The believed heights' nodes and extent (`Terrain.grid_lookup`)."""
+        return self.mean.grid_lookup
 
     def contains(self, xy: np.ndarray) -> np.ndarray:
         """Whether xy lies inside the map's extent."""
@@ -137,6 +138,15 @@ class FootprintMap:
     def contains_at(self, x: float, y: float) -> bool:
         """`contains` for the one point (x, y)."""
         return self.base.contains_at(x, y)
+
+    @functools.cached_property
+    def grid_lookup(self) -> GridLookup | None:
+        """The probed map's nodes with the eight probe offsets as the ring, on this map's extent;
+        None unless the probed map is a plain bilinear grid on that extent."""
+        probed = getattr(self._probed, "grid_lookup", None)
+        if probed is None or probed.ring.shape[0] or tuple(probed[1:5]) != tuple(map(float, self.extent_m)):
+            return None
+        return probed._replace(ring=np.ascontiguousarray(self._ring(), dtype=np.float64))
 
     @functools.cached_property
     def _ring_offsets(self) -> list[list[float]]:

@@ -53,9 +53,9 @@ from typing import Callable
 import numpy as np
 
 from ..locomotion.safety import SafetyLimits
-from . import grid_walk
-from .geometry import has_point_lookup, segment_samples
-from .protocols import BilinearGridMap, DilatedHeightMap, HeightMap
+from . import grid_kernels
+from .geometry import has_point_lookup, segment_fractions
+from .protocols import DilatedHeightMap, HeightMap
 
 # probe offsets of one foot in its waypoint's frame, in units of r: the foot, then ahead, behind
 # and to either side
@@ -87,8 +87,8 @@ class FootholdRule:
         self._z_at = getattr(self.height_map, "point_height", None) or getattr(self.height_map, "height_at", None)
         self._cache: dict[tuple[float, float, float], tuple[float, float, float, float]] = {}
         self.grid = _grid_of(self.height_map)
-        """(z, x_min, y_min, width, height) of a bilinear foothold map, for `grid_walk`; None
-        for any other map."""
+        """(z, x_min, y_min, width, height) of a plain bilinear foothold map, for `grid_kernels`;
+        None for any other map."""
 
     def _probe_points(self, states: np.ndarray) -> np.ndarray:
         """(n, 2, 5, 2) probe points of the feet f_+, f_- of waypoints (n, 3)."""
@@ -103,8 +103,12 @@ class FootholdRule:
 
     def ground(self, states: np.ndarray) -> np.ndarray:
         """(n, 4) (z_+, relief_+, z_-, relief_-): the height at each foot of waypoints (n, 3)
-        and the height range of its probes; NaN where a probe's height is unknown."""
+        and the height range of its probes; NaN where a probe's height is unknown. Compiled on a
+        bilinear map (`grid_kernels.grounds`)."""
         states = np.atleast_2d(np.asarray(states, dtype=np.float64))
+        if self.grid is not None:
+            return grid_kernels.grounds(*self.grid, np.ascontiguousarray(states[:, :2]), np.cos(states[:, 2]),
+                                        np.sin(states[:, 2]), self.offset_m, self.radius_m)
         z = np.asarray(self.height_map.height(self._probe_points(states)), dtype=np.float64)
         # ptp propagates NaN, so an unknown probe fails every comparison
         return np.stack([z[:, 0, 0], np.ptp(z[:, 0], axis=-1), z[:, 1, 0], np.ptp(z[:, 1], axis=-1)], axis=-1)
@@ -113,7 +117,11 @@ class FootholdRule:
         """`ground` of one waypoint (Python floats), cached."""
         found = self._cache.get(state)
         if found is None:
-            if self._point_lookup:
+            if self.grid is not None:
+                x, y, theta = state
+                found = grid_kernels.ground(*self.grid, x, y, math.cos(theta), math.sin(theta), self.offset_m,
+                                            self.radius_m)
+            elif self._point_lookup:
                 found = self._ground_by_points(*state)
             else:
                 found = tuple(self.ground(np.array([state]))[0].tolist())
@@ -187,7 +195,7 @@ def edges_walkable(
     """Bool (n,): walking segment a[i] -> b[i] straight in steps of d_safe keeps the footholds
     within dz_safe (`rule`, heading along the segment), whichever station it starts at.
 
-    Stations s_j = j L / k along the segment (k as `geometry.segment_samples` finds it for the
+    Stations s_j = j L / k along the segment (k as `geometry.segment_fractions` finds it for the
     longest segment) are paired with s_j + d_safe while that is on the segment; a segment
     shorter than d_safe is its one step."""
     a = np.atleast_2d(np.asarray(a, dtype=np.float64))
@@ -199,13 +207,13 @@ def edges_walkable(
     delta = b - a
     length = np.hypot(delta[:, 0], delta[:, 1])
     theta = np.arctan2(delta[:, 1], delta[:, 0])
-    k = segment_samples(a, b, resolution_m).shape[1] - 1
-    fraction = np.linspace(0.0, 1.0, k + 1)
+    fraction = segment_fractions(a, b, resolution_m)
+    k = fraction.size - 1
     # the step from station s_j ends at min(s_j + d_safe, L); stations past L - d_safe repeat
     # the last full step, so every segment has k + 1 pairs and one vectorised lookup serves all
     reach = np.minimum(d_safe / np.where(length > 0.0, length, np.inf), 1.0)
     if rule.grid is not None:
-        return grid_walk.walk_edges(*rule.grid, a, delta, np.cos(theta), np.sin(theta), reach, fraction,
+        return grid_kernels.walk_edges(*rule.grid, a, delta, np.cos(theta), np.sin(theta), reach, fraction,
                                     rule.offset_m, rule.radius_m, rule.dz_safe)
     begin = np.minimum(fraction[None, :], 1.0 - reach[:, None])
     end = begin + reach[:, None]
@@ -220,7 +228,7 @@ def edges_walkable(
 
 def _edge_walkable_at(rule: FootholdRule, ax: float, ay: float, bx: float, by: float, d_safe: float,
                       resolution_m: float) -> bool:
-    """`edges_walkable` of one segment on a bilinear foothold map (`grid_walk.walk_edge`), its
+    """`edges_walkable` of one segment on a bilinear foothold map (`grid_kernels.walk_edge`), its
     stations j / k of its own k (the tree grows one edge at a time, where the vectorised set-up
     would cost more than the walk) and its direction, length and reach in Python floats."""
     dx, dy = bx - ax, by - ay
@@ -228,7 +236,7 @@ def _edge_walkable_at(rule: FootholdRule, ax: float, ay: float, bx: float, by: f
     theta = math.atan2(dy, dx)
     k = max(1, math.ceil(length / resolution_m))
     reach = min(d_safe / length, 1.0) if length > 0.0 else 1.0
-    return grid_walk.walk_edge(*rule.grid, ax, ay, dx, dy, math.cos(theta), math.sin(theta), reach,
+    return grid_kernels.walk_edge(*rule.grid, ax, ay, dx, dy, math.cos(theta), math.sin(theta), reach,
                                _stations(k), rule.offset_m, rule.radius_m, rule.dz_safe)
 
 
@@ -239,8 +247,8 @@ def _stations(k: int) -> np.ndarray:
 
 
 def _grid_of(height_map: HeightMap) -> tuple[np.ndarray, float, float, float, float] | None:
-    """(z, x_min, y_min, x_max - x_min, y_max - y_min) of a `BilinearGridMap`, else None."""
-    if not isinstance(height_map, BilinearGridMap):
+    """(z, x_min, y_min, x_max - x_min, y_max - y_min) of a plain bilinear `GridLookupMap`, else None."""
+    lookup = getattr(height_map, "grid_lookup", None)
+    if lookup is None or lookup.ring.shape[0]:
         return None
-    z, (x_min, x_max, y_min, y_max) = height_map.bilinear_grid
-    return z, float(x_min), float(y_min), float(x_max - x_min), float(y_max - y_min)
+    return lookup.z, lookup.x_min, lookup.y_min, lookup.x_max - lookup.x_min, lookup.y_max - lookup.y_min

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from ..locomotion.features import wrap_angle, wrap_angle_at  # noqa: F401  (re-exported)
+from . import grid_kernels
 from .protocols import GriddedHeightMap, HeightMap, PointHeightMap
 
 DEFAULT_SEGMENT_RESOLUTION_M = 0.05
@@ -46,6 +47,13 @@ def segment_resolution_m(height_map: HeightMap, configured_m: float | None) -> f
     return DEFAULT_SEGMENT_RESOLUTION_M
 
 
+def segment_fractions(a: np.ndarray, b: np.ndarray, resolution_m: float) -> np.ndarray:
+    """s = 0, 1/k, ..., 1 (`linspace`), k = max(1, ceil(max ||b - a|| / resolution_m)), for
+    segments a[i] -> b[i] of shape (n, 2) (k = 1 for none)."""
+    longest = float(np.max(np.hypot(*(b - a).T))) if a.shape[0] else 0.0
+    return np.linspace(0.0, 1.0, max(1, math.ceil(longest / resolution_m)) + 1)
+
+
 def segment_samples(a: np.ndarray, b: np.ndarray, resolution_m: float) -> np.ndarray:
     """Points a + s (b - a), s = 0, 1/k, ..., 1, k = ceil(max ||b - a|| / resolution_m).
 
@@ -54,9 +62,7 @@ def segment_samples(a: np.ndarray, b: np.ndarray, resolution_m: float) -> np.nda
     """
     a = np.atleast_2d(np.asarray(a, dtype=np.float64))
     b = np.atleast_2d(np.asarray(b, dtype=np.float64))
-    longest = float(np.max(np.hypot(*(b - a).T))) if a.shape[0] else 0.0
-    k = max(1, math.ceil(longest / resolution_m))
-    s = np.linspace(0.0, 1.0, k + 1)[None, :, None]
+    s = segment_fractions(a, b, resolution_m)[None, :, None]
     return a[:, None, :] + s * (b - a)[:, None, :]
 
 
@@ -89,15 +95,25 @@ def _sample_fractions(k: int) -> tuple[float, ...]:
     return tuple(np.linspace(0.0, 1.0, k + 1).tolist())
 
 
+@functools.lru_cache(maxsize=64)
+def _fraction_array(k: int) -> np.ndarray:
+    """`_sample_fractions(k)` as an array (shared: not to be written to)."""
+    return np.array(_sample_fractions(k))
+
+
 def segment_traversable_at(
     height_map: PointHeightMap, ax: float, ay: float, bx: float, by: float, z_safe: float, k: int
 ) -> bool:
     """`segments_traversable` for the one segment (ax, ay) -> (bx, by) sampled at k + 1 points.
 
-    Python floats and the map's one-point lookups, the samples a + s (b - a) computed as in
-    `segment_samples`; stops at the first sample off the map or above z_safe. `k` comes from
+    The samples a + s (b - a) computed as in `segment_samples`, compiled on a map with a
+    `grid_lookup` (`grid_kernels.segment_clear`), else through the map's one-point lookups in
+    Python floats; stops at the first sample off the map or above z_safe. `k` comes from
     `segment_sample_count` (of the longest segment, where a batch shares one k).
     """
+    lookup = getattr(height_map, "grid_lookup", None)
+    if lookup is not None:
+        return grid_kernels.segment_clear(*lookup, ax, ay, bx, by, z_safe, _fraction_array(k))
     dx = bx - ax
     dy = by - ay
     contains_at, height_at = height_map.contains_at, height_map.height_at
@@ -115,7 +131,8 @@ def segments_traversable(
     """Bool (n,): every sample of segment a[i] -> b[i] lies on the map with height <= z_safe.
 
     One segment on a `PointHeightMap` takes the scalar path `segment_traversable_at` (the
-    same samples, the same answer).
+    same samples, the same answer); segments on a map with a `grid_lookup` run compiled
+    (`grid_kernels.segments_clear`, the same samples).
     """
     a = np.atleast_2d(np.asarray(a, dtype=np.float64))
     b = np.atleast_2d(np.asarray(b, dtype=np.float64))
@@ -123,9 +140,13 @@ def segments_traversable(
         (ax, ay), (bx, by) = a[0].tolist(), b[0].tolist()
         k = segment_sample_count(bx - ax, by - ay, resolution_m)
         return np.array([segment_traversable_at(height_map, ax, ay, bx, by, z_safe, k)])
-    points = segment_samples(a, b, resolution_m)
-    if points.shape[0] == 0:
+    if a.shape[0] == 0:
         return np.zeros(0, dtype=bool)
+    lookup = getattr(height_map, "grid_lookup", None)
+    if lookup is not None:
+        return grid_kernels.segments_clear(*lookup, np.ascontiguousarray(a), np.ascontiguousarray(b),
+                                           z_safe, segment_fractions(a, b, resolution_m))
+    points = segment_samples(a, b, resolution_m)
     ok = np.asarray(height_map.contains(points), dtype=bool)
     ok &= np.asarray(height_map.height(points)) <= z_safe
     return ok.all(axis=1)

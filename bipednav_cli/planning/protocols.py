@@ -11,6 +11,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..locomotion.features import ModelErrorPredictor, ZeroModelError  # noqa: F401  (re-exported)
+from ..terrain.grid import GridLookup  # noqa: F401  (re-exported)
 
 
 @runtime_checkable
@@ -86,15 +87,13 @@ class GriddedHeightMap(HeightMap, BoundedMap, Protocol):
 
 
 @runtime_checkable
-class BilinearGridMap(HeightMap, Protocol):
-    """A height map that is the bilinear interpolation of a node grid, clamped at its edges
-    (`Terrain.height`'s formula), and hands the grid over: compiled look-ups
-    (`grid_walk`) then read the nodes themselves, with the same arithmetic."""
+class GridLookupMap(HeightMap, Protocol):
+    """A height map that hands its grid over as a `GridLookup`, bit for bit the same heights and
+    extent as its `height` and `contains`."""
 
     @property
-    def bilinear_grid(self) -> tuple[np.ndarray, tuple[float, float, float, float]]:
-        """(z, extent): heights z (ny, nx) in metres, float64 and C-contiguous, at the nodes
-        `linspace(x_min, x_max, nx)` x `linspace(y_min, y_max, ny)`, and (x_min, x_max, y_min, y_max)."""
+    def grid_lookup(self) -> GridLookup | None:
+        """The map as a `GridLookup`; None where this instance cannot be one."""
         ...
 
 

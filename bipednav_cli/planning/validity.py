@@ -10,6 +10,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import grid_kernels
 from .geometry import connected_on_grid, has_point_lookup
 from .protocols import GriddedHeightMap, HeightMap
 
@@ -21,17 +22,24 @@ class HeightLimit:
         self.height_map = height_map
         self.z_safe = float(z_safe)
         self._point_lookup = has_point_lookup(height_map)
+        self._grid = getattr(height_map, "grid_lookup", None)
 
     def valid(self, states: np.ndarray) -> np.ndarray:
-        """contains(xy) & height(xy) <= z_safe for states (n, k); shape (n,)."""
+        """contains(xy) & height(xy) <= z_safe for states (n, k); shape (n,). Compiled on a map
+        with a `grid_lookup` (`grid_kernels.points_clear`)."""
         xy = np.asarray(states, dtype=np.float64)[..., :2]
+        if self._grid is not None and xy.ndim == 2:
+            return grid_kernels.points_clear(*self._grid, np.ascontiguousarray(xy), self.z_safe)
         if self._point_lookup and xy.shape == (1, 2):
             return np.array([self.valid_xy(*xy[0].tolist())])
         inside = np.asarray(self.height_map.contains(xy), dtype=bool)
         return inside & (np.asarray(self.height_map.height(xy)) <= self.z_safe)
 
     def valid_xy(self, x: float, y: float) -> bool:
-        """`valid` of one state at (x, y); the map's one-point lookups when it has them."""
+        """`valid` of one state at (x, y): compiled on a map with a `grid_lookup`
+        (`grid_kernels.point_clear`), else the map's one-point lookups when it has them."""
+        if self._grid is not None:
+            return grid_kernels.point_clear(*self._grid, x, y, self.z_safe)
         if self._point_lookup:
             return self.height_map.contains_at(x, y) and self.height_map.height_at(x, y) <= self.z_safe
         return bool(self.valid(np.array([[x, y]]))[0])

@@ -21,7 +21,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -33,6 +33,27 @@ PAPER_ELEVATION_RANGE_M = (0.0, 0.5)
 """The paper's terrain relief: every terrain it maps spans 0 to 0.5 m."""
 ELEVATION_TOLERANCE_M = 0.05
 """How far an array terrain read as metres may stray beyond PAPER_ELEVATION_RANGE_M unflagged."""
+
+
+class GridLookup(NamedTuple):
+    """A map's heights as the compiled look-ups (`grid_kernels`) read them.
+
+    The height at p is h(p) = bilinear interpolation of the nodes `z` (`Terrain.height`'s
+    formula, clamped at the edges), or, with offsets o_k in `ring`,
+    max(h(p), max_k h(p + o_k)), +inf where some p + o_k is off the extent (the footprint map
+    `experiment.maps.FootprintMap`). A point is on the map when x_min <= x <= x_max and
+    y_min <= y <= y_max.
+    """
+
+    z: np.ndarray
+    """(ny, nx) node heights in metres, float64 and C-contiguous, at `linspace(x_min, x_max, nx)`
+    x `linspace(y_min, y_max, ny)`."""
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    ring: np.ndarray
+    """(m, 2) probe offsets in metres, float64; (0, 2) for a plain bilinear map."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,11 +216,12 @@ class Terrain:
 
         return z_at
 
-    @property
-    def bilinear_grid(self) -> tuple[np.ndarray, tuple[float, float, float, float]]:
-        """(elevation_m as float64 C-contiguous, extent_m): the nodes `height` interpolates
-        (`planning.protocols.BilinearGridMap`)."""
-        return np.ascontiguousarray(self.elevation_m, dtype=np.float64), tuple(self.extent_m)
+    @functools.cached_property
+    def grid_lookup(self) -> GridLookup:
+        """The nodes `height` interpolates and the extent, as a `GridLookup` (no ring)."""
+        x_min, x_max, y_min, y_max = (float(v) for v in self.extent_m)
+        return GridLookup(np.ascontiguousarray(self.elevation_m, dtype=np.float64), x_min, x_max, y_min, y_max,
+                          np.zeros((0, 2)))
 
     def __getstate__(self) -> dict:
         """The fields, without the `point_height` function (a closure does not pickle)."""

@@ -1,0 +1,187 @@
+"""Compiled (numba) look-ups on grid maps: heights, the samples along a segment, and the
+foothold walk of straight edges.
+
+A map that hands its grid over (`protocols.GridLookupMap`, a `terrain.grid.GridLookup`: bilinear
+nodes and, for a footprint map, a ring of probe offsets) is read here with the arithmetic of
+`Terrain.height`, `FootprintMap.height_at` and `FootholdRule.ground` in the same order of
+operations, so every answer is the same bit for bit; the planners' Python look-ups of one point
+took most of a global search.
+
+Heights. h(p) = bilinear(z, p); with a ring, max(h(p), max_k h(p + o_k)), +inf where a probe
+p + o_k is off the extent. A point is clear when it lies on the extent and its height is at
+most z_safe; a segment a -> b is clear when each of its samples a + s_j (b - a) is. (A NaN
+height is taken as the one-point look-ups take it: a NaN probe is passed over by the maximum.
+No map of ours holds one: a Terrain refuses NaN.)
+
+The foothold walk (`footholds.edges_walkable`). At each station p_j = a + f_j (b - a),
+f_j = min(phi_j, 1 - rho) for the fractions phi_j along the edge and rho = min(d_safe / L, 1),
+the step runs from p_j to p_j + rho (b - a), and it keeps to dz_safe when, for the feet f_+, f_-
+at +-F n of each end (n = (-sin theta, cos theta), theta the edge's direction),
+
+    relief(f) <= dz_safe at all four feet,
+    |z(f_+(p_j)) - z(f_-(p_j + rho (b - a)))| <= dz_safe,
+    |z(f_-(p_j)) - z(f_+(p_j + rho (b - a)))| <= dz_safe,
+
+relief(f) the range of z at f and at f + r (+-cos theta, +-sin theta), f + r (-+sin theta,
++-cos theta). The callers compute each edge's direction (cos theta, sin theta), rho and the
+fractions as they did before, since NumPy's and libm's arctan2 and hypot may differ in the last
+bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+# the foot, then ahead, behind and to either side, in units of the foothold radius
+_PROBE_U = (0.0, 1.0, -1.0, 0.0, 0.0)
+_PROBE_V = (0.0, 0.0, 0.0, 1.0, -1.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def bilinear_at(z: np.ndarray, x_min: float, y_min: float, width: float, height: float,
+                x: float, y: float) -> float:
+    """`Terrain.height` at (x, y) on nodes z (ny, nx) over [x_min, x_min + width] x [y_min,
+    y_min + height]: u = (x - x_min) / width (nx - 1) clipped to [0, nx - 1] (v alike),
+    i = min(floor(u), nx - 2), s = u - i (j, t alike),
+    z = (1-s)(1-t) z[j,i] + s(1-t) z[j,i+1] + (1-s)t z[j+1,i] + s t z[j+1,i+1]; NaN for a NaN
+    coordinate."""
+    ny, nx = z.shape
+    u_max, v_max = float(nx - 1), float(ny - 1)
+    u = (x - x_min) / width * u_max
+    v = (y - y_min) / height * v_max
+    if math.isnan(u) or math.isnan(v):
+        return math.nan
+    u = 0.0 if u < 0.0 else (u_max if u > u_max else u)
+    v = 0.0 if v < 0.0 else (v_max if v > v_max else v)
+    i = min(int(math.floor(u)), nx - 2)
+    j = min(int(math.floor(v)), ny - 2)
+    s = u - i
+    t = v - j
+    return ((1 - s) * (1 - t) * z[j, i] + s * (1 - t) * z[j, i + 1]
+            + (1 - s) * t * z[j + 1, i] + s * t * z[j + 1, i + 1])
+
+
+@numba.njit(cache=True, nogil=True)
+def height_at(z, x_min, x_max, y_min, y_max, ring, x, y) -> float:
+    """h(p) of a `GridLookup` at p = (x, y): bilinear, then the highest over the ring's probes
+    (+inf where one is off the extent), as `FootprintMap.height_at` takes them."""
+    width, height = x_max - x_min, y_max - y_min
+    top = bilinear_at(z, x_min, y_min, width, height, x, y)
+    for k in range(ring.shape[0]):
+        px, py = x + ring[k, 0], y + ring[k, 1]
+        if not (x_min <= px <= x_max and y_min <= py <= y_max):
+            return math.inf
+        probe = bilinear_at(z, x_min, y_min, width, height, px, py)
+        if probe > top:
+            top = probe
+    return top
+
+
+@numba.njit(cache=True, nogil=True)
+def point_clear(z, x_min, x_max, y_min, y_max, ring, x, y, z_safe) -> bool:
+    """(x, y) lies on the extent and h(x, y) <= z_safe."""
+    return (x_min <= x <= x_max and y_min <= y <= y_max
+            and height_at(z, x_min, x_max, y_min, y_max, ring, x, y) <= z_safe)
+
+
+@numba.njit(cache=True, nogil=True)
+def segment_clear(z, x_min, x_max, y_min, y_max, ring, ax, ay, bx, by, z_safe, fractions) -> bool:
+    """Every sample (ax, ay) + s (bx - ax, by - ay), s in `fractions`, is clear; stops at the
+    first that is not."""
+    dx, dy = bx - ax, by - ay
+    for j in range(fractions.shape[0]):
+        s = fractions[j]
+        if not point_clear(z, x_min, x_max, y_min, y_max, ring, ax + s * dx, ay + s * dy, z_safe):
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def points_clear(z, x_min, x_max, y_min, y_max, ring, xy, z_safe) -> np.ndarray:
+    """`point_clear` of each point xy[i] (n, 2); bool (n,)."""
+    ok = np.empty(xy.shape[0], dtype=np.bool_)
+    for i in range(xy.shape[0]):
+        ok[i] = point_clear(z, x_min, x_max, y_min, y_max, ring, xy[i, 0], xy[i, 1], z_safe)
+    return ok
+
+
+@numba.njit(cache=True, nogil=True)
+def segments_clear(z, x_min, x_max, y_min, y_max, ring, a, b, z_safe, fractions) -> np.ndarray:
+    """`segment_clear` of each segment a[i] -> b[i] (n, 2), all at the same fractions; bool (n,)."""
+    ok = np.empty(a.shape[0], dtype=np.bool_)
+    for i in range(a.shape[0]):
+        ok[i] = segment_clear(z, x_min, x_max, y_min, y_max, ring, a[i, 0], a[i, 1], b[i, 0], b[i, 1],
+                              z_safe, fractions)
+    return ok
+
+
+@numba.njit(cache=True, nogil=True)
+def ground(z, x_min, y_min, width, height, x, y, c, s, offset_m, radius_m):
+    """(z_+, relief_+, z_-, relief_-) of the waypoint (x, y) heading (c, s) = (cos theta, sin theta)
+    on bilinear nodes, as `FootholdRule.ground` (NaN where a probe is NaN)."""
+    out = [math.nan, math.nan, math.nan, math.nan]
+    for foot in range(2):
+        sign = 1.0 if foot == 0 else -1.0
+        fx = x + sign * offset_m * -s
+        fy = y + sign * offset_m * c
+        lo, hi, unknown = math.inf, -math.inf, False
+        for p in range(5):
+            u, v = _PROBE_U[p], _PROBE_V[p]
+            zp = bilinear_at(z, x_min, y_min, width, height,
+                             fx + radius_m * (u * c + v * -s), fy + radius_m * (u * s + v * c))
+            if p == 0:
+                out[2 * foot] = zp
+            if math.isnan(zp):
+                unknown = True
+            else:
+                lo = min(lo, zp)
+                hi = max(hi, zp)
+        if not unknown:
+            out[2 * foot + 1] = hi - lo
+    return out[0], out[1], out[2], out[3]
+
+
+@numba.njit(cache=True, nogil=True)
+def grounds(z, x_min, y_min, width, height, xy, c, s, offset_m, radius_m) -> np.ndarray:
+    """`ground` of the waypoints xy[i] (n, 2) heading (c[i], s[i]); (n, 4)."""
+    out = np.empty((xy.shape[0], 4))
+    for i in range(xy.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = ground(z, x_min, y_min, width, height, xy[i, 0], xy[i, 1],
+                                                            c[i], s[i], offset_m, radius_m)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def walk_edge(z, x_min, y_min, width, height, ax, ay, dx, dy, c, s, reach, fractions,
+              offset_m, radius_m, dz_safe) -> bool:
+    """Whether the edge from (ax, ay) along (dx, dy), heading (c, s), keeps to dz_safe at every
+    station f_j = min(fractions[j], 1 - reach) (see the module docstring); stops at the first
+    step that breaks the rule."""
+    for j in range(fractions.shape[0]):
+        begin = min(fractions[j], 1.0 - reach)
+        end = begin + reach
+        az_p, ar_p, az_m, ar_m = ground(z, x_min, y_min, width, height, ax + begin * dx, ay + begin * dy,
+                                        c, s, offset_m, radius_m)
+        if not (ar_p <= dz_safe and ar_m <= dz_safe):
+            return False
+        bz_p, br_p, bz_m, br_m = ground(z, x_min, y_min, width, height, ax + end * dx, ay + end * dy,
+                                        c, s, offset_m, radius_m)
+        if not (br_p <= dz_safe and br_m <= dz_safe and abs(az_p - bz_m) <= dz_safe
+                and abs(az_m - bz_p) <= dz_safe):
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def walk_edges(z, x_min, y_min, width, height, a, delta, c, s, reach, fractions,
+               offset_m, radius_m, dz_safe) -> np.ndarray:
+    """`walk_edge` of the edges a[i] (n, 2) along delta[i], heading (c[i], s[i]), with reach[i],
+    all at the same fractions; bool (n,)."""
+    ok = np.empty(a.shape[0], dtype=np.bool_)
+    for i in range(a.shape[0]):
+        ok[i] = walk_edge(z, x_min, y_min, width, height, a[i, 0], a[i, 1], delta[i, 0],
+                          delta[i, 1], c[i], s[i], reach[i], fractions, offset_m, radius_m, dz_safe)
+    return ok
