@@ -5,8 +5,9 @@ Figures:
 * one full episode per terrain (Attentive Kernel, pipm backend, default model-error GP, seed 0
   by default) on the paper's terrains (found through BIPEDNAV_TERRAIN_PATH) or, without them,
   the embedded ones, each run as a user runs it: `bipednav simulate --terrain NAME` in a fresh
-  process, first with an empty persistent compilation cache (cold: every executable compiled),
-  then again with the cache the first run filled (warm: loaded). Per run: outcome, steps, the
+  process, first with empty persistent compilation caches (cold: every executable compiled, the
+  GP's by JAX and the planners' grid look-ups by numba), then again with the caches the first
+  run filled (warm: loaded). Per run: outcome, steps, the
   process's wall time (imports included), the episode's own time and its split into GP fit,
   GP predict, JAX compilation (or cache loading), global plan, local plan, phase-space plan and
   simulation (from run.json); then cold / warm, and the ratio to the paper's reported 303 s an
@@ -59,6 +60,7 @@ def fresh_episode(name: str, kernel: str, seed: int, overrides: list[str], cache
            *(a for o in overrides for a in ("--set", o))]
     env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
     env[CACHE_ENV] = str(cache)
+    env["NUMBA_CACHE_DIR"] = str(cache / "numba")  # the planners' compiled look-ups, cold too
     t0 = time.perf_counter()
     done = subprocess.run(cmd, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0

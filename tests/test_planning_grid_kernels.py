@@ -154,3 +154,21 @@ def test_a_footprint_of_another_extent_has_no_lookup():
     assert FootprintMap(grid, 0.135, tested=GridMap.true_map(other, 0.01)).grid_lookup is None
     assert FootprintMap(FootprintMap(grid, 0.1), 0.135).grid_lookup is None
     assert HeightLimit(VectorisedOnly(grid), 0.1)._grid is None
+
+
+def test_first_ok_is_the_first_edge_that_edges_ok_passes():
+    terrain = rough_terrain()
+    compiled = FootholdRule(GridMap.true_map(terrain, 0.01), LIMITS)
+    numpy_only = FootholdRule(VectorisedOnly(terrain), LIMITS)
+    rng = np.random.default_rng(6)
+    found = set()
+    for n in (1, 2, 3, 8, 40):
+        for _ in range(60):
+            a = np.column_stack([rng.uniform(-10.0, 10.0, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
+            step = rng.uniform(0.1, 0.4, n)
+            b = a + np.column_stack([step * np.cos(a[:, 2]), step * np.sin(a[:, 2]), rng.uniform(-0.1, 0.1, n)])
+            ok = np.flatnonzero(numpy_only.edges_ok(a, b))
+            expected = int(ok[0]) if ok.size else None
+            assert compiled.first_ok(a, b) == expected
+            found.add(expected is None)
+    assert found == {True, False}  # some batches have no such edge

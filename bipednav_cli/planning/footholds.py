@@ -180,6 +180,19 @@ class FootholdRule:
             return np.array([self.edge_ok_at(tuple(p), tuple(q)) for p, q in pairs], dtype=bool)
         return self._steps_ok(self.ground(a), self.ground(b))
 
+    def first_ok(self, a: np.ndarray, b: np.ndarray) -> int | None:
+        """The index of the first edge a[i] -> b[i] of waypoints (n, 3) that keeps the rule
+        (`edges_ok`), or None; on a bilinear map the edges beyond it are not looked at."""
+        a = np.atleast_2d(np.asarray(a, dtype=np.float64))
+        b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+        if self.grid is not None and a.shape[0] > 2:
+            i = grid_kernels.first_step_ok(*self.grid, np.ascontiguousarray(a[:, :2]), np.cos(a[:, 2]), np.sin(a[:, 2]),
+                                           np.ascontiguousarray(b[:, :2]), np.cos(b[:, 2]), np.sin(b[:, 2]),
+                                           self.offset_m, self.radius_m, self.dz_safe)
+            return None if i < 0 else int(i)
+        ok = np.flatnonzero(self.edges_ok(a, b))
+        return int(ok[0]) if ok.size else None
+
     def path_ok(self, path: np.ndarray) -> np.ndarray:
         """Bool (p - 1,): the rule for each step of a path of waypoints (p, 3)."""
         path = np.atleast_2d(np.asarray(path, dtype=np.float64))

@@ -155,6 +155,21 @@ def grounds(z, x_min, y_min, width, height, xy, c, s, offset_m, radius_m) -> np.
 
 
 @numba.njit(cache=True, nogil=True)
+def first_step_ok(z, x_min, y_min, width, height, a, ca, sa, b, cb, sb, offset_m, radius_m, dz_safe) -> int:
+    """The first i whose step from waypoint a[i] (heading (ca[i], sa[i])) to b[i] (heading
+    (cb[i], sb[i])) keeps to dz_safe, as `FootholdRule.edges_ok` tests a step, or -1; stops there."""
+    for i in range(a.shape[0]):
+        az_p, ar_p, az_m, ar_m = ground(z, x_min, y_min, width, height, a[i, 0], a[i, 1], ca[i], sa[i],
+                                        offset_m, radius_m)
+        bz_p, br_p, bz_m, br_m = ground(z, x_min, y_min, width, height, b[i, 0], b[i, 1], cb[i], sb[i],
+                                        offset_m, radius_m)
+        if (ar_p <= dz_safe and ar_m <= dz_safe and br_p <= dz_safe and br_m <= dz_safe
+                and abs(az_p - bz_m) <= dz_safe and abs(az_m - bz_p) <= dz_safe):
+            return i
+    return -1
+
+
+@numba.njit(cache=True, nogil=True)
 def walk_edge(z, x_min, y_min, width, height, ax, ay, dx, dy, c, s, reach, fractions,
               offset_m, radius_m, dz_safe) -> bool:
     """Whether the edge from (ax, ay) along (dx, dy), heading (c, s), keeps to dz_safe at every

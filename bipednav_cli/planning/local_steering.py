@@ -216,7 +216,8 @@ class LocalSteering:
                 hit = hit[segments_traversable(self.height_map, xy_from[hit], xy_new[hit],
                                                self.limits.z_safe, self._resolution)]
             if hit.size and self.footholds is not None:
-                hit = hit[self.footholds.edges_ok(tree.states[order[hit]], states[hit])]
+                first = self.footholds.first_ok(tree.states[order[hit]], states[hit])
+                hit = hit[:0] if first is None else hit[first:first + 1]
         if hit.size:
             k = int(hit[0])
             return Extension(states[k], int(order[k]), int(order[k]))

@@ -28,10 +28,10 @@ class HeightLimit:
         """contains(xy) & height(xy) <= z_safe for states (n, k); shape (n,). Compiled on a map
         with a `grid_lookup` (`grid_kernels.points_clear`)."""
         xy = np.asarray(states, dtype=np.float64)[..., :2]
+        if (self._point_lookup or self._grid is not None) and xy.shape == (1, 2):
+            return np.array([self.valid_xy(*xy[0].tolist())])
         if self._grid is not None and xy.ndim == 2:
             return grid_kernels.points_clear(*self._grid, np.ascontiguousarray(xy), self.z_safe)
-        if self._point_lookup and xy.shape == (1, 2):
-            return np.array([self.valid_xy(*xy[0].tolist())])
         inside = np.asarray(self.height_map.contains(xy), dtype=bool)
         return inside & (np.asarray(self.height_map.height(xy)) <= self.z_safe)
 
