@@ -28,8 +28,6 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-if not os.environ.get("BIPEDNAV_TERRAIN_PATH") and (ROOT.parent / "shared" / "terrains").is_dir():
-    os.environ["BIPEDNAV_TERRAIN_PATH"] = str((ROOT.parent / "shared" / "terrains").resolve())
 
 SPLIT = ("fit_s", "predict_s", "compile_s", "global_plan_s", "local_plan_s")
 # run.json keys that hold timings, paths or the revision, not the record
@@ -62,7 +60,11 @@ def episode(tree: Path, terrain: str, kernel: str, seed: int, out: Path) -> dict
     """One `bipednav simulate` of the code in `tree`, in a fresh process; run.json's timings."""
     cmd = [sys.executable, "-c", LAUNCH, str(tree), "simulate", "--terrain", terrain, "--kernel", kernel,
            "--seed", str(seed), "--out", str(out)]
-    done = subprocess.run(cmd, capture_output=True, text=True, cwd=tree)
+    env = dict(os.environ)
+    # the paper's terrain images live beside the repository (as in the Makefile)
+    if not env.get("BIPEDNAV_TERRAIN_PATH") and (ROOT.parent / "shared" / "terrains").is_dir():
+        env["BIPEDNAV_TERRAIN_PATH"] = str((ROOT.parent / "shared" / "terrains").resolve())
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=tree, env=env)
     if not (out / "run.json").is_file():
         raise SystemExit(f"bench_revisions: {terrain} at {tree} wrote no run.json: {done.stderr.strip()[-300:]}")
     return json.loads((out / "run.json").read_text())["timings"]
