@@ -9,7 +9,8 @@ head alternating (base, head, head, base, ...) so a change in the shared machine
 both. Printed per terrain: the median over the repeats of the episode's time and its split (GP
 fit, predict, compile, global plan, local plan) for each revision, head / base ratios, and
 whether run.json (outcome, steps, metrics, executed steps, epochs) and epochs.csv agree with
-the timings, paths, revision and host left out.
+the timings (each run's and epoch's compute times, not the simulated durations), the terrain's
+path, revision, host and versions left out.
 
     .venv/bin/python benchmarks/bench_revisions.py --base 6566226
     .venv/bin/python benchmarks/bench_revisions.py --base HEAD~1 --terrain N17E102 --kernel rbf --repeats 3
@@ -30,30 +31,25 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 SPLIT = ("fit_s", "predict_s", "compile_s", "global_plan_s", "local_plan_s")
-# run.json keys that hold timings, paths or the revision, not the record
-VOLATILE_KEYS = ("timings", "git_revision", "host", "versions")
+# run.json keys that hold timings, the revision or the machine, not the record
+VOLATILE_KEYS = ("timings", "total_time_s", "git_revision", "host", "versions")
+EPOCH_TIMINGS = ("fit_time_s", "predict_time_s", "global_plan_s", "local_plan_s", "psp_s", "sim_s")
 LAUNCH = "import sys; sys.path.insert(0, sys.argv.pop(1)); from bipednav_cli.commands.app import main; main()"
 
 
-def _without_timings(value):
-    """`value` with every mapping key that names seconds (`..._s`) left out, recursively."""
-    if isinstance(value, dict):
-        return {k: _without_timings(v) for k, v in value.items() if not k.endswith("_s")}
-    if isinstance(value, list):
-        return [_without_timings(v) for v in value]
-    return value
-
-
 def record(run_dir: Path) -> tuple[dict, list[dict]]:
-    """run.json without its volatile keys, the terrain's source path and every timing, and
-    epochs.csv without its timing columns."""
+    """run.json without its timings (`VOLATILE_KEYS`, `metrics.total_time_s`, each epoch's
+    `EPOCH_TIMINGS`), revision, host, versions and the terrain's path, and epochs.csv without
+    its timing columns: what the same seed must give again."""
     run = json.loads((run_dir / "run.json").read_text())
     for key in VOLATILE_KEYS:
         run.pop(key, None)
     run.get("terrain", {}).pop("source", None)
+    run.get("metrics", {}).pop("total_time_s", None)
+    run["epochs"] = [{k: v for k, v in e.items() if k not in EPOCH_TIMINGS} for e in run.get("epochs", [])]
     with open(run_dir / "epochs.csv", newline="") as f:
-        epochs = [{k: v for k, v in row.items() if not k.endswith("_s")} for row in csv.DictReader(f)]
-    return _without_timings(run), epochs
+        epochs = [{k: v for k, v in row.items() if k not in EPOCH_TIMINGS} for row in csv.DictReader(f)]
+    return run, epochs
 
 
 def episode(tree: Path, terrain: str, kernel: str, seed: int, out: Path) -> dict:

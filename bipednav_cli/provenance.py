@@ -9,7 +9,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-_PACKAGES = ("bipednav", "jax", "jaxlib", "numpy", "scipy", "optax", "scikit-learn", "mujoco")
+_PACKAGES = ("bipednav", "jax", "jaxlib", "numpy", "scipy", "optax", "scikit-learn", "mujoco", "numba", "llvmlite")
 
 
 def package_versions() -> dict[str, str]:

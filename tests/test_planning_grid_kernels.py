@@ -30,6 +30,21 @@ def rough_terrain(seed: int = 3) -> Terrain:
     return Terrain("rough", z, (-10.0, 10.0, -10.0, 10.0))
 
 
+class PointsOnly(VectorisedOnly):
+    """A map with the one-point look-ups of its base but no `grid_lookup`, so the planners take
+    their Python one-point paths (as before the compiled kernels)."""
+
+    def height_at(self, x, y):
+        return self._base.height_at(x, y)
+
+    def contains_at(self, x, y):
+        return self._base.contains_at(x, y)
+
+    @property
+    def point_height(self):
+        return self._base.point_height
+
+
 def random_edges(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """n edges of lengths 0 to 1 m in every direction, some starting or ending off the map."""
     rng = np.random.default_rng(seed)
@@ -45,9 +60,9 @@ def test_bilinear_at_is_terrain_height_bit_for_bit():
     rng = np.random.default_rng(0)
     points = np.vstack([rng.uniform(-11.0, 11.0, (5000, 2)), terrain.grid_points()[::7],
                         [[np.inf, 0.0], [-np.inf, 3.0]]])
-    ours = [grid_kernels.bilinear_at(z, x_min, y_min, x_max - x_min, y_max - y_min, x, y) for x, y in points]
+    ours = [grid_kernels.bilinear_at(z, x_min, x_max, y_min, y_max, x, y) for x, y in points]
     assert np.array_equal(np.array(ours), terrain.height(points))
-    assert math.isnan(grid_kernels.bilinear_at(z, x_min, y_min, x_max - x_min, y_max - y_min, math.nan, 0.0))
+    assert math.isnan(grid_kernels.bilinear_at(z, x_min, x_max, y_min, y_max, math.nan, 0.0))
 
 
 def test_ground_is_the_rules_ground_bit_for_bit():
@@ -66,7 +81,16 @@ def test_ground_is_the_rules_ground_bit_for_bit():
                     for x, y, theta in states])
     # the rule itself, in a batch and one waypoint at a time
     assert np.array_equal(rule.ground(states), got, equal_nan=True)
-    assert np.array_equal([rule._ground_at(tuple(row)) for row in states.tolist()], got, equal_nan=True)
+    # one waypoint at a time takes its heading's cos and sin from math, as the Python path did
+    python = FootholdRule(PointsOnly(terrain), LIMITS)
+    assert python.grid is None
+    # (where a probe is NaN the Python path also blanked the foot's own height; every test of a
+    # step fails on the NaN relief either way)
+    one = np.array([rule._ground_at(tuple(row)) for row in states.tolist()])
+    before = np.array([python._ground_at(tuple(row)) for row in states.tolist()])
+    assert np.array_equal(np.isnan(one[:, 1::2]), np.isnan(before[:, 1::2]))
+    known = ~np.isnan(before).any(axis=1)
+    assert known.sum() > 3000 and np.array_equal(one[known], before[known])
     assert np.isnan(expected).any()
     assert np.array_equal(np.isnan(got), np.isnan(expected))
     assert np.array_equal(got[~np.isnan(got)], expected[~np.isnan(expected)])
@@ -172,3 +196,78 @@ def test_first_ok_is_the_first_edge_that_edges_ok_passes():
             assert compiled.first_ok(a, b) == expected
             found.add(expected is None)
     assert found == {True, False}  # some batches have no such edge
+
+
+def test_single_edges_walk_as_the_python_walk_did():
+    terrain = rough_terrain()
+    compiled = FootholdRule(terrain, LIMITS)
+    python = FootholdRule(PointsOnly(terrain), LIMITS)
+    assert python.grid is None and python._point_lookup
+    a, b = random_edges(3000, seed=7)
+    expected = [bool(edges_walkable(python, p[None], q[None], LIMITS.d_safe, RESOLUTION_M)[0]) for p, q in zip(a, b)]
+    assert 0.2 < np.mean(expected) < 0.95
+    assert [bool(edges_walkable(compiled, p[None], q[None], LIMITS.d_safe, RESOLUTION_M)[0])
+            for p, q in zip(a, b)] == expected
+
+
+@pytest.mark.parametrize("index", [0, 1], ids=["grid", "footprint"])
+def test_a_height_exactly_at_z_safe_is_clear_on_both_paths(index):
+    height_map = footprint_maps(rough_terrain())[index]
+    rng = np.random.default_rng(8)
+    points = rng.uniform(-9.5, 9.5, (200, 2))
+    heights = height_map.height(points)
+    compiled, python = HeightLimit(height_map, 0.0), HeightLimit(PointsOnly(height_map), 0.0)
+    for z_safe in heights[:50]:
+        compiled.z_safe = python.z_safe = float(z_safe)
+        assert [compiled.valid_xy(x, y) for x, y in points] == [python.valid_xy(x, y) for x, y in points]
+        # the segment from a point to itself samples it k + 1 times
+        assert segments_traversable(height_map, points, points, float(z_safe), RESOLUTION_M).tolist() == \
+            (heights <= z_safe).tolist()
+
+
+def test_a_pickled_map_answers_the_same():
+    import pickle
+
+    grid = footprint_maps(rough_terrain())[1]
+    before = grid.grid_lookup
+    again = pickle.loads(pickle.dumps(grid))
+    after = again.grid_lookup
+    assert not after.z.flags.writeable and np.array_equal(after.z, before.z)
+    points = np.random.default_rng(9).uniform(-10.0, 10.0, (500, 2))
+    assert np.array_equal([grid_kernels.height_at(*after, x, y) for x, y in points],
+                          [grid.height_at(x, y) for x, y in points])
+
+
+WARM_UP_CHECK = """
+import math, numpy as np
+from bipednav_cli.planning import grid_kernels, plan_global, plan_local, GlobalPlannerConfig, LocalPlannerConfig
+from bipednav_cli.locomotion import default_limits
+from bipednav_cli.terrain import Terrain
+from bipednav_cli.experiment.maps import FootprintMap, GridMap
+
+def signatures():
+    return {name: len(getattr(grid_kernels, name).signatures) for name in dir(grid_kernels)
+            if hasattr(getattr(grid_kernels, name), "signatures")}
+
+grid_kernels.warm_up()
+before = signatures()
+x = np.linspace(-5.0, 5.0, 26)
+terrain = Terrain("t", 0.03 * np.sin(np.add.outer(x, x)), (-5.0, 5.0, -5.0, 5.0))
+grid = GridMap.true_map(terrain, 0.01)
+limits = default_limits()
+plan_global(FootprintMap(grid, 0.135), (-3.0, -3.0, 0.7), (3.0, 3.0), GlobalPlannerConfig(), limits, rng=0)
+plan_local(FootprintMap(grid, 0.135), (-3.0, -3.0, 0.7), (-1.5, -1.5), LocalPlannerConfig(), limits, rng=0)
+assert math.isfinite(limits.dz_safe)
+after = signatures()
+assert before == after and max(before.values()) == 1, (before, after)
+print("ok")
+"""
+
+
+def test_warm_up_compiles_every_kernel_the_planners_call():
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", WARM_UP_CHECK], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "ok"

@@ -46,7 +46,7 @@ class GridMap:
         """`contains` for the one point (x, y)."""
         return self.mean.contains_at(x, y)
 
-    @functools.cached_property
+    @property
     def grid_lookup(self) -> GridLookup:
         """The believed heights' nodes and extent (`Terrain.grid_lookup`)."""
         return self.mean.grid_lookup
@@ -138,6 +138,12 @@ class FootprintMap:
     def contains_at(self, x: float, y: float) -> bool:
         """`contains` for the one point (x, y)."""
         return self.base.contains_at(x, y)
+
+    def __getstate__(self) -> dict:
+        """The fields and caches, without the `grid_lookup` (its grids would come back writable)."""
+        state = dict(self.__dict__)
+        state.pop("grid_lookup", None)
+        return state
 
     @functools.cached_property
     def grid_lookup(self) -> GridLookup | None:

@@ -59,7 +59,7 @@ from .protocols import DilatedHeightMap, HeightMap
 
 # probe offsets of one foot in its waypoint's frame, in units of r: the foot, then ahead, behind
 # and to either side
-_PROBES = np.array([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+_PROBES = np.column_stack([grid_kernels.PROBE_U, grid_kernels.PROBE_V])
 
 
 def foothold_heights(height_map: HeightMap) -> HeightMap:
@@ -87,7 +87,7 @@ class FootholdRule:
         self._z_at = getattr(self.height_map, "point_height", None) or getattr(self.height_map, "height_at", None)
         self._cache: dict[tuple[float, float, float], tuple[float, float, float, float]] = {}
         self.grid = _grid_of(self.height_map)
-        """(z, x_min, y_min, width, height) of a plain bilinear foothold map, for `grid_kernels`;
+        """(z, x_min, x_max, y_min, y_max) of a plain bilinear foothold map, for `grid_kernels`;
         None for any other map."""
 
     def _probe_points(self, states: np.ndarray) -> np.ndarray:
@@ -215,7 +215,7 @@ def edges_walkable(
     b = np.atleast_2d(np.asarray(b, dtype=np.float64))
     if a.shape[0] == 0:
         return np.ones(0, dtype=bool)
-    if a.shape[0] == 1 and rule.grid is not None:
+    if a.shape[0] == 1 and (rule.grid is not None or rule._point_lookup):
         return np.array([_edge_walkable_at(rule, *a[0].tolist(), *b[0].tolist(), d_safe, resolution_m)])
     delta = b - a
     length = np.hypot(delta[:, 0], delta[:, 1])
@@ -226,8 +226,8 @@ def edges_walkable(
     # the last full step, so every segment has k + 1 pairs and one vectorised lookup serves all
     reach = np.minimum(d_safe / np.where(length > 0.0, length, np.inf), 1.0)
     if rule.grid is not None:
-        return grid_kernels.walk_edges(*rule.grid, a, delta, np.cos(theta), np.sin(theta), reach, fraction,
-                                    rule.offset_m, rule.radius_m, rule.dz_safe)
+        return grid_kernels.walk_edges(*rule.grid, np.ascontiguousarray(a), delta, np.cos(theta), np.sin(theta),
+                                       reach, fraction, rule.offset_m, rule.radius_m, rule.dz_safe)
     begin = np.minimum(fraction[None, :], 1.0 - reach[:, None])
     end = begin + reach[:, None]
 
@@ -241,16 +241,30 @@ def edges_walkable(
 
 def _edge_walkable_at(rule: FootholdRule, ax: float, ay: float, bx: float, by: float, d_safe: float,
                       resolution_m: float) -> bool:
-    """`edges_walkable` of one segment on a bilinear foothold map (`grid_kernels.walk_edge`), its
-    stations j / k of its own k (the tree grows one edge at a time, where the vectorised set-up
-    would cost more than the walk) and its direction, length and reach in Python floats."""
+    """`edges_walkable` of one segment (the tree grows one edge at a time, where the vectorised
+    set-up would cost more than the walk): its own k, stations j / k, and its direction, length
+    and reach in Python floats; compiled on a bilinear foothold map (`grid_kernels.walk_edge`),
+    else through the map's one-point look-ups, stopping at the first step that breaks the rule."""
     dx, dy = bx - ax, by - ay
     length = math.hypot(dx, dy)
     theta = math.atan2(dy, dx)
     k = max(1, math.ceil(length / resolution_m))
     reach = min(d_safe / length, 1.0) if length > 0.0 else 1.0
-    return grid_kernels.walk_edge(*rule.grid, ax, ay, dx, dy, math.cos(theta), math.sin(theta), reach,
-                               _stations(k), rule.offset_m, rule.radius_m, rule.dz_safe)
+    if rule.grid is not None:
+        return grid_kernels.walk_edge(*rule.grid, ax, ay, dx, dy, math.cos(theta), math.sin(theta), reach,
+                                      _stations(k), rule.offset_m, rule.radius_m, rule.dz_safe)
+    ground = rule.ground_along(math.cos(theta), math.sin(theta))
+    dz = rule.dz_safe
+    for j in range(k + 1):
+        begin = min(j / k, 1.0 - reach)
+        end = begin + reach
+        az_p, ar_p, az_m, ar_m = ground(ax + begin * dx, ay + begin * dy)
+        if not (ar_p <= dz and ar_m <= dz):
+            return False
+        bz_p, br_p, bz_m, br_m = ground(ax + end * dx, ay + end * dy)
+        if not (br_p <= dz and br_m <= dz and abs(az_p - bz_m) <= dz and abs(az_m - bz_p) <= dz):
+            return False
+    return True
 
 
 @functools.lru_cache(maxsize=64)
@@ -260,8 +274,10 @@ def _stations(k: int) -> np.ndarray:
 
 
 def _grid_of(height_map: HeightMap) -> tuple[np.ndarray, float, float, float, float] | None:
-    """(z, x_min, y_min, x_max - x_min, y_max - y_min) of a plain bilinear `GridLookupMap`, else None."""
+    """(z, x_min, x_max, y_min, y_max) of a `GridLookupMap` without a ring (a plain bilinear
+    grid), else None; compiles the kernels first (`grid_kernels.warm_up`)."""
     lookup = getattr(height_map, "grid_lookup", None)
     if lookup is None or lookup.ring.shape[0]:
         return None
-    return lookup.z, lookup.x_min, lookup.y_min, lookup.x_max - lookup.x_min, lookup.y_max - lookup.y_min
+    grid_kernels.warm_up()
+    return tuple(lookup[:5])

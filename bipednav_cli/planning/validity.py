@@ -23,6 +23,8 @@ class HeightLimit:
         self.z_safe = float(z_safe)
         self._point_lookup = has_point_lookup(height_map)
         self._grid = getattr(height_map, "grid_lookup", None)
+        if self._grid is not None:
+            grid_kernels.warm_up()
 
     def valid(self, states: np.ndarray) -> np.ndarray:
         """contains(xy) & height(xy) <= z_safe for states (n, k); shape (n,). Compiled on a map

@@ -218,15 +218,20 @@ class Terrain:
 
     @functools.cached_property
     def grid_lookup(self) -> GridLookup:
-        """The nodes `height` interpolates and the extent, as a `GridLookup` (no ring)."""
+        """The nodes `height` interpolates (read-only) and the extent, as a `GridLookup` (no ring)."""
         x_min, x_max, y_min, y_max = (float(v) for v in self.extent_m)
-        return GridLookup(np.ascontiguousarray(self.elevation_m, dtype=np.float64), x_min, x_max, y_min, y_max,
-                          np.zeros((0, 2)))
+        z = np.ascontiguousarray(self.elevation_m, dtype=np.float64)
+        if z.flags.writeable:  # e.g. unpickled in a worker: one array type for the compiled kernels
+            z = z.copy()
+            z.flags.writeable = False
+        return GridLookup(z, x_min, x_max, y_min, y_max, np.zeros((0, 2)))
 
     def __getstate__(self) -> dict:
-        """The fields, without the `point_height` function (a closure does not pickle)."""
+        """The fields, without the `point_height` function (a closure does not pickle) and the
+        `grid_lookup` (its grid would come back writable)."""
         state = dict(self.__dict__)
         state.pop("point_height", None)
+        state.pop("grid_lookup", None)
         return state
 
     def contains_at(self, x: float, y: float) -> bool:
