@@ -275,9 +275,8 @@ def _stations(k: int) -> np.ndarray:
 
 def _grid_of(height_map: HeightMap) -> tuple[np.ndarray, float, float, float, float] | None:
     """(z, x_min, x_max, y_min, y_max) of a `GridLookupMap` without a ring (a plain bilinear
-    grid), else None; compiles the kernels first (`grid_kernels.warm_up`)."""
-    lookup = getattr(height_map, "grid_lookup", None)
+    grid), else None (`grid_kernels.lookup_of`)."""
+    lookup = grid_kernels.lookup_of(height_map)
     if lookup is None or lookup.ring.shape[0]:
         return None
-    grid_kernels.warm_up()
     return tuple(lookup[:5])

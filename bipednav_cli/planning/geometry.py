@@ -111,7 +111,7 @@ def segment_traversable_at(
     Python floats; stops at the first sample off the map or above z_safe. `k` comes from
     `segment_sample_count` (of the longest segment, where a batch shares one k).
     """
-    lookup = getattr(height_map, "grid_lookup", None)
+    lookup = grid_kernels.lookup_of(height_map)
     if lookup is not None:
         return grid_kernels.segment_clear(*lookup, ax, ay, bx, by, z_safe, _fraction_array(k))
     dx = bx - ax
@@ -142,7 +142,7 @@ def segments_traversable(
         return np.array([segment_traversable_at(height_map, ax, ay, bx, by, z_safe, k)])
     if a.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    lookup = getattr(height_map, "grid_lookup", None)
+    lookup = grid_kernels.lookup_of(height_map)
     if lookup is not None:
         return grid_kernels.segments_clear(*lookup, np.ascontiguousarray(a), np.ascontiguousarray(b),
                                            z_safe, segment_fractions(a, b, resolution_m))

@@ -24,16 +24,17 @@ at +-F n of each end (n = (-sin theta, cos theta), theta the edge's direction),
     |z(f_-(p_j)) - z(f_+(p_j + rho (b - a)))| <= dz_safe,
 
 relief(f) the range of z at f and at f + r (+-cos theta, +-sin theta), f + r (-+sin theta,
-+-cos theta): twenty look-ups a station. The callers compute each edge's direction (cos theta, sin theta), rho and the
-fractions as they did before, since NumPy's and libm's arctan2 and hypot may differ in the last
-bit.
++-cos theta): twenty look-ups a station. The callers compute each edge's direction
+(cos theta, sin theta), rho and the fractions as they did before, since NumPy's and libm's
+arctan2 and hypot may differ in the last bit.
 
 Every kernel takes the grid as the leading fields of a `GridLookup`, (z, x_min, x_max, y_min,
 y_max[, ring]). numba compiles each one the first time a process calls it, or loads it from its
 cache (`NUMBA_CACHE_DIR`, else `__pycache__` beside this file, else a per-user folder; where
-none is writable the kernels are compiled in every process). `warm_up` does that for all of
-them at once, on the argument types the planners pass, and the planners call it before any
-search starts its clock, so a compile never eats into a time budget.
+none is writable the kernels are compiled in every process). `lookup_of` hands a map's grid to
+the planners and runs `warm_up` first, which does that for all of them at once on the argument
+types the planners pass; the planners take the lookup when they are built, before any search
+starts its clock, so a compile never eats into a time budget.
 """
 
 from __future__ import annotations
@@ -43,6 +44,8 @@ import math
 
 import numba
 import numpy as np
+
+from ..terrain.grid import GridLookup
 
 PROBE_U = (0.0, 1.0, -1.0, 0.0, 0.0)
 """Probe offsets of one foot along its waypoint's heading, in units of the foothold radius: the
@@ -245,3 +248,12 @@ def warm_up() -> None:
     first_step_ok(*grid, pair, one, one, pair, one, one, 0.1, 0.1, 0.1)
     walk_edges(*grid, pair, pair, one, one, one, one, 0.1, 0.1, 0.1)
     walk_edge(*grid, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, one, 0.1, 0.1, 0.1)
+
+
+def lookup_of(height_map) -> GridLookup | None:
+    """The map's `grid_lookup` (a `protocols.GridLookupMap`), with the kernels compiled
+    (`warm_up`); None for a map that offers none."""
+    lookup = getattr(height_map, "grid_lookup", None)
+    if lookup is not None:
+        warm_up()
+    return lookup

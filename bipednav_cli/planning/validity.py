@@ -22,9 +22,7 @@ class HeightLimit:
         self.height_map = height_map
         self.z_safe = float(z_safe)
         self._point_lookup = has_point_lookup(height_map)
-        self._grid = getattr(height_map, "grid_lookup", None)
-        if self._grid is not None:
-            grid_kernels.warm_up()
+        self._grid = grid_kernels.lookup_of(height_map)
 
     def valid(self, states: np.ndarray) -> np.ndarray:
         """contains(xy) & height(xy) <= z_safe for states (n, k); shape (n,). Compiled on a map
