@@ -15,40 +15,22 @@ the kernel's parameters (cheap and elementwise).
 LAPACK is reached through named host calls (`host_call.HostCall`, XLA's typed FFI, so compiled
 fits go into JAX's persistent cache): SciPy's OpenBLAS in column-major order, so no array is
 transposed in memory, and a factorisation that retries with growing jitter instead of
-returning NaNs.
+returning NaNs. The routines are called without the GIL (`lapack`), so fits in two threads
+overlap there too.
 """
 
 from __future__ import annotations
 
-import contextlib
-import functools
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.linalg import lapack
 
 from .host_call import HostCall
+from .lapack import blas_threads, potrf_upper, potri_upper, potrs_upper
 
 JITTER_LADDER = (0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
-SINGLE_THREAD_BELOW = 1024
-"""Matrices smaller than this are factorised on one BLAS thread: threading buys nothing there,
-and OpenBLAS threads that spin while XLA's own threads (or another process) hold the cores can
-turn a millisecond call into seconds."""
-
-
-@functools.cache
-def _blas_controller():
-    from threadpoolctl import ThreadpoolController
-
-    return ThreadpoolController()
-
-
-def _blas_threads_for(n: int):
-    if n >= SINGLE_THREAD_BELOW:
-        return contextlib.nullcontext()
-    return _blas_controller().limit(limits=1, user_api="blas")
 
 
 def _upper_factor(K: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -69,15 +51,15 @@ def _upper_factor(K: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     if np.all(np.isfinite(np.diag(K))):
         for jitter in JITTER_LADDER:
             if out is None:
-                A = K.T if not jitter else (K + (jitter * scale) * np.eye(n)).T
-                c, info = lapack.dpotrf(A, lower=0, clean=1, overwrite_a=0)
+                c = np.array(K.T if not jitter else (K + (jitter * scale) * np.eye(n)).T, order="F")
             else:
-                out[...] = K.T
+                c = out
+                c[...] = K.T
                 if jitter:
-                    out[np.diag_indices(n)] += jitter * scale  # K + (jitter scale) I, entry by entry
-                c, info = lapack.dpotrf(out, lower=0, clean=1, overwrite_a=1)
+                    c[np.diag_indices(n)] += jitter * scale  # K + (jitter scale) I, entry by entry
+            info = potrf_upper(c)
             if info == 0 and np.isfinite(c[-1, -1] if n else 0.0):
-                return c if out is None else _into(out, c)
+                return c
     Ks = np.where(np.isfinite(K), K, 0.0)
     w, V = np.linalg.eigh(0.5 * (Ks + Ks.T))
     w = np.maximum(w, 1e-6 * scale)
@@ -95,14 +77,14 @@ def _into(out: np.ndarray, result: np.ndarray) -> np.ndarray:
 
 def cholesky_np(K: np.ndarray) -> np.ndarray:
     """Lower Cholesky factor L (K = L L^T, jitter escalated as needed), C-ordered."""
-    with _blas_threads_for(np.shape(K)[0]):
+    with blas_threads.for_size(np.shape(K)[0]):
         return _upper_factor(K).T
 
 
 def _cholesky_into(K: np.ndarray, L_out: np.ndarray) -> None:
     """`cholesky_np(K)` factorised in the C-ordered result buffer L_out (whose transpose holds
     the column-major upper factor), with no copy but K's into it."""
-    with _blas_threads_for(K.shape[0]):
+    with blas_threads.for_size(K.shape[0]):
         _upper_factor(K, out=L_out.T)
 
 
@@ -122,9 +104,9 @@ def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
 
 
 def _solve_host(K, y):
-    with _blas_threads_for(K.shape[0]):
+    with blas_threads.for_size(K.shape[0]):
         U = _upper_factor(K)
-        a, _ = lapack.dpotrs(U, np.asarray(y, np.float64), lower=0)
+        a = potrs_upper(U, y)
     return np.sum(np.log(np.diag(U))), a
 
 
@@ -132,12 +114,11 @@ def _solve_and_invert_into(K, y, half_logdet_out, a_out, inv_out):
     """potrf, potrs and potri in XLA's result buffers: the factor and then K^-1 are worked out
     in inv_out's memory (its transpose is column-major), so the n x n result costs one copy of
     K and none of the inverse. inv_out's lower triangle ends up holding K^-1."""
-    with _blas_threads_for(K.shape[0]):
+    with blas_threads.for_size(K.shape[0]):
         U = _upper_factor(K, out=inv_out.T)
-        a, _ = lapack.dpotrs(U, np.asarray(y, np.float64), lower=0)
+        a_out[...] = potrs_upper(U, y)
         half_logdet_out[...] = np.sum(np.log(np.diag(U)))
-        a_out[...] = a
-        _into(inv_out.T, lapack.dpotri(U, lower=0, overwrite_c=1)[0])  # potri overwrites U
+        potri_upper(U)  # in place: U is inv_out's memory
 
 
 def _shapes(K, y, with_inverse):

@@ -9,7 +9,9 @@ between retrains, and separate fit / predict / compile timings.
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Callable, NamedTuple
 
 import jax
@@ -23,6 +25,7 @@ from .exact import ExactPosterior, condition, extend_factor, predict, weights_fr
 from .fit import FitResult, fit, fit_lbfgs
 from .initial import nugget_variance
 from .kernels import Attentive, NeuralNetwork, RBF, gram, make_kernel
+from .lapack import blas_threads
 from .local import Clusters, cluster_queries, predict_local
 from .model import GPModel, Prediction, TrainData, bucket_size, pad_data
 from .scaling import InputScaler, OutputScaler
@@ -53,10 +56,12 @@ class Timings(NamedTuple):
 
 
 class _Compiled:
-    """Ahead-of-time compiled executables keyed by function, shapes and static arguments."""
+    """Ahead-of-time compiled executables keyed by function, shapes and static arguments. Safe
+    to call from several threads: a key is compiled once, and its seconds counted once."""
 
     def __init__(self) -> None:
         self._cache: dict[Any, Any] = {}
+        self._lock = threading.Lock()
         self.seconds = 0.0
 
     def __len__(self) -> int:
@@ -66,12 +71,13 @@ class _Compiled:
         leaves, tree = jax.tree_util.tree_flatten(args)
         key = (fn, tree, tuple((np.shape(x), str(getattr(x, "dtype", type(x)))) for x in leaves),
                tuple(sorted(static.items())))
-        exe = self._cache.get(key)
-        if exe is None:
-            t0 = time.perf_counter()
-            exe = fn.lower(*args, **static).compile()
-            self.seconds += time.perf_counter() - t0
-            self._cache[key] = exe
+        with self._lock:
+            exe = self._cache.get(key)
+            if exe is None:
+                t0 = time.perf_counter()
+                exe = fn.lower(*args, **static).compile()
+                self.seconds += time.perf_counter() - t0
+                self._cache[key] = exe
         return exe(*args)
 
 
@@ -205,14 +211,25 @@ class TerrainGP:
     def _train(self, iterations: int, starts: list[GPModel]) -> None:
         """A fit from each model in `starts` on the same data (`_fit_from`: `iterations` Adam
         steps, or L-BFGS capped at `iterations`); the fit whose last objective is lowest
-        becomes the model."""
+        becomes the model.
+
+        Several starts run side by side, one thread each: the fits are independent and each
+        gives the same numbers as alone (XLA splits its work the same way whatever runs beside
+        it, and `lapack.blas_threads` gives LAPACK the thread count of the matrix's size), while
+        one fit alone leaves a core idle in its single-threaded parts. Where the BLAS is not
+        an OpenBLAS whose thread count we can set, they run one after the other."""
         data = self._padded()
         Z = self._choose_inducing() if self.config.sparse else None
         t0 = time.perf_counter()
         c0 = self._compiled.seconds
         if iterations > 0:
             fit_data = self._fit_data(data)
-            results = [self._fit_from(start, fit_data, Z, iterations) for start in starts]
+            if len(starts) == 1 or not blas_threads.can_overlap:
+                results = [self._fit_from(start, fit_data, Z, iterations) for start in starts]
+            else:
+                with ThreadPoolExecutor(len(starts), thread_name_prefix="bipednav-fit") as pool:
+                    results = list(pool.map(
+                        lambda start: jax.block_until_ready(self._fit_from(start, fit_data, Z, iterations)), starts))
             # The likelihood of sparse terrain samples has an optimum that calls the bumps noise
             # beside the one that fits them, and which start reaches which depends on kernel and
             # data; the objective told them apart in every case measured (bench_maps, tests).

@@ -1,0 +1,187 @@
+"""SciPy's LAPACK Cholesky routines called without holding the GIL, and the BLAS thread count
+that fits a matrix's size.
+
+`scipy.linalg.lapack` holds the GIL for the whole of a call, so two GP fits run side by side in
+threads (`TerrainGP.fit`'s two starts) would take turns in LAPACK. The same routines of the
+same library are exported as C function pointers by `scipy.linalg.cython_lapack`; called through
+`ctypes` they release the GIL. Each wrapper here does what the `scipy.linalg.lapack` call named
+in its docstring does, on the same bytes, so the results are the same bit for bit (a test
+compares them).
+
+All matrices are float64 and column-major (Fortran order), as LAPACK takes them; the upper
+triangle holds the data (uplo = 'U').
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import functools
+import threading
+
+import numpy as np
+import scipy.linalg.cython_lapack as _cython_lapack
+
+SINGLE_THREAD_BELOW = 1024
+"""Matrices smaller than this are factorised on one BLAS thread: threading buys nothing there,
+and OpenBLAS threads that spin while XLA's own threads (or another process) hold the cores can
+turn a millisecond call into seconds."""
+
+_INT = ctypes.POINTER(ctypes.c_int)
+_PTR = ctypes.c_void_p
+_SIGNATURES = {
+    "dpotrf": (ctypes.c_char_p, _INT, _PTR, _INT, _INT),
+    "dpotri": (ctypes.c_char_p, _INT, _PTR, _INT, _INT),
+    "dpotrs": (ctypes.c_char_p, _INT, _INT, _PTR, _INT, _PTR, _INT, _INT),
+}
+
+
+@functools.cache
+def _routine(name: str):
+    """The C function pointer of `scipy.linalg.cython_lapack.<name>` as a ctypes function (whose
+    calls release the GIL)."""
+    capsule = _cython_lapack.__pyx_capi__[name]
+    get_name = ctypes.pythonapi.PyCapsule_GetName
+    get_name.restype, get_name.argtypes = ctypes.c_char_p, [ctypes.py_object]
+    get_pointer = ctypes.pythonapi.PyCapsule_GetPointer
+    get_pointer.restype, get_pointer.argtypes = ctypes.c_void_p, [ctypes.py_object, ctypes.c_char_p]
+    address = get_pointer(capsule, get_name(capsule))
+    return ctypes.CFUNCTYPE(None, *_SIGNATURES[name])(address)
+
+
+def _fortran_matrix(a: np.ndarray) -> None:
+    if a.dtype != np.float64 or a.ndim != 2 or a.shape[0] != a.shape[1] or not a.flags.f_contiguous:
+        raise ValueError("LAPACK wants a square float64 matrix in Fortran order")
+    if not a.flags.writeable:
+        raise ValueError("LAPACK works in place: the matrix must be writable")
+
+
+def potrf_upper(a: np.ndarray) -> int:
+    """A = U^T U in place (`lapack.dpotrf(a, lower=0, clean=1, overwrite_a=1)`): the upper
+    triangle of `a` becomes U and its strict lower triangle zero. Returns LAPACK's info (0 on
+    success, k > 0 where the leading minor of order k is not positive definite)."""
+    _fortran_matrix(a)
+    n = ctypes.c_int(a.shape[0])
+    info = ctypes.c_int(0)
+    _routine("dpotrf")(b"U", ctypes.byref(n), a.ctypes.data, ctypes.byref(n), ctypes.byref(info))
+    for j in range(a.shape[0] - 1):
+        a[j + 1:, j] = 0.0
+    return info.value
+
+
+def potrs_upper(u: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x = (U^T U)^-1 b for one right-hand side b (`lapack.dpotrs(u, b, lower=0)[0]`); b is
+    left as it was."""
+    if u.dtype != np.float64 or u.ndim != 2 or not u.flags.f_contiguous:
+        raise ValueError("LAPACK wants a float64 factor in Fortran order")
+    x = np.array(b, dtype=np.float64, copy=True)
+    if x.shape != (u.shape[0],):
+        raise ValueError(f"a right-hand side of shape {x.shape} for a factor of {u.shape}")
+    n, nrhs = ctypes.c_int(u.shape[0]), ctypes.c_int(1)
+    info = ctypes.c_int(0)
+    _routine("dpotrs")(b"U", ctypes.byref(n), ctypes.byref(nrhs), u.ctypes.data, ctypes.byref(n), x.ctypes.data,
+                       ctypes.byref(n), ctypes.byref(info))
+    if info.value:
+        raise ValueError(f"dpotrs: argument {-info.value} is invalid")
+    return x
+
+
+def potri_upper(u: np.ndarray) -> int:
+    """(U^T U)^-1 in place of U's upper triangle (`lapack.dpotri(u, lower=0, overwrite_c=1)`);
+    the strict lower triangle is left as it was. Returns LAPACK's info."""
+    _fortran_matrix(u)
+    n = ctypes.c_int(u.shape[0])
+    info = ctypes.c_int(0)
+    _routine("dpotri")(b"U", ctypes.byref(n), u.ctypes.data, ctypes.byref(n), ctypes.byref(info))
+    return info.value
+
+
+class _OpenBLAS:
+    """The thread count of every OpenBLAS the process has loaded (SciPy's, NumPy's), read and
+    set through OpenBLAS's own functions, process-wide. (threadpoolctl lets only one Python
+    thread at a time change OpenBLAS's count, and the GP's host calls run on XLA's threads.)"""
+
+    def __init__(self) -> None:
+        from threadpoolctl import threadpool_info
+
+        self._pairs = []
+        for lib in threadpool_info():
+            if lib.get("internal_api") != "openblas":
+                continue
+            handle = ctypes.CDLL(lib["filepath"])
+            for prefix, suffix in (("", ""), ("scipy_", ""), ("scipy_", "64_"), ("", "64_")):
+                setter = getattr(handle, f"{prefix}openblas_set_num_threads{suffix}", None)
+                getter = getattr(handle, f"{prefix}openblas_get_num_threads{suffix}", None)
+                if setter is not None and getter is not None:
+                    setter.restype, setter.argtypes, getter.restype = None, [ctypes.c_int], ctypes.c_int
+                    self._pairs.append((setter, getter))
+                    break
+
+    def __bool__(self) -> bool:
+        return bool(self._pairs)
+
+    def counts(self) -> tuple[int, ...]:
+        return tuple(getter() for _, getter in self._pairs)
+
+    def set_counts(self, counts: tuple[int, ...]) -> None:
+        for (setter, _), count in zip(self._pairs, counts):
+            setter(count)
+
+
+@functools.cache
+def _openblas() -> _OpenBLAS:
+    import scipy.linalg  # noqa: F401  (loads SciPy's OpenBLAS, so that it is found)
+
+    return _OpenBLAS()
+
+
+class _BlasThreads:
+    """OpenBLAS on one thread while factorisations of fewer than SINGLE_THREAD_BELOW rows run,
+    on its own count for larger ones, and the same numbers whatever runs beside them.
+
+    OpenBLAS's result depends on its thread count, which is one setting of the whole process,
+    and two multi-threaded calls at once share its thread pool in a way that varies from run to
+    run. So small calls may run side by side (each on one thread: the first to start lowers the
+    count, the last to end restores it), and a large call runs alone, with the count it had
+    before (it waits until no other call runs, and calls wait for it)."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._small = 0
+        self._large = 0
+        self._saved: tuple[int, ...] | None = None
+
+    @property
+    def can_overlap(self) -> bool:
+        """Whether the thread count is under our control, so that small calls may overlap."""
+        return bool(_openblas())
+
+    @contextlib.contextmanager
+    def for_size(self, n: int):
+        small = n < SINGLE_THREAD_BELOW
+        blas = _openblas()
+        with self._cond:
+            self._cond.wait_for(lambda: self._large == 0 and (small or self._small == 0))
+            if small:
+                if self._small == 0:
+                    self._saved = blas.counts()
+                    blas.set_counts((1,) * len(self._saved))
+                self._small += 1
+            else:
+                self._large += 1
+        try:
+            yield
+        finally:
+            with self._cond:
+                if small:
+                    self._small -= 1
+                    if self._small == 0:
+                        blas.set_counts(self._saved)
+                else:
+                    self._large -= 1
+                self._cond.notify_all()
+
+
+blas_threads = _BlasThreads()
+"""The process's one `_BlasThreads`: `with blas_threads.for_size(n): ...` around LAPACK work on
+an n x n matrix."""
