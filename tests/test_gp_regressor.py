@@ -12,6 +12,7 @@ import pytest
 
 from gp_helpers import EXTENT_M, KERNEL_NAMES, assert_allclose, terrain_height_m
 from bipednav_cli.gp import exact
+from bipednav_cli.gp import regressor as regressor_module
 from bipednav_cli.gp.config import GPConfig
 from bipednav_cli.gp.kernels import gram
 from bipednav_cli.gp.model import bucket_size, pad_data
@@ -250,8 +251,10 @@ def test_add_nothing_changes_nothing(terrain, fitted):
     assert np.array_equal(gp.predict(X_query).mean, before.mean)
 
 
-def test_growing_data_compiles_a_bounded_number_of_times(terrain):
+def test_growing_data_compiles_a_bounded_number_of_times(terrain, monkeypatch):
     X, z, X_query = terrain
+    # executables are shared process-wide: start from none, whatever ran before
+    monkeypatch.setattr(regressor_module._Compiled, "_executables", {})
     rng = np.random.default_rng(1)
     X_more = rng.uniform(0.0, 20.0, (200, 2))
     gp = TerrainGP(_config("rbf"), EXTENT_M, SEED)
@@ -274,6 +277,23 @@ def test_growing_data_compiles_a_bounded_number_of_times(terrain):
     assert bucket_size(gp.n_train) in buckets and gp.timings.compiles == gp2_start
     t = gp.timings
     assert t.compiles > 0 and t.compile_s > 0 and t.fit_s >= 0 and t.predict_s >= 0
+
+
+def test_a_second_gp_reuses_the_first_ones_executables(terrain, monkeypatch):
+    """Executables are shared by the process's GPs: a second GP of the same configuration on
+    the same shapes compiles nothing and computes the same numbers."""
+    X, z, X_query = terrain
+    monkeypatch.setattr(regressor_module._Compiled, "_executables", {})
+    runs = []
+    for _ in range(2):
+        gp = TerrainGP(_config("ak"), EXTENT_M, SEED)
+        gp.fit(X[:N_PRIOR], z[:N_PRIOR], iterations=3)
+        p = gp.predict(X_query)
+        runs.append((gp.timings, np.asarray(p.mean).tobytes(), np.asarray(p.var).tobytes(), list(gp.losses)))
+    (first, *a), (second, *b) = runs
+    assert first.compiles > 0 and first.compile_s > 0
+    assert second.compiles == 0 and second.compile_s == 0.0
+    assert a == b
 
 
 # ----- sparse ------------------------------------------------------------------------------------

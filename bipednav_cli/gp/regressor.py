@@ -56,28 +56,34 @@ class Timings(NamedTuple):
 
 
 class _Compiled:
-    """Ahead-of-time compiled executables keyed by function, shapes and static arguments. Safe
-    to call from several threads: a key is compiled once, and its seconds counted once."""
+    """Ahead-of-time compiled executables keyed by function, argument structure and shapes and
+    static arguments, shared by every TerrainGP of the process (an executable depends on its key
+    alone), so a process that runs one episode after another (a benchmark's worker) compiles or
+    loads each one once. Each instance counts the executables it compiled and the seconds it
+    spent on them. Safe to call from several threads: a key is compiled once."""
+
+    _executables: dict[Any, Any] = {}
+    _lock = threading.Lock()
 
     def __init__(self) -> None:
-        self._cache: dict[Any, Any] = {}
-        self._lock = threading.Lock()
         self.seconds = 0.0
+        self._count = 0
 
     def __len__(self) -> int:
-        return len(self._cache)
+        return self._count
 
     def __call__(self, fn: Callable, *args, **static):
         leaves, tree = jax.tree_util.tree_flatten(args)
         key = (fn, tree, tuple((np.shape(x), str(getattr(x, "dtype", type(x)))) for x in leaves),
                tuple(sorted(static.items())))
-        with self._lock:
-            exe = self._cache.get(key)
+        with _Compiled._lock:
+            exe = _Compiled._executables.get(key)
             if exe is None:
                 t0 = time.perf_counter()
                 exe = fn.lower(*args, **static).compile()
                 self.seconds += time.perf_counter() - t0
-                self._cache[key] = exe
+                self._count += 1
+                _Compiled._executables[key] = exe
         return exe(*args)
 
 
