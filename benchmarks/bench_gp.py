@@ -699,7 +699,8 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="smoke run: N = 150, 300, 2 steps, 2 repeats")
     p.add_argument("--threads", type=int, default=2, help="torch threads")
     p.add_argument("--blas-threads", type=int, default=None,
-                   help="limit OpenBLAS threads (threadpoolctl) for scipy, sklearn and our LAPACK callbacks")
+                   help="limit OpenBLAS threads (threadpoolctl) for scipy, sklearn and our LAPACK callbacks "
+                        "of 1,024 rows or more (smaller ones always run on one thread)")
     p.add_argument("--peer-budget", type=float, default=20.0,
                    help="skip a peer (GPyTorch, sklearn) at a size whose step is estimated above this (s)")
     p.add_argument("--warm-limit", type=int, default=3000,

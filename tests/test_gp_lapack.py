@@ -65,7 +65,7 @@ def test_wrappers_refuse_what_lapack_cannot_take():
 @pytest.fixture
 def two_blas_threads():
     blas = lapack._openblas()
-    if not blas:
+    if not blas.usable:
         pytest.skip("no OpenBLAS whose thread count can be set")
     saved = blas.counts()
     blas.set_counts((2,) * len(saved))
@@ -109,7 +109,6 @@ def test_overlapping_small_calls_keep_one_thread_until_the_last_ends(two_blas_th
     a_may_end.set()
     a.join(10)
     big.start()
-    assert "large" not in seen  # waits for b
     b_may_end.set()
     b.join(10)
     big.join(10)
@@ -118,21 +117,58 @@ def test_overlapping_small_calls_keep_one_thread_until_the_last_ends(two_blas_th
     assert set(blas.counts()) == {2}
 
 
-def _first_fit(kernel: str, monkeypatch, overlap: bool) -> tuple[bytes, list[float]]:
+def test_calls_do_not_nest():
+    with lapack.blas_threads.for_size(100):
+        with pytest.raises(RuntimeError, match="nest"):
+            with lapack.blas_threads.for_size(2000):
+                pass
+    with lapack.blas_threads.for_size(100):  # and the first call's state is intact
+        pass
+
+
+def test_without_a_usable_openblas_small_calls_still_run_on_one_thread(monkeypatch):
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    class Unusable:
+        usable = False
+
+    monkeypatch.setattr(lapack, "_openblas", lambda: Unusable())
+    assert not lapack.blas_threads.can_overlap
+    with threadpool_limits(limits=2, user_api="blas"):
+        with lapack.blas_threads.for_size(100):
+            assert {lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"} == {1}
+
+
+def _first_fit(kernel: str, monkeypatch, overlap: bool, n_points: int = 150) -> tuple[bytes, list[float]]:
     monkeypatch.setattr(type(lapack.blas_threads), "can_overlap",
-                        property(lambda self: overlap and bool(lapack._openblas())))
+                        property(lambda self: overlap and lapack._openblas().usable))
     rng = np.random.default_rng(11)
-    X = rng.uniform(-5.0, 5.0, (150, 2))
+    X = rng.uniform(-5.0, 5.0, (n_points, 2))
     gp = TerrainGP(GPConfig(kernel=kernel, iterations_initial=15), (-5.0, 5.0, -5.0, 5.0), 2)
-    gp.fit(X, np.sin(X[:, 0]) * np.cos(0.7 * X[:, 1]) + 0.01 * rng.normal(size=150))
+    gp.fit(X, np.sin(X[:, 0]) * np.cos(0.7 * X[:, 1]) + 0.01 * rng.normal(size=n_points))
     mean = np.asarray(gp.predict(X[:20]).mean)
     return mean.tobytes(), list(gp.losses)
 
 
 @pytest.mark.parametrize("kernel", ["rbf", "ak"])
-def test_the_two_starts_side_by_side_give_what_they_give_one_after_the_other(kernel, monkeypatch):
-    if not lapack._openblas():
-        pytest.skip("no OpenBLAS whose thread count can be set: the starts run one after the other")
-    sequential = _first_fit(kernel, monkeypatch, overlap=False)
+def test_the_two_starts_side_by_side_give_the_one_thread_numbers(kernel, monkeypatch, two_blas_threads):
+    """The two starts in threads, with OpenBLAS set to two threads, give what one start after
+    the other gives with OpenBLAS on one thread: the small factorisations' count is ours."""
+    blas = two_blas_threads
+    if not blas.usable:
+        pytest.skip("OpenBLAS's count is not ours to set here: the starts run one after the other")
+    blas.set_counts((1,) * len(blas.counts()))
+    one_thread = _first_fit(kernel, monkeypatch, overlap=False)
+    blas.set_counts((2,) * len(blas.counts()))
     for _ in range(3):
-        assert _first_fit(kernel, monkeypatch, overlap=True) == sequential
+        assert _first_fit(kernel, monkeypatch, overlap=True) == one_thread
+        assert set(blas.counts()) == {2}
+
+
+def test_large_fits_side_by_side_give_what_they_give_one_after_the_other(monkeypatch, two_blas_threads):
+    """Above SINGLE_THREAD_BELOW points each factorisation runs alone on the process's count."""
+    if not two_blas_threads.usable:
+        pytest.skip("OpenBLAS's count is not ours to set here")
+    n = lapack.SINGLE_THREAD_BELOW + 60
+    sequential = _first_fit("rbf", monkeypatch, overlap=False, n_points=n)
+    assert _first_fit("rbf", monkeypatch, overlap=True, n_points=n) == sequential

@@ -9,6 +9,7 @@ between retrains, and separate fit / predict / compile timings.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -55,12 +56,19 @@ class Timings(NamedTuple):
     compiles: int
 
 
+def _leaf_type(x: Any) -> tuple:
+    """What an executable fixes about one argument: shape, dtype and weak typing."""
+    weak = getattr(x, "weak_type", isinstance(x, (bool, int, float, complex)))
+    return np.shape(x), str(getattr(x, "dtype", type(x))), bool(weak)
+
+
 class _Compiled:
-    """Ahead-of-time compiled executables keyed by function, argument structure and shapes and
-    static arguments, shared by every TerrainGP of the process (an executable depends on its key
-    alone), so a process that runs one episode after another (a benchmark's worker) compiles or
-    loads each one once. Each instance counts the executables it compiled and the seconds it
-    spent on them. Safe to call from several threads: a key is compiled once."""
+    """Ahead-of-time compiled executables shared by every TerrainGP of the process, keyed by
+    function, argument structure and leaf types (`_leaf_type`), static arguments and the JAX
+    settings tracing reads (x64, default device), so a process that runs one episode after
+    another (a benchmark's worker) compiles or loads each one once. Each instance counts the
+    executables it compiled and the seconds it spent on them. Safe to use from several
+    threads: a key is compiled once."""
 
     _executables: dict[Any, Any] = {}
     _lock = threading.Lock()
@@ -72,10 +80,12 @@ class _Compiled:
     def __len__(self) -> int:
         return self._count
 
-    def __call__(self, fn: Callable, *args, **static):
+    def bind(self, fn: Callable, *args, **static) -> Callable[[], Any]:
+        """`fn(*args, **static)` compiled here, in the calling thread (whose JAX settings the
+        trace reads), as a call without arguments that may run on any thread."""
         leaves, tree = jax.tree_util.tree_flatten(args)
-        key = (fn, tree, tuple((np.shape(x), str(getattr(x, "dtype", type(x)))) for x in leaves),
-               tuple(sorted(static.items())))
+        key = (fn, tree, tuple(_leaf_type(x) for x in leaves), tuple(sorted(static.items())),
+               bool(jax.config.jax_enable_x64), str(jax.config.jax_default_device))
         with _Compiled._lock:
             exe = _Compiled._executables.get(key)
             if exe is None:
@@ -84,7 +94,10 @@ class _Compiled:
                 self.seconds += time.perf_counter() - t0
                 self._count += 1
                 _Compiled._executables[key] = exe
-        return exe(*args)
+        return functools.partial(exe, *args)
+
+    def __call__(self, fn: Callable, *args, **static):
+        return self.bind(fn, *args, **static)()
 
 
 class TerrainGP:
@@ -230,12 +243,12 @@ class TerrainGP:
         c0 = self._compiled.seconds
         if iterations > 0:
             fit_data = self._fit_data(data)
-            if len(starts) == 1 or not blas_threads.can_overlap:
-                results = [self._fit_from(start, fit_data, Z, iterations) for start in starts]
+            fits = [self._fit_from(start, fit_data, Z, iterations) for start in starts]
+            if len(fits) == 1 or not blas_threads.can_overlap:
+                results = [run() for run in fits]
             else:
-                with ThreadPoolExecutor(len(starts), thread_name_prefix="bipednav-fit") as pool:
-                    results = list(pool.map(
-                        lambda start: jax.block_until_ready(self._fit_from(start, fit_data, Z, iterations)), starts))
+                with ThreadPoolExecutor(len(fits), thread_name_prefix="bipednav-fit") as pool:
+                    results = list(pool.map(lambda run: jax.block_until_ready(run()), fits))
             # The likelihood of sparse terrain samples has an optimum that calls the bumps noise
             # beside the one that fits them, and which start reaches which depends on kernel and
             # data; the objective told them apart in every case measured (bench_maps, tests).
@@ -248,16 +261,16 @@ class TerrainGP:
         jax.block_until_ready(self._post)
         self._fit_s += time.perf_counter() - t0 - (self._compiled.seconds - c0)
 
-    def _fit_from(self, start: GPModel, data: TrainData, Z, iterations: int) -> FitResult:
+    def _fit_from(self, start: GPModel, data: TrainData, Z, iterations: int) -> Callable[[], FitResult]:
         """One fit from `start` with the configured optimiser, `iterations` its steps (Adam) or
-        its iteration cap (L-BFGS)."""
+        its iteration cap (L-BFGS), compiled (`_Compiled.bind`) and ready to run."""
         c = self.config
         if c.optimizer == "lbfgs":
-            return self._compiled(fit_lbfgs, start, data, Z, max_iterations=iterations,
-                                  tolerance_grad=c.lbfgs_tolerance_grad,
-                                  tolerance_change=c.lbfgs_tolerance_change)
-        return self._compiled(fit, start, data, Z, iterations=iterations, lr_hyper=c.lr_hyper,
-                              lr_mlp=c.lr_mlp)
+            return self._compiled.bind(fit_lbfgs, start, data, Z, max_iterations=iterations,
+                                       tolerance_grad=c.lbfgs_tolerance_grad,
+                                       tolerance_change=c.lbfgs_tolerance_change)
+        return self._compiled.bind(fit, start, data, Z, iterations=iterations, lr_hyper=c.lr_hyper,
+                                   lr_mlp=c.lr_mlp)
 
     def _fit_data(self, data: TrainData) -> TrainData:
         """The data the hyperparameters are fitted on: all of it (`data`, the conditioning set,
