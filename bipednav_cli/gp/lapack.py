@@ -50,26 +50,29 @@ def _routine(name: str):
     return ctypes.CFUNCTYPE(None, *_SIGNATURES[name])(address)
 
 
-def _fortran_matrix(a: np.ndarray) -> None:
+def _upper_in_place(name: str, a: np.ndarray) -> int:
+    """LAPACK routine `name` (uplo = 'U', n, a, lda = n, info) on the square float64 Fortran-order
+    matrix `a`, in place; returns info. An empty matrix is left alone (info 0)."""
     if a.dtype != np.float64 or a.ndim != 2 or a.shape[0] != a.shape[1] or not a.flags.f_contiguous:
         raise ValueError("LAPACK wants a square float64 matrix in Fortran order")
     if not a.flags.writeable:
         raise ValueError("LAPACK works in place: the matrix must be writable")
+    if a.shape[0] == 0:
+        return 0
+    n = ctypes.c_int(a.shape[0])
+    info = ctypes.c_int(0)
+    _routine(name)(b"U", ctypes.byref(n), a.ctypes.data, ctypes.byref(n), ctypes.byref(info))
+    return info.value
 
 
 def potrf_upper(a: np.ndarray) -> int:
     """A = U^T U in place (`lapack.dpotrf(a, lower=0, clean=1, overwrite_a=1)`): the upper
     triangle of `a` becomes U and its strict lower triangle zero. Returns LAPACK's info (0 on
     success, k > 0 where the leading minor of order k is not positive definite)."""
-    _fortran_matrix(a)
-    if a.shape[0] == 0:
-        return 0
-    n = ctypes.c_int(a.shape[0])
-    info = ctypes.c_int(0)
-    _routine("dpotrf")(b"U", ctypes.byref(n), a.ctypes.data, ctypes.byref(n), ctypes.byref(info))
+    info = _upper_in_place("dpotrf", a)
     for j in range(a.shape[0] - 1):
         a[j + 1:, j] = 0.0
-    return info.value
+    return info
 
 
 def potrs_upper(u: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -95,13 +98,7 @@ def potrs_upper(u: np.ndarray, b: np.ndarray) -> np.ndarray:
 def potri_upper(u: np.ndarray) -> int:
     """(U^T U)^-1 in place of U's upper triangle (`lapack.dpotri(u, lower=0, overwrite_c=1)`);
     the strict lower triangle is left as it was. Returns LAPACK's info."""
-    _fortran_matrix(u)
-    if u.shape[0] == 0:
-        return 0
-    n = ctypes.c_int(u.shape[0])
-    info = ctypes.c_int(0)
-    _routine("dpotri")(b"U", ctypes.byref(n), u.ctypes.data, ctypes.byref(n), ctypes.byref(info))
-    return info.value
+    return _upper_in_place("dpotri", u)
 
 
 class _OpenBLAS:
