@@ -217,6 +217,33 @@ def test_flood_fill_agrees_with_the_terrain_feasibility_test():
     assert connected_on_grid(ring, (-3.0, -3.0), (4.0, -4.0), Z_SAFE)
 
 
+def test_flood_fill_labels_are_cached_per_map_and_z_safe_for_read_only_grids_only():
+    from bipednav_cli.planning import geometry
+
+    ring = ring_terrain()
+    first = geometry._component_labels(ring, ring.shape, Z_SAFE)
+    assert geometry._component_labels(ring, ring.shape, Z_SAFE) is first
+    assert not first.flags.writeable
+    higher = geometry._component_labels(ring, ring.shape, 10.0)
+    assert higher is not first and higher.max() == 1  # everything free: one component
+    assert geometry._component_labels(ring, ring.shape, Z_SAFE) is first
+
+    class NoLookup:
+        """The ring's heights without a read-only grid: may change, so nothing is cached."""
+
+        extent_m, shape = ring.extent_m, ring.shape
+
+        def height(self, xy):
+            return ring.height(xy)
+
+    plain = NoLookup()
+    again = geometry._component_labels(plain, ring.shape, Z_SAFE)
+    assert again is not geometry._component_labels(plain, ring.shape, Z_SAFE)
+    assert np.array_equal(again, first)
+    assert not connected_on_grid(plain, (-3.0, -3.0), (2.0, 2.0), Z_SAFE)
+    assert connected_on_grid(plain, (-3.0, -3.0), (4.0, -4.0), Z_SAFE)
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     st.lists(st.tuples(st.floats(-10, 10), st.floats(-10, 10)), min_size=1, max_size=300),

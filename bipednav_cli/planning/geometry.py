@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+import weakref
 
 import numpy as np
 
@@ -198,6 +199,32 @@ def grid_nodes(extent_m: tuple[float, float, float, float], shape: tuple[int, in
     return np.stack([xx, yy], axis=-1)
 
 
+_LABELS: "weakref.WeakKeyDictionary[object, dict[float, np.ndarray]]" = weakref.WeakKeyDictionary()
+"""Component labels of the maps whose nodes cannot change (they hand the compiled look-ups a
+read-only `grid_lookup`), per z_safe: the planners of an epoch share the map's flood fill."""
+
+
+def _component_labels(height_map: GriddedHeightMap, shape: tuple[int, int], z_safe: float) -> np.ndarray:
+    """8-connected component labels (scipy.ndimage.label) of the nodes with height <= z_safe,
+    cached for a map with a `grid_lookup` (read-only nodes), computed afresh for any other."""
+    from scipy.ndimage import label
+
+    per_map = None
+    if getattr(height_map, "grid_lookup", None) is not None:
+        try:
+            per_map = _LABELS.setdefault(height_map, {})
+        except TypeError:  # not weakly referable or not hashable: no cache
+            per_map = None
+        if per_map is not None and float(z_safe) in per_map:
+            return per_map[float(z_safe)]
+    free = np.asarray(height_map.height(grid_nodes(height_map.extent_m, shape))) <= z_safe
+    labels, _ = label(free, structure=np.ones((3, 3), dtype=bool))
+    labels.flags.writeable = False
+    if per_map is not None:
+        per_map[float(z_safe)] = labels
+    return labels
+
+
 def connected_on_grid(
     height_map: GriddedHeightMap, start_xy: np.ndarray, goal_xy: np.ndarray, z_safe: float
 ) -> bool:
@@ -214,12 +241,8 @@ def connected_on_grid(
     nodes, so one of them is free, and it is a corner of both cells. By induction the start
     cell's component is the goal cell's component.
     """
-    from scipy.ndimage import label
-
     shape = tuple(int(v) for v in height_map.shape)
-    nodes = grid_nodes(height_map.extent_m, shape)
-    free = np.asarray(height_map.height(nodes)) <= z_safe
-    labels, _ = label(free, structure=np.ones((3, 3), dtype=bool))
+    labels = _component_labels(height_map, shape, z_safe)
 
     def components(xy: np.ndarray) -> set[int]:
         x_min, x_max, y_min, y_max = height_map.extent_m
