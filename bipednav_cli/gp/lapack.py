@@ -50,11 +50,15 @@ def _routine(name: str):
     return ctypes.CFUNCTYPE(None, *_SIGNATURES[name])(address)
 
 
+def _check_square(a: np.ndarray) -> None:
+    if a.dtype != np.float64 or a.ndim != 2 or a.shape[0] != a.shape[1] or not a.flags.f_contiguous:
+        raise ValueError("LAPACK wants a square float64 matrix in Fortran order")
+
+
 def _upper_in_place(name: str, a: np.ndarray) -> int:
     """LAPACK routine `name` (uplo = 'U', n, a, lda = n, info) on the square float64 Fortran-order
     matrix `a`, in place; returns info. An empty matrix is left alone (info 0)."""
-    if a.dtype != np.float64 or a.ndim != 2 or a.shape[0] != a.shape[1] or not a.flags.f_contiguous:
-        raise ValueError("LAPACK wants a square float64 matrix in Fortran order")
+    _check_square(a)
     if not a.flags.writeable:
         raise ValueError("LAPACK works in place: the matrix must be writable")
     if a.shape[0] == 0:
@@ -78,9 +82,7 @@ def potrf_upper(a: np.ndarray) -> int:
 def potrs_upper(u: np.ndarray, b: np.ndarray) -> np.ndarray:
     """x = (U^T U)^-1 b for one right-hand side b (`lapack.dpotrs(u, b, lower=0)[0]`); b is
     left as it was."""
-    if (u.dtype != np.float64 or u.ndim != 2 or u.shape[0] != u.shape[1]
-            or not u.flags.f_contiguous):
-        raise ValueError("LAPACK wants a square float64 factor in Fortran order")
+    _check_square(u)
     x = np.array(b, dtype=np.float64, copy=True)
     if x.shape != (u.shape[0],):
         raise ValueError(f"a right-hand side of shape {x.shape} for a factor of {u.shape}")
@@ -150,8 +152,7 @@ class _OpenBLAS:
 
 @functools.cache
 def _openblas() -> _OpenBLAS:
-    import scipy.linalg  # noqa: F401  (loads SciPy's OpenBLAS, so that it is found)
-
+    """The process's `_OpenBLAS` (SciPy's OpenBLAS is loaded with `cython_lapack`, above)."""
     return _OpenBLAS()
 
 

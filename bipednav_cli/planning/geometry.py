@@ -209,18 +209,17 @@ def _component_labels(height_map: GriddedHeightMap, shape: tuple[int, int], z_sa
     cached for a map with a `grid_lookup` (read-only nodes), computed afresh for any other."""
     from scipy.ndimage import label
 
-    per_map = None
+    per_map: dict[float, np.ndarray] = {}  # thrown away unless the map's labels are kept
     if getattr(height_map, "grid_lookup", None) is not None:
         try:
-            per_map = _LABELS.setdefault(height_map, {})
+            per_map = _LABELS.setdefault(height_map, per_map)
         except TypeError:  # not weakly referable or not hashable: no cache
-            per_map = None
-        if per_map is not None and float(z_safe) in per_map:
-            return per_map[float(z_safe)]
-    free = np.asarray(height_map.height(grid_nodes(height_map.extent_m, shape))) <= z_safe
-    labels, _ = label(free, structure=np.ones((3, 3), dtype=bool))
-    labels.flags.writeable = False
-    if per_map is not None:
+            pass
+    labels = per_map.get(float(z_safe))
+    if labels is None:
+        free = np.asarray(height_map.height(grid_nodes(height_map.extent_m, shape))) <= z_safe
+        labels, _ = label(free, structure=np.ones((3, 3), dtype=bool))
+        labels.flags.writeable = False
         per_map[float(z_safe)] = labels
     return labels
 
