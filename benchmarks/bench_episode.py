@@ -3,8 +3,8 @@ of the full kernel study, with the time split.
 
 Figures:
 * one full episode per terrain (Attentive Kernel, pipm backend, default model-error GP, seed 0
-  by default) on the paper's terrains (found through BIPEDNAV_TERRAIN_PATH) or, without them,
-  the embedded ones, each run as a user runs it: `bipednav simulate --terrain NAME` in a fresh
+  by default) on the paper's terrains (shipped in terrains/; the embedded ones where a checkout
+  lacks them), each run as a user runs it: `bipednav simulate --terrain NAME` in a fresh
   process, first with empty persistent compilation caches (cold: every executable compiled, the
   GP's by JAX and the planners' grid look-ups by numba), then again with the caches the first
   run filled (warm: loaded). Per run: outcome, steps, the

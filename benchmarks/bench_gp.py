@@ -1,4 +1,4 @@
-"""Speed of the JAX GP core against peers measured in the same run (DESIGN.md rule 12).
+"""Speed of the JAX GP core against peers measured in the same run.
 
 For each training-set size N and kernel (rbf, nn, ak) it times
 

@@ -1,4 +1,4 @@
-"""A whole GP fit, ours against GPyTorch's, to the same tolerance (DESIGN.md rule 12).
+"""A whole GP fit, ours against GPyTorch's, to the same tolerance.
 
 For each training-set size N and kernel (rbf, ak) on bench_gp's synthetic mapping data, from
 bench_gp's initial models (lengthscale 0.1, unit amplitude and noise; the Attentive Kernel's

@@ -1,4 +1,4 @@
-"""Speed and accuracy of the model-error pipeline, with scikit-learn as the GP peer (DESIGN.md rule 12).
+"""Speed and accuracy of the model-error pipeline, with scikit-learn as the GP peer.
 
 1. Dataset: `generate_dataset` of `--samples` step pairs (default 2,000) on `--jobs` worker
    processes (default: every core) for `--backend` (pipm: the exact point mass; mujoco: the

@@ -1,4 +1,4 @@
-"""Speed of the RRT* planners against OMPL's RRT*, measured in the same run (DESIGN.md rule 12).
+"""Speed of the RRT* planners against OMPL's RRT*, measured in the same run.
 
 For every terrain two queries are planned, each by our locomotion-aware planner, by a plain
 RRT* built on our core, and by OMPL's C++ RRT* (the PyPI wheel, `pip install ompl`):
@@ -34,7 +34,7 @@ OMPL runs one process per seed (`ompl.util.RNG.setSeed(seed)` before any planner
 process plans every OMPL query of the seed, and is run right after our planners did the same
 seed's queries, so a burst of load on the shared machine hits both sides.
 
-    .venv/bin/python benchmarks/bench_planning.py                 # 6 terrains, 5 seeds (~3 min)
+    .venv/bin/python benchmarks/bench_planning.py                 # 6 terrains, 5 seeds (about 2 min)
     .venv/bin/python benchmarks/bench_planning.py --quick         # 2 terrains, 2 seeds (< 1 min)
     .venv/bin/python benchmarks/bench_planning.py --seeds 10 --terrains hills ridge --json out.json
 """

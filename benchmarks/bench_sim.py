@@ -1,5 +1,5 @@
 """Speed of the full-order MuJoCo backend against the reduced-order pipm backend, measured in the
-same run (DESIGN.md rule 12).
+same run.
 
 Figures (medians over `--repeats` runs, one process, one core's worth of work):
 * the MuJoCo real-time factor, simulated s / wall s, of `execute` on a 100-step plan (straight

@@ -171,11 +171,15 @@ def _fake_job(job: sweep_worker.RunJob) -> RunOutput:
     return RunOutput(job.run_id, row, {"run.json": b"{}\n"}, None)
 
 
+PAPER_TINY = tuple(o for o in TINY if not o.startswith("retrain_every="))
+"""TINY without the cadence, which the paper protocol's schedule sets (and so refuses)."""
+
+
 def test_paper_protocol_raises_the_retrain_frequency_until_enough_runs_succeed(tmp_path):
-    spec = SweepSpec(kernels=("ak", "rbf"), terrains=("hills",), seeds=3, protocol="paper", overrides=TINY)
+    spec = SweepSpec(kernels=("ak", "rbf"), terrains=("hills",), seeds=3, protocol="paper", overrides=PAPER_TINY)
     sw = Sweep(spec)
     assert sw.required_successes == 3
-    spec2 = SweepSpec(kernels=("ak", "rbf"), terrains=("hills",), seeds=4, protocol="paper", overrides=TINY)
+    spec2 = SweepSpec(kernels=("ak", "rbf"), terrains=("hills",), seeds=4, protocol="paper", overrides=PAPER_TINY)
     out = tmp_path / "paper"
     sw2 = Sweep(spec2)
     summary = run_sweep(sw2, out, InProcessExecutor(), open_sweep(sw2, out, resume=False), job_fn=_fake_job)
@@ -442,6 +446,9 @@ def test_more_seeds_extend_a_fixed_sweep_and_keep_its_runs(baseline, tmp_path, c
     (["benchmark", "--jobs", "0"], "--jobs must be at least 1"),
     (["benchmark", "--address", "1.2.3.4:6379"], "--address is for --executor ray only"),
     (["benchmark", "--set", "gp.kernal=ak"], "unknown config key 'gp.kernal'"),
+    (["benchmark", "--set", "gp.kernel=rbf"], "'gp.kernel' has no effect in a benchmark: its kernels are the --kernel axis"),
+    (["benchmark", "--protocol", "paper", "--set", "retrain_every=10"],
+     "'retrain_every' has no effect under --protocol paper: its schedule sets the cadence"),
     (["report", "{tmp}/missing"], "no such folder"),
     (["report", "{tmp}"], "holds no run records"),
     (["report", "{tmp}", "--format", "docx"], "unknown format 'docx'"),

@@ -167,6 +167,16 @@ def test_simulate_bad_input_is_one_line(argv, message, tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+def test_the_config_files_kernel_holds_without_kernel(tmp_path, capsys):
+    """--kernel defaults to the config's gp.kernel: a file's kernel is used (here refused as
+    unknown), not silently replaced by ak."""
+    cfg = tmp_path / "k.yaml"
+    cfg.write_text("gp:\n  kernel: matern\n")
+    code, _, stderr = run_cli(["simulate", "--config", str(cfg), "--out", str(tmp_path / "x")], capsys)
+    assert code == 1 and "unknown kernel 'matern'" in stderr and len(stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
+
+
 def test_malformed_yaml_is_one_line(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text("gp: [unclosed\n")

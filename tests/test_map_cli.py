@@ -200,9 +200,18 @@ def test_malformed_yaml(tmp_path, capsys):
     assert code == 1 and "malformed YAML" in err
 
 
-def test_usage_error_exits_2(capsys):
-    code, _, _ = run_cli(["map", "--samples", "many"], capsys)
-    assert code == 2
+@pytest.mark.parametrize("argv, needle, command", [
+    (["map", "--samples", "many", "--out", "x"], "Invalid value for '--samples'", "bipednav map --help"),
+    (["plan", "--bogus"], "No such option: --bogus", "bipednav plan --help"),
+    (["terrains", "show", "hills"], "Missing option '--out'", "bipednav terrains show --help"),
+    (["nosuch"], "No such command 'nosuch'", "bipednav --help"),
+])
+def test_usage_error_is_one_line_and_exits_2(capsys, argv, needle, command):
+    code, out, err = run_cli(argv, capsys)
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ")
+    assert needle in lines[0] and f"(see '{command}')" in lines[0]
 
 
 def test_version(capsys):

@@ -53,14 +53,15 @@ _register()
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: domain errors become `error: ...` on stderr and exit code 1."""
+    """Console entry point: domain errors become `error: ...` on stderr and exit code 1; usage
+    errors one such line (naming the command's --help) and exit code 2."""
     from ..runtime import enable_compilation_cache, enable_float64, keep_freed_memory
 
     keep_freed_memory()
     enable_float64()
     enable_compilation_cache()
     try:
-        app(args=argv, standalone_mode=False)
+        app(args=argv, prog_name="bipednav", standalone_mode=False)
     except BipednavError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(1)
@@ -73,8 +74,13 @@ def main(argv: list[str] | None = None) -> None:
         typer.echo("error: aborted", err=True)
         sys.exit(1)
     except typer.TyperException as exc:  # usage errors arrive here in non-standalone mode
-        show = getattr(exc, "show", None)
-        if show is None:
+        message = getattr(exc, "format_message", None)
+        if message is None:
             raise
-        show()
+        typer.echo(f"error: {message()} (see {_help_hint(getattr(exc, 'ctx', None))})", err=True)
         sys.exit(getattr(exc, "exit_code", 2))
+
+
+def _help_hint(ctx) -> str:
+    """'bipednav SUBCOMMAND --help' for the command a usage error arose in."""
+    return f"'{ctx.command_path if ctx is not None else 'bipednav'} --help'"

@@ -52,7 +52,7 @@ ModelError = Annotated[
                                        "point mass), zero, or a model.json/model.npz path (for a backend the "
                                        "model-error GP perturbs)."),
 ]
-Kernel = Annotated[str, typer.Option("--kernel", help="Terrain GP kernel (an unknown name lists the registry's).")]
+Kernel = Annotated[Optional[str], typer.Option("--kernel", help="Terrain GP kernel (default: the config's gp.kernel, ak; an unknown name lists the registry's).")]
 Video = Annotated[
     Optional[Path],
     typer.Option("--video", help="Write a video of the walk (.gif, or .mp4 with imageio-ffmpeg), "

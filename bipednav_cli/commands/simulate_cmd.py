@@ -13,7 +13,7 @@ def simulate_command(
     *,
     terrain: TerrainName = "hills",
     rescale_elevation: RescaleElevation = False,
-    kernel: Kernel = "ak",
+    kernel: Kernel = None,
     backend: Backend = None,
     retrain_every: Annotated[Optional[int], typer.Option("--retrain-every", help="Steps between GP retrains; 0 = at each local waypoint (default 20).")] = None,
     model_error: ModelError = None,
@@ -38,8 +38,10 @@ def simulate_command(
     from ..sim import check_backend_options
     from .terrain_notice import load_terrain
 
-    KERNELS.get(kernel)
-    flags = [f"gp.kernel={kernel}"]
+    flags = []
+    if kernel is not None:
+        KERNELS.get(kernel)
+        flags.append(f"gp.kernel={kernel}")
     if backend is not None:
         flags.append(f"backend={backend}")
     if retrain_every is not None:
@@ -56,9 +58,10 @@ def simulate_command(
         raise BipednavError(problem)
     check_writable(out)
     console = Console(stderr=True)
-    with console.status(f"{terr.name} / {kernel}: planning epoch 0") as status:
+    label = f"{terr.name} / {cfg.gp.kernel}"
+    with console.status(f"{label}: planning epoch 0") as status:
         def on_epoch(row: dict) -> None:
-            status.update(f"{terr.name} / {kernel}: epoch {row['epoch'] + 1}, {row['steps'] + row['steps_walked']} steps, "
+            status.update(f"{label}: epoch {row['epoch'] + 1}, {row['steps'] + row['steps_walked']} steps, "
                           f"{row['n_train']} samples, env error {row['env_error_sum_m']:.1f} m")
 
         result = run_episode(terr, cfg, seed, start=start, goal=goal, on_epoch=on_epoch, video=video)

@@ -73,7 +73,7 @@ FIT_POINTS = 600
 BUCKETS_PER_OCTAVE = 2
 """Training-set size buckets per doubling (`GPConfig.buckets_per_octave`): the data grow through
 every size from 500 to a few thousand, and each bucket compiles the posterior and the prediction
-again (about a second each), while padding by up to 41 % costs far less at these sizes."""
+again (about a second each), while padding by up to 50 % costs far less at these sizes."""
 
 
 def _global_defaults() -> GlobalPlannerConfig:

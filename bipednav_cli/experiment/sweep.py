@@ -22,7 +22,7 @@ from typing import Any
 from ..config import given_keys, merge, refuse_ineffective, to_dict
 from ..errors import ConfigError
 from ..terrain import Terrain, load_named
-from .sweep_scheduler import PAPER_SCHEDULE, PROTOCOLS, REQUIRED_SUCCESSES
+from .sweep_scheduler import PAPER_SCHEDULE, PROTOCOLS, REQUIRED_SUCCESSES, SweepProtocol
 from .sweep_worker import RunJob
 
 
@@ -51,7 +51,7 @@ class Sweep:
 
     def __init__(self, spec: SweepSpec) -> None:
         from ..gp.kernels import KERNELS
-        from .episode import EpisodeConfig, ineffective_rules
+        from .episode import EpisodeConfig
 
         if spec.seeds < 1:
             raise ConfigError("--seeds must be at least 1")
@@ -67,7 +67,7 @@ class Sweep:
         self.spec = spec
         config_file = Path(spec.config_file) if spec.config_file else None
         self.base_config = merge(EpisodeConfig(), config_file, list(spec.overrides))
-        refuse_ineffective(given_keys(config_file, list(spec.overrides)), ineffective_rules(self.base_config))
+        refuse_ineffective(given_keys(config_file, list(spec.overrides)), sweep_rules(self.base_config, self.protocol))
         self.terrains: dict[str, Terrain] = {name: load_named(name, rescale=spec.rescale_elevation)
                                              for name in spec.terrains}
         labels = [run_label(name) for name in spec.terrains]
@@ -111,6 +111,17 @@ class Sweep:
         """Every job the sweep may run, in job order (kernel, terrain, variant, level, seed)."""
         return [self.job(k, t, s, lv, v) for k in self.spec.kernels for t in self.spec.terrains
                 for v in range(len(self.variants)) for lv in range(len(self.cadences)) for s in range(self.spec.seeds)]
+
+
+def sweep_rules(config, protocol: SweepProtocol) -> dict[str, str]:
+    """The episode's `ineffective_rules`, and the keys a sweep sets itself: the kernel (the
+    `--kernel` axis) and, under an adaptive protocol, the cadence (its schedule's)."""
+    from .episode import ineffective_rules
+
+    rules = {**ineffective_rules(config), "gp.kernel": "in a benchmark: its kernels are the --kernel axis"}
+    if protocol.adaptive:
+        rules["retrain_every"] = f"under --protocol {protocol.name}: its schedule sets the cadence"
+    return rules
 
 
 UNVARIED = ("gp.kernel", "retrain_every")
