@@ -36,10 +36,25 @@ def git_revision() -> str | None:
     return f"{rev}-dirty" if dirty else rev
 
 
+def cpu_model() -> str:
+    """The processor's model name (Linux's /proc/cpuinfo, else `platform.processor()`, else "")."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and value.strip():
+                return value.strip()
+    except OSError:
+        pass
+    return platform.processor() or ""
+
+
 def provenance() -> dict[str, Any]:
-    """versions, git revision and host of this process, for a result's JSON record."""
+    """versions, git revision and host of this process, for a result's JSON record. The CPU is
+    part of it: XLA compiles for the host's vector units and NumPy picks its loops by them, so
+    another processor may round some results differently in the last bit."""
     return {
         "versions": package_versions(),
         "git_revision": git_revision(),
-        "host": {"name": platform.node(), "machine": platform.machine(), "cpu_count": os.cpu_count()},
+        "host": {"name": platform.node(), "machine": platform.machine(), "cpu": cpu_model(),
+                 "cpu_count": os.cpu_count()},
     }

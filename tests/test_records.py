@@ -101,3 +101,18 @@ def test_summary_row_flattens_a_run_record_in_column_order():
     row = summary_row(record)
     assert tuple(row) == SUMMARY_COLUMNS
     assert (row["terrain"], row["fit_time_s"], row["predict_time_s"], row["epochs"]) == ("ridge", 1.5, 0.25, 4)
+
+
+def test_provenance_names_the_processor(tmp_path, monkeypatch):
+    from bipednav_cli import provenance
+
+    host = provenance.provenance()["host"]
+    assert set(host) == {"name", "machine", "cpu", "cpu_count"} and isinstance(host["cpu"], str)
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("processor\t: 0\nmodel name\t: Test CPU 9000\nflags\t\t: fpu\n")
+    real_path = provenance.Path
+    monkeypatch.setattr(provenance, "Path", lambda p: cpuinfo if p == "/proc/cpuinfo" else real_path(p))
+    assert provenance.cpu_model() == "Test CPU 9000"
+    monkeypatch.setattr(provenance, "Path", lambda p: tmp_path / "missing")
+    monkeypatch.setattr(provenance.platform, "processor", lambda: "fallback")
+    assert provenance.cpu_model() == "fallback"
