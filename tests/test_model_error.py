@@ -170,6 +170,9 @@ def test_a_shipped_model_loads_with_numpy_alone_and_predicts_its_json_on_its_hel
     # The targets for the shipped models: at most 10 % held-out error, under 2 % falls.
     assert meta["heldout_ratio"] <= 0.10 and meta["fall_share"] < 0.02
     assert len(meta["heldout"]["features"]) == meta["n_heldout"]
+    # The metadata were computed on the machine that trained the model; another processor's BLAS
+    # rounds the held-out predictions differently in the last bits (3e-12 relative seen on an AMD
+    # EPYC against an Intel-made file), far below what a wrong or differently loaded model gives.
     script = (
         "import json, sys; sys.modules['jax'] = None\n"
         "import numpy as np\n"
@@ -177,8 +180,8 @@ def test_a_shipped_model_loads_with_numpy_alone_and_predicts_its_json_on_its_hel
         f"m = shipped_model({name!r})\n"
         "h = m.metadata['heldout']\n"
         "mae = float(np.mean(np.abs(m.predict(np.array(h['features'])) - np.array(h['abs_deviation_m']))))\n"
-        "assert abs(mae - m.metadata['heldout_mae_m']) <= 1e-12 * m.metadata['heldout_mae_m'], mae\n"
-        "assert abs(mae / m.metadata['mean_abs_perturbation_m'] - m.metadata['heldout_ratio']) < 1e-12\n"
+        "assert abs(mae - m.metadata['heldout_mae_m']) <= 1e-9 * m.metadata['heldout_mae_m'], mae\n"
+        "assert abs(mae / m.metadata['mean_abs_perturbation_m'] - m.metadata['heldout_ratio']) <= 1e-9 * m.metadata['heldout_ratio']\n"
         "assert 'jax' not in sys.modules or sys.modules['jax'] is None\n"
     )
     subprocess.run([sys.executable, "-c", script], check=True, cwd=Path(__file__).resolve().parents[1])
