@@ -16,12 +16,19 @@ from .errors import OutputError
 def ensure_writable_dir(path: Path) -> Path:
     """Create `path` (and parents) if needed and check that files can be written in it."""
     path = Path(path)
+    blocker = next((a for a in (path, *path.parents) if a.exists() and not a.is_dir()), None)
+    if blocker is not None:
+        what = "it" if blocker == path else str(blocker)
+        raise OutputError(f"cannot write to {path}: {what} is not a folder")
     try:
         path.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=path, prefix=".probe-", delete=True):
             pass
     except OSError as exc:
-        raise OutputError(f"cannot write to {path}: {exc.strerror or exc}") from None
+        reason = exc.strerror or str(exc)
+        if path.is_dir():
+            reason = f"no file can be created in it ({reason})"
+        raise OutputError(f"cannot write to {path}: {reason}") from None
     return path
 
 
@@ -71,13 +78,18 @@ def staged_dir(out_dir: Path) -> Iterator[Path]:
 def atomic_file(target: Path, *, mode: int = 0o644) -> Iterator[Path]:
     """Yield a temporary path in `target`'s folder; when the body succeeds, rename it onto `target`.
 
-    The folder is created if missing. A folder that cannot be written, or a target that is a
-    folder, raises `OutputError`; if the body raises, the temporary file is removed and
-    `target` is left as it was.
+    The folder is created if missing. A symbolic link is written through: the file it points to
+    is replaced, the link kept. A folder that cannot be written, or a target that is a folder
+    or anything else but a regular file (a device, a pipe), raises `OutputError`; if the body
+    raises, the temporary file is removed and `target` is left as it was.
     """
     target = Path(target)
+    if target.is_symlink():
+        target = Path(os.path.realpath(target))
     if target.is_dir():
         raise OutputError(f"cannot write to {target}: it is a folder")
+    if target.exists() and not target.is_file():
+        raise OutputError(f"cannot write to {target}: it is not a regular file")
     ensure_writable_dir(target.parent)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.partial-", dir=target.parent)
     os.close(fd)

@@ -333,6 +333,37 @@ def test_a_killed_sweep_leaves_no_worker_and_resumes(baseline, tmp_path, capsys)
     assert not [p for p in out.rglob(".*")], "no half-written file is left"
 
 
+@_LINUX_PROC
+def test_ctrl_c_stops_a_sweep_at_once_with_exit_130_and_it_resumes(baseline, tmp_path, capsys):
+    """A terminal's Ctrl-C (SIGINT to the whole process group, workers included): the sweep ends
+    within seconds, not after its running episodes, says so on one line, exits 130 and leaves
+    no worker; --resume then completes the same records."""
+    out = tmp_path / "interrupted"
+    argv = [sys.executable, "-c", _MAIN] + BASE + ["--jobs", "2", "--out", str(out)] + SETS
+    log = tmp_path / "stderr.txt"
+    proc = _start_and_wait(argv, log, lambda pids: len(_spawn_workers(pids)) == 2)
+    time.sleep(1.0)  # into the runs: past the workers' start-up
+    below = _descendants(proc.pid)
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        code = proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert code == 130
+    lines = [line for line in log.read_text().splitlines() if line.strip()]
+    assert lines[-1] == "error: interrupted" and "Traceback" not in log.read_text()
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and any(_running(p, b) for p, b in below.items()):
+        time.sleep(0.05)
+    assert not [p for p, b in below.items() if _running(p, b)], "a worker outlived the interrupted sweep"
+
+    code, stdout, err = run_cli(BASE + ["--jobs", "1", "--resume", "--out", str(out)] + SETS, capsys)
+    assert code == 0, err
+    pd.testing.assert_frame_equal(_rows(out), _rows(baseline))
+    assert _records(out) == _records(baseline)
+
+
 _THREAD_POOL = """
 import sys, threading, time
 from bipednav_cli.experiment.executors import ProcessPoolExecutor

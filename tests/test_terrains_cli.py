@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import importlib
 import os
+import stat
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -262,3 +264,26 @@ def test_unknown_name_through_main_is_one_error_line(tmp_path, capsys):
     assert len(lines) == 1
     assert lines[0].startswith("error: unknown terrain 'atlantis'; available: ")
     assert "BIPEDNAV_TERRAIN_PATH" in lines[0]
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs named pipes")
+def test_an_output_file_is_never_put_in_place_of_a_device_or_pipe_and_a_link_is_written_through(tmp_path):
+    from bipednav_cli.outputs import atomic_file
+
+    fifo = tmp_path / "pipe.png"
+    os.mkfifo(fifo)
+    result = invoke("show", "hills", "--out", str(fifo))
+    assert isinstance(result.exception, OutputError) and "not a regular file" in str(result.exception)
+    assert stat.S_ISFIFO(fifo.lstat().st_mode)
+    with pytest.raises(OutputError, match="not a regular file"):
+        with atomic_file(fifo) as tmp:
+            tmp.write_text("x")
+    assert stat.S_ISFIFO(fifo.lstat().st_mode) and [p.name for p in tmp_path.iterdir()] == ["pipe.png"]
+
+    target = tmp_path / "target.png"
+    target.write_text("old")
+    link = tmp_path / "link.png"
+    link.symlink_to(target.name)
+    with atomic_file(link) as tmp:
+        tmp.write_text("new")
+    assert link.is_symlink() and target.read_text() == "new"

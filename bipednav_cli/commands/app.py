@@ -10,6 +10,9 @@ import typer
 from .. import __version__
 from ..errors import BipednavError
 
+INTERRUPTED = 130
+"""The exit code of an interrupted command (128 + SIGINT, as a shell reports it)."""
+
 app = typer.Typer(
     name="bipednav",
     help="Compare terrain-mapping Gaussian processes and locomotion-aware planners for a biped.",
@@ -61,13 +64,15 @@ def main(argv: list[str] | None = None) -> None:
     enable_float64()
     enable_compilation_cache()
     try:
-        app(args=argv, prog_name="bipednav", standalone_mode=False)
+        # Outside standalone mode typer returns an exit code rather than raising it: an explicit
+        # typer.Exit(code), and 130 for a KeyboardInterrupt, which it turns into Exit(130).
+        code = app(args=argv, prog_name="bipednav", standalone_mode=False)
     except BipednavError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(1)
     except KeyboardInterrupt:
         typer.echo("error: interrupted", err=True)
-        sys.exit(130)
+        sys.exit(INTERRUPTED)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort:
@@ -79,6 +84,10 @@ def main(argv: list[str] | None = None) -> None:
             raise
         typer.echo(f"error: {message()} (see {_help_hint(getattr(exc, 'ctx', None))})", err=True)
         sys.exit(getattr(exc, "exit_code", 2))
+    if isinstance(code, int) and code != 0:
+        if code == INTERRUPTED:
+            typer.echo("error: interrupted", err=True)
+        sys.exit(code)
 
 
 def _help_hint(ctx) -> str:

@@ -56,6 +56,7 @@ from pathlib import Path
 from typing import Any, Callable, Protocol
 
 from ..errors import BipednavError
+from ..process_pool import stop_pool
 from ..registry import Registry
 
 PROJECT_EXTRA = "bipednav[ray]"
@@ -180,9 +181,11 @@ def _worker_init(parent_pid: int | None = None, death_signal: bool = False) -> N
     """Set up a worker process: the CLI's memory setting, and (given `parent_pid`) an end with
     the parent (`die_with_parent`)."""
     # The same process setting the CLI applies to itself (runtime.keep_freed_memory): speed only.
+    from ..process_pool import ignore_interrupts
     from ..runtime import keep_freed_memory
 
     keep_freed_memory()
+    ignore_interrupts()
     if parent_pid is not None:
         die_with_parent(parent_pid, death_signal=death_signal)
 
@@ -242,7 +245,11 @@ class ProcessPoolExecutor:
         return len(self._futures)
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        """Idle workers end as they would; busy ones (an interrupted sweep) are ended now."""
+        if self._futures:
+            stop_pool(self._pool)
+        else:
+            self._pool.shutdown(wait=True)
         self._futures.clear()
 
 

@@ -39,6 +39,7 @@ from scipy.stats import qmc
 from ..config import to_dict
 from ..errors import ConfigError, OutputError
 from ..outputs import atomic_file, write_json_atomic
+from ..process_pool import ignore_interrupts, stop_pool
 from ..seeding import rng, seed_sequence
 from ..sim.protocol import signed_by_foot
 from ..sim.step_pair import MEASURED_STEP, step_pair_case
@@ -228,6 +229,7 @@ _WORKER: dict[str, Any] = {}
 
 
 def _init_worker(sampler_spec: Any) -> None:
+    ignore_interrupts()
     _WORKER["sampler"] = make_sampler(sampler_spec) if isinstance(sampler_spec, str) else sampler_spec
 
 
@@ -307,7 +309,7 @@ def generate_dataset(config: DatasetConfig, work_dir: Path, *, jobs: int | None 
                 for future in concurrent.futures.as_completed(futures):
                     finish(*future.result())
             except BaseException:
-                pool.shutdown(wait=True, cancel_futures=True)
+                stop_pool(pool)
                 raise
     return _assemble(config, done, foot)
 
