@@ -533,3 +533,31 @@ def test_run_labels_are_names_or_file_stems():
 
     assert run_label("N37W112") == "N37W112" and run_label("knolls.npy") == "knolls"
     assert run_label("/data/tiles/knolls.npy") == "knolls" and run_label("tiles/N24W102.tif") == "N24W102"
+
+
+def test_report_on_damaged_records_is_one_line_or_falls_back(baseline, tmp_path, capsys):
+    """A cut runs.csv is refused with the way out; an empty one falls back to the run folders'
+    rows; a damaged epochs.csv or run.png leaves its run out of the figure, not a traceback."""
+    cut = tmp_path / "cut"
+    shutil.copytree(baseline, cut)
+    text = (cut / "runs.csv").read_text()
+    (cut / "runs.csv").write_text(text[: text.index("\n") + 40])
+    code, _, err = run_cli(["report", str(cut)], capsys)
+    assert code == 1 and len(err.strip().splitlines()) == 1 and "fields where the header has" in err
+    assert "Traceback" not in err
+
+    (cut / "runs.csv").write_text("")
+    code, out, err = run_cli(["report", str(cut)], capsys)
+    assert code == 0, err
+    full_code, full, _ = run_cli(["report", str(baseline)], capsys)
+    assert full_code == 0 and out.replace(str(cut), str(baseline)) == full
+
+    damaged = tmp_path / "damaged"
+    shutil.copytree(baseline, damaged)
+    first = sorted((damaged / "runs").iterdir())[0]
+    (first / "epochs.csv").write_bytes(bytes(range(128, 256)) * 4)
+    (first / "run.png").write_bytes(b"not a png")
+    code, _, err = run_cli(["report", str(damaged), "--format", "html", "--out", str(tmp_path / "r.html")], capsys)
+    assert code == 0 and "Traceback" not in err
+    page = (tmp_path / "r.html").read_text()
+    assert page.count("data:image/jpeg") == 1

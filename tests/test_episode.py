@@ -177,11 +177,14 @@ def test_the_config_files_kernel_holds_without_kernel(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
-def test_malformed_yaml_is_one_line(tmp_path, capsys):
+@pytest.mark.parametrize("content, message", [(b"gp: [unclosed\n", "malformed YAML"),
+                                              (b"gp:\n  kernel: \xff\xfe\n", "is not UTF-8 text")])
+def test_malformed_yaml_is_one_line(tmp_path, capsys, content, message):
     bad = tmp_path / "bad.yaml"
-    bad.write_text("gp: [unclosed\n")
+    bad.write_bytes(content)
     code, _, stderr = run_cli(["simulate", "--config", str(bad), "--out", str(tmp_path / "x")], capsys)
     assert code != 0 and stderr.strip().startswith("error:") and len(stderr.strip().splitlines()) == 1
+    assert message in stderr
 
 
 def test_a_retrain_predicts_the_map_within_its_window_and_keeps_the_rest(rolling):

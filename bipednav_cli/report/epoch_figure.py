@@ -39,7 +39,7 @@ def epoch_frame(records: SweepRecords, runs: pd.DataFrame) -> pd.DataFrame:
             continue
         try:
             frame = pd.read_csv(path)
-        except (pd.errors.EmptyDataError, pd.errors.ParserError, OSError):
+        except (pd.errors.EmptyDataError, pd.errors.ParserError, OSError, UnicodeDecodeError):
             continue
         if frame.empty or "epoch" not in frame:
             continue

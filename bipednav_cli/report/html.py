@@ -176,16 +176,20 @@ def _png_uri(data: bytes, mime: str = "image/png") -> str:
     return f"data:{mime};base64,{base64.b64encode(data).decode('ascii')}"
 
 
-def _embedded_copy(path: Path) -> bytes:
-    """A JPEG copy of a PNG, at most `EMBEDDED_WIDTH_PX` wide."""
-    from PIL import Image
+def _embedded_copy(path: Path) -> bytes | None:
+    """A JPEG copy of a PNG, at most `EMBEDDED_WIDTH_PX` wide; None for a file that is not an
+    image (a damaged run.png: its run is listed without a figure, as one without a run.png)."""
+    from PIL import Image, UnidentifiedImageError
 
-    with Image.open(path) as im:
-        im = im.convert("RGB")
-        if im.width > EMBEDDED_WIDTH_PX:
-            im = im.resize((EMBEDDED_WIDTH_PX, round(im.height * EMBEDDED_WIDTH_PX / im.width)), Image.LANCZOS)
-        buf = io.BytesIO()
-        im.save(buf, format="JPEG", quality=75, optimize=True)
+    try:
+        with Image.open(path) as im:
+            im = im.convert("RGB")
+            if im.width > EMBEDDED_WIDTH_PX:
+                im = im.resize((EMBEDDED_WIDTH_PX, round(im.height * EMBEDDED_WIDTH_PX / im.width)), Image.LANCZOS)
+            buf = io.BytesIO()
+            im.save(buf, format="JPEG", quality=75, optimize=True)
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError):
+        return None
     return buf.getvalue()
 
 
@@ -200,7 +204,9 @@ def run_figures(records: SweepRecords, assets: Path | None = None, page_dir: Pat
         if not png.is_file():
             continue
         if assets is None:
-            out[run_id] = RunFigure(f"#fig-{i}", _png_uri(_embedded_copy(png), "image/jpeg"))
+            copy = _embedded_copy(png)
+            if copy is not None:
+                out[run_id] = RunFigure(f"#fig-{i}", _png_uri(copy, "image/jpeg"))
             continue
         with atomic_file(Path(assets) / f"{run_id}.png") as tmp:
             shutil.copyfile(png, tmp)

@@ -156,21 +156,29 @@ def _run_rows(folder: Path) -> list[RunRow]:
     runs_csv = folder / RUNS_CSV
     no_records = ReportError(f"{folder} holds no run records (no {RUNS_CSV} and no {RUNS_DIR}/*/{ROW_JSON}); "
                              "is it a `bipednav benchmark --out` folder?")
+    header: list[str] | None = None
     if runs_csv.is_file():
         try:
             with open(runs_csv, newline="") as fh:
                 reader = csv.DictReader(fh)
-                if not {"kernel", "terrain", "reached_goal"} <= set(reader.fieldnames or ()):
+                header = reader.fieldnames
+                if header is not None and not {"kernel", "terrain", "reached_goal"} <= set(header):
                     raise no_records
                 sources = [(f"{runs_csv}, line {reader.line_num}", text) for text in reader]
         except (OSError, UnicodeDecodeError, csv.Error) as exc:
             raise ReportError(f"cannot read {runs_csv}: {str(exc).splitlines()[0]}") from None
-    else:
+        for where, text in sources:
+            given = sum(v is not None for k, v in text.items() if k is not None)
+            if given != len(header) or None in text:
+                raise ReportError(f"{where}: {given + len(text.get(None) or ())} fields where the header has "
+                                  f"{len(header)} (a cut or damaged file: remove it to rebuild it from "
+                                  f"{RUNS_DIR}/*/{ROW_JSON})")
+    if header is None:  # no runs.csv, or an empty one: the run folders' own rows
         sources = []
         for row_file in sorted((folder / RUNS_DIR).glob(f"*/{ROW_JSON}")):
             try:
-                sources.append((str(row_file), json.loads(row_file.read_text())))
-            except (OSError, json.JSONDecodeError):
+                sources.append((str(row_file), json.loads(row_file.read_text(encoding="utf-8"))))
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError):
                 continue
         # A half-written or foreign row.json is skipped, as a run without records.
         sources = [(where, row) for where, row in sources
