@@ -78,9 +78,17 @@ def test_plan_on_a_gp_map(tmp_path, capsys):
     code, _, err = run_cli(["plan", "--terrain", "ridge", "--map", "rbf", "--samples", "300", "--out", str(out),
                             "--set", "gp.iterations_initial=60", "--set", "gp.lr_hyper=0.1"], capsys)
     record = json.loads((out / "plan.json").read_text())
-    assert record["map"] == "rbf"
+    assert record["map"] == "rbf" and record["config"]["gp"]["kernel"] == "rbf"
     assert code == (0 if record["ok"] else 1)
     assert record["status"]["global"] in {s.name for s in PlannerStatus}
+
+
+@pytest.mark.parametrize("map_kind, why", [("ak", "for plan (the GP's kernel is --map's)"),
+                                           ("true", "with --map true (no GP is fitted)")])
+def test_plan_refuses_a_kernel_key_beside_map(tmp_path, capsys, map_kind, why):
+    code, _, err = run_cli(["plan", "--map", map_kind, "--set", "gp.kernel=rbf", "--out", str(tmp_path / "o")], capsys)
+    assert code == 1 and f"config key 'gp.kernel' has no effect {why}" in err
+    assert not (tmp_path / "o").exists()
 
 
 def test_start_on_untraversable_ground(tmp_path, capsys):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Annotated, Optional
 
 import typer
@@ -57,7 +58,10 @@ def plan_command(
     if not all_targets:
         rules["max_epochs"] = "without --all (one epoch is planned)"
     rules["max_retraces"] = "for plan (its answer is one forward plan; retracing is the episode's recovery)"
+    rules.setdefault("gp.kernel", "for plan (the GP's kernel is --map's)")
     refuse_ineffective(given_keys(config, flags), rules)
+    if map_kind != "true":
+        cfg = dataclasses.replace(cfg, gp=dataclasses.replace(cfg.gp, kernel=map_kind))
     terr = load_terrain(terrain, rescale_elevation)
     check_writable(out)
     if video is not None:
