@@ -474,6 +474,7 @@ def test_more_seeds_extend_a_fixed_sweep_and_keep_its_runs(baseline, tmp_path, c
     (["benchmark", "--executor", "dask"], "unknown executor 'dask'"),
     (["benchmark", "--protocol", "lucky"], "unknown protocol 'lucky'"),
     (["benchmark", "--seeds", "0"], "--seeds must be at least 1"),
+    (["benchmark", "--seeds", "1000000000000"], "runs, over the 100,000 one sweep may hold"),
     (["benchmark", "--jobs", "0"], "--jobs must be at least 1"),
     (["benchmark", "--address", "1.2.3.4:6379"], "--address is for --executor ray only"),
     (["benchmark", "--set", "gp.kernal=ak"], "unknown config key 'gp.kernal'"),
@@ -561,3 +562,19 @@ def test_report_on_damaged_records_is_one_line_or_falls_back(baseline, tmp_path,
     assert code == 0 and "Traceback" not in err
     page = (tmp_path / "r.html").read_text()
     assert page.count("data:image/jpeg") == 1
+
+
+def test_a_terrain_file_goes_by_its_stem_in_every_record(tmp_path):
+    from bipednav_cli.terrain.synthetic import make_terrain
+
+    path = tmp_path / "my ground.npy"
+    np.save(path, make_terrain("rolling", seed=3).elevation_m)
+    sw = Sweep(SweepSpec(kernels=("rbf",), terrains=(str(path),), seeds=1, overrides=TINY))
+    out = tmp_path / "file"
+    summary = run_sweep(sw, out, InProcessExecutor(), open_sweep(sw, out, resume=False),
+                        job_fn=lambda job: sweep_worker.failed_output(job, RuntimeError("boom")))
+    assert [o.terrain for o in summary.groups] == ["my ground"]
+    assert list(pd.read_csv(out / "runs.csv")["terrain"]) == ["my ground"]
+    assert list(pd.read_csv(out / "cadences.csv")["terrain"]) == ["my ground"]
+    record = json.loads((out / "runs" / "rbf__my ground__seed0" / "run.json").read_text())
+    assert record["terrain"]["name"] == "my ground"

@@ -43,6 +43,11 @@ class SweepSpec:
     """Config axes: (dotted key, its values as `--set` text), every combination run in turn."""
 
 
+MAX_RUNS = 100_000
+"""The most runs (per cadence level) one sweep may hold: its manifest lists every one, and the
+paper's study is 90."""
+
+
 class Sweep:
     """A validated sweep: the base config, the loaded terrains and the job naming.
 
@@ -77,6 +82,11 @@ class Sweep:
         self.variants = variants(spec.vary)
         self.variant_configs = [merge(self.base_config, None, [f"{k}={v}" for k, v in variant])
                                 for variant in self.variants]
+        runs = len(spec.kernels) * len(spec.terrains) * len(self.variants) * spec.seeds
+        if runs > MAX_RUNS:
+            raise ConfigError(f"{len(spec.kernels)} kernels x {len(spec.terrains)} terrains x {len(self.variants)} "
+                              f"config values x {spec.seeds} seeds = {runs:,} runs, over the {MAX_RUNS:,} one "
+                              "sweep may hold")
         self.required_successes = min(REQUIRED_SUCCESSES, spec.seeds)
         self.cadences: tuple[int, ...] = (tuple(int(c) for c in spec.schedule) if self.protocol.adaptive
                                           else (self.base_config.retrain_every,))

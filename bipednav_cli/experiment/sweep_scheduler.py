@@ -151,7 +151,7 @@ class _Scheduler:
         if sweep.protocol.adaptive and not enough and lv + 1 < len(sweep.cadences):
             self.level[g] = lv + 1
             return False
-        self.outcomes[g] = GroupOutcome(k, t, sweep.job(k, t, 0, lv, v).varied, sweep.protocol.name, enough, sweep.cadences[lv], successes, len(ids),
+        self.outcomes[g] = GroupOutcome(k, sweep.terrains[t].name, sweep.job(k, t, 0, lv, v).varied, sweep.protocol.name, enough, sweep.cadences[lv], successes, len(ids),
                                         sweep.required_successes, lv + 1, self.attempts[g])
         self.save_cadences()
         self.emit(GroupDecided(self.outcomes[g]))

@@ -74,10 +74,10 @@ def unplayable_output(job: RunJob, problem: str) -> RunOutput:
     """The output of a run refused before any work: no safe route joins its start and goal on
     the true map (`feasibility.route_problem`), outcome "no_route"."""
     row: dict[str, Any] = {c: None for c in SUMMARY_COLUMNS}
-    row.update(kernel=job.kernel, terrain=job.terrain_name, seed=job.seed, backend=getattr(job.config, "backend", None),
+    row.update(kernel=job.kernel, terrain=job.terrain.name, seed=job.seed, backend=getattr(job.config, "backend", None),
                reached_goal=False, outcome="no_route", reason=problem, retrain_every_steps=job.retrain_every, steps=0)
     record = {"outcome": {"reached_goal": False, "category": "no_route", "reason": problem},
-              "kernel": job.kernel, "terrain": {"name": job.terrain_name}, "seed": job.seed,
+              "kernel": job.kernel, "terrain": {"name": job.terrain.name}, "seed": job.seed,
               "config": to_dict(job.config.resolved()), **provenance()}
     files = {RUN_JSON: (json.dumps(record, indent=2, default=str) + "\n").encode()}
     return RunOutput(job.run_id, row, files, None)
@@ -88,12 +88,12 @@ def failed_output(job: RunJob, exc: BaseException) -> RunOutput:
     message = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
     reason = f"{ERROR_PREFIX} {type(exc).__name__}" + (f": {message}" if message else "")
     row: dict[str, Any] = {c: None for c in SUMMARY_COLUMNS}
-    row.update(kernel=job.kernel, terrain=job.terrain_name, seed=job.seed,
+    row.update(kernel=job.kernel, terrain=job.terrain.name, seed=job.seed,
                backend=getattr(job.config, "backend", None), reached_goal=False, outcome="error", reason=reason,
                retrain_every_steps=job.retrain_every)
     record = {
         "outcome": {"reached_goal": False, "category": "error", "reason": reason},
-        "kernel": job.kernel, "terrain": {"name": job.terrain_name}, "seed": job.seed,
+        "kernel": job.kernel, "terrain": {"name": job.terrain.name}, "seed": job.seed,
         "error": {"type": type(exc).__name__, "message": str(exc),
                   "traceback": "".join(traceback.format_exception(exc))},
         "config": to_dict(job.config.resolved()),
