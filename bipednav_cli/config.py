@@ -84,7 +84,7 @@ def _coerce(value: Any, annotation: Any, key: str) -> Any:
 def apply(cfg: C, updates: dict[str, Any], prefix: str = "") -> C:
     """A copy of `cfg` with nested `updates` applied; unknown keys raise `ConfigError`."""
     if not isinstance(updates, dict):
-        raise ConfigError(f"config section {prefix or '<root>'!r} must be a mapping")
+        raise ConfigError(f"config section {prefix.rstrip('.') or '<root>'!r} must be a mapping")
     hints = typing.get_type_hints(type(cfg))
     fields = {f.name for f in dataclasses.fields(cfg)}
     changes: dict[str, Any] = {}

@@ -182,6 +182,22 @@ def test_corrupt_terrain_file(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("name, content, message", [
+    ("noise.npy", bytes(range(256)), "cannot read .npy array (no NumPy array header)"),
+    ("empty.csv", b"", "expected a 2-D array of at least 2x2"),
+])
+def test_a_damaged_array_file_says_what_is_wrong_on_one_line(tmp_path, capsys, name, content, message):
+    bad = tmp_path / name
+    bad.write_bytes(content)
+    code, _, err = run_cli(["map", "--terrain", str(bad), "--out", str(tmp_path / "o")], capsys)
+    assert code == 1 and len(err.strip().splitlines()) == 1 and message in err and "pickle" not in err
+
+
+def test_a_scalar_where_a_section_goes_is_named_without_its_dot(tmp_path, capsys):
+    code, _, err = run_cli(["map", "--set", "gp=1", "--out", str(tmp_path / "o")], capsys)
+    assert code == 1 and "config section 'gp' must be a mapping" in err
+
+
 def test_unwritable_output_folder(tmp_path, capsys):
     if os.geteuid() == 0:
         target = Path("/proc/bipednav-cannot-write-here")

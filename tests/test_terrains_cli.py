@@ -287,3 +287,10 @@ def test_an_output_file_is_never_put_in_place_of_a_device_or_pipe_and_a_link_is_
     with atomic_file(link) as tmp:
         tmp.write_text("new")
     assert link.is_symlink() and target.read_text() == "new"
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "nan"])
+def test_z_safe_must_be_a_positive_height(tmp_path, value):
+    result = invoke("show", "hills", "--out", str(tmp_path / "x.png"), "--z-safe", value)
+    assert result.exit_code == 2 and "is not a positive height" in result.output
+    assert not (tmp_path / "x.png").exists()

@@ -19,6 +19,15 @@ app = typer.Typer(
 )
 
 _Z_SAFE_HELP = "Height in metres above which a node is untraversable."
+
+
+def _positive(value: float | None) -> float | None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise typer.BadParameter(f"{value:g} is not a positive height")
+    return value
+
+
+ZSafe = Annotated[float, typer.Option("--z-safe", callback=_positive, help=_Z_SAFE_HELP)]
 _FOOT_OFFSET_HELP = ("Lateral foot offset in metres: a grid node has room for the feet when the "
                      "terrain at it and at 8 points this far around it is at most --z-safe high "
                      "(default: the locomotion config's lateral_foot_offset_m).")
@@ -62,7 +71,7 @@ def _shown_path(path: Path) -> str:
 @app.command("list")
 def list_terrains(
     *,
-    z_safe: Annotated[float, typer.Option("--z-safe", help=_Z_SAFE_HELP)] = 0.15,
+    z_safe: ZSafe = 0.15,
     foot_offset: FootOffset = None,
     rescale_elevation: RescaleElevation = False,
 ) -> None:
@@ -131,7 +140,7 @@ def show(
     ],
     *,
     out: Annotated[Path, typer.Option("--out", help="PNG file to write.")],
-    z_safe: Annotated[float, typer.Option("--z-safe", help=_Z_SAFE_HELP)] = 0.15,
+    z_safe: ZSafe = 0.15,
     foot_offset: FootOffset = None,
     rescale_elevation: RescaleElevation = False,
 ) -> None:

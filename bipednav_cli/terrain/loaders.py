@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import gzip
 import math
+import warnings
 import zlib
 from pathlib import Path
 from typing import Callable
@@ -231,13 +232,17 @@ def _read_npy(path: Path, grid: Grid, elevation_range_m: Range) -> np.ndarray:
     try:
         array = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as exc:
-        raise TerrainError(f"{path}: cannot read .npy array ({_reason(exc)})") from None
+        # NumPy takes a file without its .npy header for a pickle and says so: not our reader's case
+        reason = "no NumPy array header" if "pickle" in str(exc) else _reason(exc)
+        raise TerrainError(f"{path}: cannot read .npy array ({reason})") from None
     return _array_to_grid(path, array, grid)
 
 
 def _read_csv(path: Path, grid: Grid, elevation_range_m: Range) -> np.ndarray:
     try:
-        array = np.loadtxt(path, delimiter=",", comments="#", dtype=np.float64, ndmin=2)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data": refused below
+            array = np.loadtxt(path, delimiter=",", comments="#", dtype=np.float64, ndmin=2)
     except (OSError, ValueError, UnicodeDecodeError) as exc:
         raise TerrainError(f"{path}: cannot read CSV elevations ({_reason(exc)})") from None
     return _array_to_grid(path, array, grid)
