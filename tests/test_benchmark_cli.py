@@ -151,6 +151,9 @@ def test_a_run_that_raises_is_recorded_and_the_sweep_goes_on(monkeypatch, tmp_pa
     code, stdout, err = run_cli(BASE + ["--jobs", "1", "--out", str(out)] + SETS, capsys)
     assert code == 0, err
     assert calls == [0, 1] and "2 raised" in stdout
+    # stderr is no terminal here (a log file): one line a finished run instead of a live bar
+    assert "[1/2] rbf__hills__seed0: error: RuntimeError: boom at seed 0" in err
+    assert "[2/2] rbf__hills__seed1: error: RuntimeError: boom at seed 1" in err
     rows = pd.read_csv(out / "runs.csv")
     assert list(rows["reason"]) == ["error: RuntimeError: boom at seed 0", "error: RuntimeError: boom at seed 1"]
     assert not rows["reached_goal"].any() and list(rows["retrain_every_steps"]) == [10, 10]

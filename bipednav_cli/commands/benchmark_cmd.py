@@ -55,8 +55,9 @@ def benchmark_command(
     done = open_sweep(sweep, out, resume=resume)
     pool = make_executor(executor, jobs, address)
     try:
+        console = Console(stderr=True)
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), TextColumn("{task.fields[last]}"), console=Console(stderr=True)) as progress:
+                      TimeElapsedColumn(), TextColumn("{task.fields[last]}"), console=console) as progress:
             task = progress.add_task(f"{protocol} sweep", total=None, last="")
             started, ran_now, total = time.monotonic(), [0], [None]
 
@@ -70,8 +71,10 @@ def benchmark_command(
                     tag = "resumed " if event.resumed else ""
                     ran_now[0] += 0 if event.resumed else 1
                     left = time_left(time.monotonic() - started, ran_now[0], total[0], event.done)
-                    progress.update(task, completed=event.done,
-                                    last=f"{left + '; ' if left else ''}{tag}{event.run_id}: {verdict}"[:100])
+                    line = f"{left + '; ' if left else ''}{tag}{event.run_id}: {verdict}"
+                    progress.update(task, completed=event.done, last=line[:100])
+                    if not console.is_terminal:  # a log file: no live bar, so one line a run
+                        typer.echo(f"[{event.done}/{total[0] if total[0] is not None else '?'}] {line}", err=True)
 
             summary = run_sweep(sweep, out, pool, done, on_event=on_event)
     finally:
