@@ -147,6 +147,7 @@ def test_a_run_that_raises_is_recorded_and_the_sweep_goes_on(monkeypatch, tmp_pa
         raise RuntimeError(f"boom at seed {seed}\nsecond line")
 
     monkeypatch.setattr(episode, "run_episode", broken)
+    monkeypatch.setenv("FORCE_COLOR", "1")  # rich then takes the log for a terminal; the lines still come
     out = tmp_path / "broken"
     code, stdout, err = run_cli(BASE + ["--jobs", "1", "--out", str(out)] + SETS, capsys)
     assert code == 0, err
@@ -478,6 +479,9 @@ def test_more_seeds_extend_a_fixed_sweep_and_keep_its_runs(baseline, tmp_path, c
     (["benchmark", "--protocol", "lucky"], "unknown protocol 'lucky'"),
     (["benchmark", "--seeds", "0"], "--seeds must be at least 1"),
     (["benchmark", "--seeds", "1000000000000"], "runs, over the 100,000 one sweep may hold"),
+    (["benchmark", "--seeds", "3", "--vary", "traversability.kappa=" + ",".join(map(str, range(400))),
+      "--vary", "traversability.margin_m=" + ",".join(f"0.{i:03d}" for i in range(400))],
+     "3 kernels x 3 terrains x 160000 config values x 3 seeds = 4,320,000 runs"),
     (["benchmark", "--jobs", "0"], "--jobs must be at least 1"),
     (["benchmark", "--address", "1.2.3.4:6379"], "--address is for --executor ray only"),
     (["benchmark", "--set", "gp.kernal=ak"], "unknown config key 'gp.kernal'"),

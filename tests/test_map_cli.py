@@ -184,11 +184,15 @@ def test_corrupt_terrain_file(tmp_path, capsys):
 
 @pytest.mark.parametrize("name, content, message", [
     ("noise.npy", bytes(range(256)), "cannot read .npy array (no NumPy array header)"),
+    ("objects.npy", None, "cannot read .npy array (an array of Python objects, not numbers)"),
     ("empty.csv", b"", "expected a 2-D array of at least 2x2"),
 ])
 def test_a_damaged_array_file_says_what_is_wrong_on_one_line(tmp_path, capsys, name, content, message):
     bad = tmp_path / name
-    bad.write_bytes(content)
+    if content is None:
+        np.save(bad, np.array([{}, 2], dtype=object), allow_pickle=True)
+    else:
+        bad.write_bytes(content)
     code, _, err = run_cli(["map", "--terrain", str(bad), "--out", str(tmp_path / "o")], capsys)
     assert code == 1 and len(err.strip().splitlines()) == 1 and message in err and "pickle" not in err
 
@@ -221,6 +225,8 @@ def test_malformed_yaml(tmp_path, capsys):
     (["plan", "--bogus"], "No such option: --bogus", "bipednav plan --help"),
     (["terrains", "show", "hills"], "Missing option '--out'", "bipednav terrains show --help"),
     (["nosuch"], "No such command 'nosuch'", "bipednav --help"),
+    (["map", "--samples"], "Option '--samples' requires an argument", "bipednav map --help"),
+    (["terrains", "show", "hills", "--out"], "Option '--out' requires an argument", "bipednav terrains show --help"),
 ])
 def test_usage_error_is_one_line_and_exits_2(capsys, argv, needle, command):
     code, out, err = run_cli(argv, capsys)
@@ -228,6 +234,12 @@ def test_usage_error_is_one_line_and_exits_2(capsys, argv, needle, command):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ")
     assert needle in lines[0] and f"(see '{command}')" in lines[0]
+
+
+@pytest.mark.parametrize("argv", [[], ["terrains"]])
+def test_a_group_without_arguments_prints_its_help_and_no_error_line(capsys, argv):
+    code, out, err = run_cli(argv, capsys)
+    assert code == 2 and "Usage: bipednav" in out + err and "error:" not in out + err
 
 
 def test_version(capsys):

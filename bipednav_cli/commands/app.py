@@ -82,7 +82,9 @@ def main(argv: list[str] | None = None) -> None:
         message = getattr(exc, "format_message", None)
         if message is None:
             raise
-        typer.echo(f"error: {message()} (see {_help_hint(getattr(exc, 'ctx', None))})", err=True)
+        text = message()  # empty where click printed the help itself (a group without arguments)
+        if text:
+            typer.echo(f"error: {text} (see '{_command_path(exc, argv)} --help')", err=True)
         sys.exit(getattr(exc, "exit_code", 2))
     if isinstance(code, int) and code != 0:
         if code == INTERRUPTED:
@@ -90,6 +92,18 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(code)
 
 
-def _help_hint(ctx) -> str:
-    """'bipednav SUBCOMMAND --help' for the command a usage error arose in."""
-    return f"'{ctx.command_path if ctx is not None else 'bipednav'} --help'"
+def _command_path(exc, argv: list[str] | None) -> str:
+    """"bipednav SUBCOMMAND" of the command a usage error arose in: its context's, or, where the
+    parser failed before making one (an option missing its value), the subcommands named first
+    on the command line."""
+    ctx = getattr(exc, "ctx", None)
+    if ctx is not None:
+        return ctx.command_path
+    words, command = ["bipednav"], typer.main.get_command(app)
+    for arg in sys.argv[1:] if argv is None else argv:
+        sub = getattr(command, "commands", {}).get(arg)
+        if sub is None:
+            break
+        words.append(arg)
+        command = sub
+    return " ".join(words)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 from typing import Annotated, Optional
@@ -73,7 +74,7 @@ def benchmark_command(
                     left = time_left(time.monotonic() - started, ran_now[0], total[0], event.done)
                     line = f"{left + '; ' if left else ''}{tag}{event.run_id}: {verdict}"
                     progress.update(task, completed=event.done, last=line[:100])
-                    if not console.is_terminal:  # a log file: no live bar, so one line a run
+                    if not sys.stderr.isatty():  # a log file (even one rich colours): one line a run
                         typer.echo(f"[{event.done}/{total[0] if total[0] is not None else '?'}] {line}", err=True)
 
             summary = run_sweep(sweep, out, pool, done, on_event=on_event)

@@ -56,7 +56,7 @@ from pathlib import Path
 from typing import Any, Callable, Protocol
 
 from ..errors import BipednavError
-from ..process_pool import stop_pool
+from ..process_pool import interrupts_ignored, stop_pool
 from ..registry import Registry
 
 PROJECT_EXTRA = "bipednav[ray]"
@@ -227,7 +227,8 @@ class ProcessPoolExecutor:
     def submit(self, fn: Callable[[Any], Any], job: Any) -> None:
         if self._death_signal and threading.get_ident() != self._owner:
             raise RuntimeError("submit to a ProcessPoolExecutor from the thread that created it")
-        self._futures[self._pool.submit(fn, job)] = job
+        with interrupts_ignored():  # a worker it starts begins with SIGINT ignored
+            self._futures[self._pool.submit(fn, job)] = job
 
     def next_done(self) -> tuple[Any, Any]:
         done, _ = cf.wait(list(self._futures), return_when=cf.FIRST_COMPLETED)

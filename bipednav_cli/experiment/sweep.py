@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -79,14 +80,15 @@ class Sweep:
         twice = sorted({label for label in labels if labels.count(label) > 1})
         if twice:
             raise ConfigError(f"two terrains would share the run name {twice[0]!r} (a file's stem): rename one")
+        values = math.prod(len(v) for _, v in spec.vary)
+        runs = len(spec.kernels) * len(spec.terrains) * values * spec.seeds
+        if runs > MAX_RUNS:
+            raise ConfigError(f"{len(spec.kernels)} kernels x {len(spec.terrains)} terrains x {values} "
+                              f"config values x {spec.seeds} seeds = {runs:,} runs, over the {MAX_RUNS:,} one "
+                              "sweep may hold")
         self.variants = variants(spec.vary)
         self.variant_configs = [merge(self.base_config, None, [f"{k}={v}" for k, v in variant])
                                 for variant in self.variants]
-        runs = len(spec.kernels) * len(spec.terrains) * len(self.variants) * spec.seeds
-        if runs > MAX_RUNS:
-            raise ConfigError(f"{len(spec.kernels)} kernels x {len(spec.terrains)} terrains x {len(self.variants)} "
-                              f"config values x {spec.seeds} seeds = {runs:,} runs, over the {MAX_RUNS:,} one "
-                              "sweep may hold")
         self.required_successes = min(REQUIRED_SUCCESSES, spec.seeds)
         self.cadences: tuple[int, ...] = (tuple(int(c) for c in spec.schedule) if self.protocol.adaptive
                                           else (self.base_config.retrain_every,))

@@ -39,7 +39,7 @@ from scipy.stats import qmc
 from ..config import to_dict
 from ..errors import ConfigError, OutputError
 from ..outputs import atomic_file, write_json_atomic
-from ..process_pool import ignore_interrupts, stop_pool
+from ..process_pool import ignore_interrupts, interrupts_ignored, stop_pool
 from ..seeding import rng, seed_sequence
 from ..sim.protocol import signed_by_foot
 from ..sim.step_pair import MEASURED_STEP, step_pair_case
@@ -303,8 +303,9 @@ def generate_dataset(config: DatasetConfig, work_dir: Path, *, jobs: int | None 
         context = multiprocessing.get_context("spawn")
         with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=context,
                                                     initializer=_init_worker, initargs=(spec,)) as pool:
-            futures = [pool.submit(_simulate_in_worker, c, x[bounds[c][0]:bounds[c][1]],
-                                   chunk_seed(config.seed, c)) for c in todo]
+            with interrupts_ignored():  # the workers it starts begin with SIGINT ignored
+                futures = [pool.submit(_simulate_in_worker, c, x[bounds[c][0]:bounds[c][1]],
+                                       chunk_seed(config.seed, c)) for c in todo]
             try:
                 for future in concurrent.futures.as_completed(futures):
                     finish(*future.result())

@@ -232,8 +232,10 @@ def _read_npy(path: Path, grid: Grid, elevation_range_m: Range) -> np.ndarray:
     try:
         array = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as exc:
-        # NumPy takes a file without its .npy header for a pickle and says so: not our reader's case
-        reason = "no NumPy array header" if "pickle" in str(exc) else _reason(exc)
+        # NumPy takes a file without its .npy header for a pickle, and says so, as it does of an
+        # array of Python objects: neither is a grid of numbers, and pickles are never read
+        reason = ("no NumPy array header" if "contains pickled" in str(exc)
+                  else "an array of Python objects, not numbers" if "allow_pickle" in str(exc) else _reason(exc))
         raise TerrainError(f"{path}: cannot read .npy array ({reason})") from None
     return _array_to_grid(path, array, grid)
 
