@@ -158,6 +158,8 @@ def test_simulate_cli_writes_the_records(tmp_path, capsys):
     (["--backend", "bullet"], "bullet"),
     (["--video", "walk.gif"], "only the mujoco backend records a video"),
     (["--retrain-every", "-1"], "retrain_every"),
+    (["--start", "-5", "-6", "0", "--goal", "-5", "-5.9"],
+     "the start (-5, -6) is within goal_radius_m = 0.3 m of the goal (-5, -5.9): there is nothing to plan"),
 ])
 def test_simulate_bad_input_is_one_line(argv, message, tmp_path, capsys):
     code, _, stderr = run_cli(["simulate", "--out", str(tmp_path / "x"), *argv], capsys)

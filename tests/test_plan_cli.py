@@ -110,6 +110,14 @@ def test_goal_off_the_map(tmp_path, capsys):
     assert json.loads((out / "plan.json").read_text())["status"]["global"] == "INVALID_GOAL"
 
 
+def test_a_start_at_the_goal_is_refused_before_any_work(tmp_path, capsys):
+    out = tmp_path / "there"
+    code, _, err = run_cli(["plan", "--start", "6", "6", "0", "--goal", "6.2", "6", "--out", str(out)], capsys)
+    assert code == 1 and len(err.strip().splitlines()) == 1
+    assert "is within goal_radius_m = 0.3 m of the goal (6.2, 6): there is nothing to plan" in err
+    assert not out.exists()
+
+
 def test_walled_off_goal_is_infeasible(tmp_path, capsys):
     xs = np.linspace(-10, 10, 50)
     X, Y = np.meshgrid(xs, xs)

@@ -33,6 +33,7 @@ def plan_command(
 
     from ..config import given_keys, merge, refuse_ineffective
     from ..errors import BipednavError, ConfigError
+    from ..experiment.feasibility import at_goal_problem
     from ..experiment.navigation import ineffective_rules
     from ..experiment.plan_job import PlanConfig, check_execution, execute_plan, map_kinds, run_plan, write_plan
     from ..outputs import check_writable
@@ -63,6 +64,9 @@ def plan_command(
     if map_kind != "true":
         cfg = dataclasses.replace(cfg, gp=dataclasses.replace(cfg.gp, kernel=map_kind))
     terr = load_terrain(terrain, rescale_elevation)
+    at_goal = at_goal_problem(start or terr.default_start, goal or terr.default_goal, cfg.goal_radius_m)
+    if at_goal is not None:
+        raise ConfigError(at_goal)
     check_writable(out)
     if video is not None:
         check_writable(video.parent)

@@ -147,8 +147,22 @@ def _check_limits(z_safe: float, foot_offset_m: float, snap_radius_m: float) -> 
             raise ConfigError(f"route check: {name} must be {bound}, got {value!r}")
 
 
+def at_goal_problem(start, goal, goal_radius_m: float) -> str | None:
+    """One line when the start lies within `goal_radius_m` of the goal, ||start - goal||_2 <=
+    goal_radius_m (the loop would have nothing to plan), else None."""
+    (sx, sy), (gx, gy) = (float(v) for v in start[:2]), (float(v) for v in goal[:2])
+    if math.hypot(gx - sx, gy - sy) > goal_radius_m:
+        return None
+    return (f"the start ({sx:g}, {sy:g}) is within goal_radius_m = {goal_radius_m:g} m of the goal "
+            f"({gx:g}, {gy:g}): there is nothing to plan")
+
+
 def config_route_problem(terrain: Terrain, start, goal, config) -> str | None:
-    """`route_problem` under a navigation config's limits: z_safe in force, and the feet's room
-    its lateral foot offset plus its clearance (what `navigation.MapInForce.foot` checks)."""
+    """`at_goal_problem` under the config's goal radius, then `route_problem` under its limits:
+    z_safe in force, and the feet's room its lateral foot offset plus its clearance (what
+    `navigation.MapInForce.foot` checks)."""
+    at_goal = at_goal_problem(start, goal, config.goal_radius_m)
+    if at_goal is not None:
+        return at_goal
     return route_problem(terrain, start, goal, z_safe=config.safety_limits().z_safe,
                          foot_offset_m=config.locomotion.lateral_foot_offset_m + config.traversability.clearance_m)
