@@ -70,9 +70,8 @@ def main(argv: list[str] | None = None) -> None:
     except BipednavError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(1)
-    except KeyboardInterrupt:
-        typer.echo("error: interrupted", err=True)
-        sys.exit(INTERRUPTED)
+    except KeyboardInterrupt:  # one raised outside typer's own handling
+        code = INTERRUPTED
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort:

@@ -56,9 +56,8 @@ def benchmark_command(
     done = open_sweep(sweep, out, resume=resume)
     pool = make_executor(executor, jobs, address)
     try:
-        console = Console(stderr=True)
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), TextColumn("{task.fields[last]}"), console=console) as progress:
+                      TimeElapsedColumn(), TextColumn("{task.fields[last]}"), console=Console(stderr=True)) as progress:
             task = progress.add_task(f"{protocol} sweep", total=None, last="")
             started, ran_now, total = time.monotonic(), [0], [None]
 

@@ -59,7 +59,7 @@ def plan_command(
     if not all_targets:
         rules["max_epochs"] = "without --all (one epoch is planned)"
     rules["max_retraces"] = "for plan (its answer is one forward plan; retracing is the episode's recovery)"
-    rules.setdefault("gp.kernel", "for plan (the GP's kernel is --map's)")
+    rules["gp.kernel"] = "for plan (the GP's kernel is --map's)"  # after "gp." of --map true
     refuse_ineffective(given_keys(config, flags), rules)
     if map_kind != "true":
         cfg = dataclasses.replace(cfg, gp=dataclasses.replace(cfg.gp, kernel=map_kind))
