@@ -145,7 +145,7 @@ class GlobalSteering:
         self.near_radius_m = config.rewire_radius_m
         self.barriers = safety_barriers(start, config.d_step, limits.dtheta_safe)
         self.hull = barrier_hull(self.barriers)
-        self._resolution = segment_resolution_m(height_map, config.segment_resolution_m)
+        self.resolution_m = segment_resolution_m(height_map, config.segment_resolution_m)
         self.footholds = FootholdRule(height_map, limits) if foothold_rule_active(limits) else None
 
     def edges_allowed(self, a: np.ndarray, b: np.ndarray, from_start: np.ndarray) -> np.ndarray:
@@ -166,10 +166,10 @@ class GlobalSteering:
         footholds, walked straight, within dz_safe."""
         if not self.config.check_edges:
             return np.ones(np.atleast_2d(a).shape[0], dtype=bool)
-        ok = segments_traversable(self.height_map, a, b, self.limits.z_safe, self._resolution)
+        ok = segments_traversable(self.height_map, a, b, self.limits.z_safe, self.resolution_m)
         if self.footholds is not None and ok.any():
             a, b = np.atleast_2d(a), np.atleast_2d(b)
-            ok[ok] = edges_walkable(self.footholds, a[ok], b[ok], self.limits.d_safe, self._resolution)
+            ok[ok] = edges_walkable(self.footholds, a[ok], b[ok], self.limits.d_safe, self.resolution_m)
         return ok
 
     def extend(self, ctx: SearchContext, target_xy: np.ndarray) -> Extension | None:

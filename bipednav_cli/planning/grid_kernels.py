@@ -53,7 +53,7 @@ foot, then ahead, behind and to either side (`PROBE_V` across it)."""
 PROBE_V = (0.0, 0.0, 0.0, 1.0, -1.0)
 
 
-def _compiled(func):
+def compiled(func):
     """`numba.njit(cache=True, nogil=True)`, or without the cache where numba finds no folder to
     write it to."""
     try:
@@ -62,7 +62,7 @@ def _compiled(func):
         return numba.njit(nogil=True)(func)
 
 
-@_compiled
+@compiled
 def bilinear_at(z: np.ndarray, x_min: float, x_max: float, y_min: float, y_max: float,
                 x: float, y: float) -> float:
     """`Terrain.height` at (x, y) on nodes z (ny, nx) over [x_min, x_max] x [y_min, y_max]:
@@ -86,7 +86,7 @@ def bilinear_at(z: np.ndarray, x_min: float, x_max: float, y_min: float, y_max: 
             + (1 - s) * t * z[j + 1, i] + s * t * z[j + 1, i + 1])
 
 
-@_compiled
+@compiled
 def height_at(z, x_min, x_max, y_min, y_max, ring, x, y) -> float:
     """h(p) of a `GridLookup` at p = (x, y): bilinear, then the highest over the ring's probes
     p + o_k (+inf where one is off the extent), as `FootprintMap.height_at` takes them."""
@@ -101,14 +101,14 @@ def height_at(z, x_min, x_max, y_min, y_max, ring, x, y) -> float:
     return top
 
 
-@_compiled
+@compiled
 def point_clear(z, x_min, x_max, y_min, y_max, ring, x, y, z_safe) -> bool:
     """x_min <= x <= x_max, y_min <= y <= y_max and h(x, y) <= z_safe."""
     return (x_min <= x <= x_max and y_min <= y <= y_max
             and height_at(z, x_min, x_max, y_min, y_max, ring, x, y) <= z_safe)
 
 
-@_compiled
+@compiled
 def points_clear(z, x_min, x_max, y_min, y_max, ring, xy, z_safe) -> np.ndarray:
     """`point_clear` of each point xy[i] (n, 2); bool (n,)."""
     ok = np.empty(xy.shape[0], dtype=np.bool_)
@@ -117,7 +117,7 @@ def points_clear(z, x_min, x_max, y_min, y_max, ring, xy, z_safe) -> np.ndarray:
     return ok
 
 
-@_compiled
+@compiled
 def segment_clear(z, x_min, x_max, y_min, y_max, ring, ax, ay, bx, by, z_safe, fractions) -> bool:
     """Every sample (ax, ay) + s (bx - ax, by - ay), s in `fractions`, is `point_clear`; stops at
     the first that is not."""
@@ -129,7 +129,7 @@ def segment_clear(z, x_min, x_max, y_min, y_max, ring, ax, ay, bx, by, z_safe, f
     return True
 
 
-@_compiled
+@compiled
 def segments_clear(z, x_min, x_max, y_min, y_max, ring, a, b, z_safe, fractions) -> np.ndarray:
     """`segment_clear` of each segment a[i] -> b[i] (n, 2), all at the same fractions; bool (n,)."""
     ok = np.empty(a.shape[0], dtype=np.bool_)
@@ -139,7 +139,7 @@ def segments_clear(z, x_min, x_max, y_min, y_max, ring, a, b, z_safe, fractions)
     return ok
 
 
-@_compiled
+@compiled
 def _foot(z, x_min, x_max, y_min, y_max, fx, fy, c, s, radius_m):
     """(z(f), relief(f)) of the foot f = (fx, fy) on a waypoint heading (c, s): the height at f
     and max - min of the heights at f + r (u c - v s, u s + v c) over (u, v) in (`PROBE_U`,
@@ -160,7 +160,7 @@ def _foot(z, x_min, x_max, y_min, y_max, fx, fy, c, s, radius_m):
     return at_foot, (math.nan if unknown else hi - lo)
 
 
-@_compiled
+@compiled
 def ground(z, x_min, x_max, y_min, y_max, x, y, c, s, offset_m, radius_m):
     """(z_+, relief_+, z_-, relief_-) of the waypoint (x, y) heading (c, s) = (cos theta,
     sin theta): `_foot` at f_+- = (x, y) +- F (-s, c), F = `offset_m`, as `FootholdRule.ground`."""
@@ -170,7 +170,7 @@ def ground(z, x_min, x_max, y_min, y_max, x, y, c, s, offset_m, radius_m):
     return z_p, relief_p, z_m, relief_m
 
 
-@_compiled
+@compiled
 def grounds(z, x_min, x_max, y_min, y_max, xy, c, s, offset_m, radius_m) -> np.ndarray:
     """`ground` of the waypoints xy[i] (n, 2) heading (c[i], s[i]); (n, 4)."""
     out = np.empty((xy.shape[0], 4))
@@ -180,7 +180,7 @@ def grounds(z, x_min, x_max, y_min, y_max, xy, c, s, offset_m, radius_m) -> np.n
     return out
 
 
-@_compiled
+@compiled
 def first_step_ok(z, x_min, x_max, y_min, y_max, a, ca, sa, b, cb, sb, offset_m, radius_m, dz_safe) -> int:
     """The first i whose step from waypoint a[i] (heading (ca[i], sa[i])) to b[i] (heading
     (cb[i], sb[i])) keeps relief <= dz_safe at all four feet, |z_+(a) - z_-(b)| <= dz_safe and
@@ -196,7 +196,7 @@ def first_step_ok(z, x_min, x_max, y_min, y_max, a, ca, sa, b, cb, sb, offset_m,
     return -1
 
 
-@_compiled
+@compiled
 def walk_edge(z, x_min, x_max, y_min, y_max, ax, ay, dx, dy, c, s, reach, fractions,
               offset_m, radius_m, dz_safe) -> bool:
     """Whether the edge from (ax, ay) along (dx, dy), heading (c, s), keeps to dz_safe at every
@@ -217,7 +217,7 @@ def walk_edge(z, x_min, x_max, y_min, y_max, ax, ay, dx, dy, c, s, reach, fracti
     return True
 
 
-@_compiled
+@compiled
 def walk_edges(z, x_min, x_max, y_min, y_max, a, delta, c, s, reach, fractions,
                offset_m, radius_m, dz_safe) -> np.ndarray:
     """`walk_edge` of the edges a[i] (n, 2) along delta[i], heading (c[i], s[i]), with reach[i],

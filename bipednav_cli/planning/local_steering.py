@@ -124,16 +124,16 @@ class LocalSteering:
         self.dtheta = limits.dtheta_safe + HEADING_TOL_RAD
         # rewired edges may be shorter than d_safe, never longer: d_safe is a safe step bound
         self.near_radius_m = limits.d_safe * (1.0 + 1e-12)
-        self._near_min_m = limits.d_safe * (1.0 - step_length_tol)
-        self._resolution = geometry.segment_resolution_m(height_map, segment_resolution_m)
+        self.near_min_m = limits.d_safe * (1.0 - step_length_tol)
+        self.resolution_m = geometry.segment_resolution_m(height_map, segment_resolution_m)
         self._point_lookup = has_point_lookup(height_map)
         # far wider than the rounding of wrap_angle, so no vertex it drops passes the exact test
-        self._heading_prefilter = self.dtheta + 1e-6
+        self.heading_prefilter = self.dtheta + 1e-6
         # every candidate edge is d_safe long up to rounding; where all such lengths give one
         # sample count, that count serves every edge (else each chunk computes its own)
-        short, long = (segment_sample_count(limits.d_safe * f, 0.0, self._resolution)
+        short, long = (segment_sample_count(limits.d_safe * f, 0.0, self.resolution_m)
                        for f in (1 - 1e-9, 1 + 1e-9))
-        self._edge_samples = short if short == long else None
+        self.edge_samples = short if short == long else None
 
     def _edges_ok(self, ctx: SearchContext, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Heights along (with `check_edges`) and footholds of the edges a[i] -> b[i] of states
@@ -144,7 +144,7 @@ class LocalSteering:
         ok = np.ones(a.shape[0], dtype=bool)
         if self.check_edges:
             ok &= segments_traversable(self.height_map, a[:, :2], b[:, :2], self.limits.z_safe,
-                                       self._resolution)
+                                       self.resolution_m)
         if self.footholds is not None and ok.any():
             ok[ok] = self.footholds.edges_ok(a[ok], b[ok])
         return ok
@@ -158,7 +158,7 @@ class LocalSteering:
                 clear = segment_traversable_at(self.height_map, ax, ay, bx, by, self.limits.z_safe, k)
             else:
                 clear = bool(segments_traversable(self.height_map, np.array([[ax, ay]]), np.array([[bx, by]]),
-                                                  self.limits.z_safe, self._resolution)[0])
+                                                  self.limits.z_safe, self.resolution_m)[0])
             if not clear:
                 return False
         return self.footholds is None or self.footholds.edge_ok_at(a, b)
@@ -178,9 +178,9 @@ class LocalSteering:
             return None
         if self._tests_edges:
             ctx.count(len(ok))
-            k = self._edge_samples
+            k = self.edge_samples
             if k is None and self.check_edges:
-                k = max(segment_sample_count(c[3] - c[1], c[4] - c[2], self._resolution) for c in ok)
+                k = max(segment_sample_count(c[3] - c[1], c[4] - c[2], self.resolution_m) for c in ok)
             states = ctx.tree.states
             ok = (c for c in ok
                   if self._edge_ok_at(tuple(states[c[0]].tolist()), (c[3], c[4], c[5]), k))
@@ -206,15 +206,15 @@ class LocalSteering:
         hit = np.flatnonzero(ctx.valid(states))
         if hit.size and self._tests_edges:
             ctx.count(hit.size)
-            if self._point_lookup and (self._edge_samples is not None or not self.check_edges):
+            if self._point_lookup and (self.edge_samples is not None or not self.check_edges):
                 for i in hit[:_SCALAR_EDGES].tolist():
                     parent = tuple(tree.states[order[i]].tolist())
-                    if self._edge_ok_at(parent, tuple(states[i].tolist()), self._edge_samples):
+                    if self._edge_ok_at(parent, tuple(states[i].tolist()), self.edge_samples):
                         return Extension(states[i], int(order[i]), int(order[i]))
                 hit = hit[_SCALAR_EDGES:]
             if hit.size and self.check_edges:
                 hit = hit[segments_traversable(self.height_map, xy_from[hit], xy_new[hit],
-                                               self.limits.z_safe, self._resolution)]
+                                               self.limits.z_safe, self.resolution_m)]
             if hit.size and self.footholds is not None:
                 first = self.footholds.first_ok(tree.states[order[hit]], states[hit])
                 hit = hit[:0] if first is None else hit[first:first + 1]
@@ -292,7 +292,7 @@ class LocalSteering:
         # costly mod) runs on those vertices alone
         turn = theta_all - tree.states[:, 2]
         size = np.abs(turn)
-        lim = self._heading_prefilter
+        lim = self.heading_prefilter
         rest = np.flatnonzero((size <= lim) | (size >= 2 * math.pi - lim))
         rest = rest[(dist_all[rest] > 0) & (rest != nearest)]
         rest = rest[np.abs(wrap_angle(turn[rest])) <= self.dtheta]
@@ -322,9 +322,9 @@ class LocalSteering:
             if not self._tests_edges:
                 return Extension(np.array([x, y, theta]), near, near)
             ctx.count(1)
-            k = self._edge_samples
+            k = self.edge_samples
             if k is None and self.check_edges:
-                k = segment_sample_count(x - x0, y - y0, self._resolution)
+                k = segment_sample_count(x - x0, y - y0, self.resolution_m)
             if self._edge_ok_at((x0, y0, theta0), (x, y, theta), k):
                 return Extension(np.array([x, y, theta]), near, near)
         return None
@@ -340,7 +340,7 @@ class LocalSteering:
         delta = children[:, :2] - p[:, :2]
         length = np.hypot(delta[:, 0], delta[:, 1])
         phi = np.arctan2(delta[:, 1], delta[:, 0])
-        ok = (length >= self._near_min_m) & (length <= self.near_radius_m)
+        ok = (length >= self.near_min_m) & (length <= self.near_radius_m)
         ok &= np.abs(wrap_angle(phi - p[:, 2])) <= self.dtheta
         states = np.empty((phi.size, 3))
         states[:, :2] = children[:, :2]
@@ -358,7 +358,7 @@ class LocalSteering:
             dx, dy = x - px, y - py
             length = float(np.hypot(dx, dy))
             phi = float(np.arctan2(dy, dx))
-            ok[i] = (self._near_min_m <= length <= self.near_radius_m
+            ok[i] = (self.near_min_m <= length <= self.near_radius_m
                      and abs(wrap_angle_at(phi - theta_p)) <= self.dtheta)
             states[i] = (x, y, phi)
         return ok, states

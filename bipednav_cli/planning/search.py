@@ -223,6 +223,41 @@ class Problem:
     """Whether the goal position is on the map and traversable (one check)."""
     reachable: Callable[[np.ndarray, np.ndarray], bool] | None = None
     """A proof of reachability (start_xy, goal_xy) -> bool, or None where the map offers none."""
+    search_loop: SearchLoop | None = None
+    """The iterations, where a planner runs them its own (compiled) way; None: this module's
+    Python loop over `rule`. Either must grow the same tree from the same draws."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Grown:
+    """Where `solve`'s iterations left the search (and, with iterations 0, where they start)."""
+
+    tree: GrowingTree
+    iterations: int
+    checks: int
+    """Validity checks so far, the start's and the goal's included."""
+    first: float | None
+    """Seconds from the call until a vertex first came within goal_radius_m; None if never."""
+    reason: str
+    """Why the iterations stopped: "goal", "iterations", "seconds" or "stall"."""
+
+
+class GrowingTree(Protocol):
+    """What `solve` reads of a grown tree (`tree.TreeStore`, or a compiled loop's own)."""
+
+    @property
+    def xy(self) -> np.ndarray: ...
+
+    @property
+    def costs(self) -> np.ndarray: ...
+
+    def path_to(self, i: int) -> np.ndarray: ...
+
+    def snapshot(self) -> Tree: ...
+
+
+SearchLoop = Callable[["Problem", SearchConfig, np.random.Generator, Grown, float], Grown]
+"""(problem, config, rng, start, t0) -> where the iterations stopped (`Problem.search_loop`)."""
 
 
 _COST_EPS = 1e-12
@@ -262,11 +297,41 @@ def solve(problem: Problem, config: SearchConfig, rng: np.random.Generator) -> P
                       math.inf, "precheck")
 
     radius = config.goal_radius_m
-    x_min, x_max, y_min, y_max = problem.bounds_m
-    lo, hi = np.array([x_min, y_min]), np.array([x_max, y_max])
     first: float | None = None
     if _distance(start[:2], goal) <= radius:
         first = time.perf_counter() - t0
+    loop = _grow_tree if problem.search_loop is None else problem.search_loop
+    grown = loop(problem, config, rng, Grown(tree, 0, ctx.checks, first, "iterations"), t0)
+    tree, first, reason = grown.tree, grown.first, grown.reason
+    if reason == "stall" and first is None:
+        return finish(PlannerStatus.INFEASIBLE, empty, tree.snapshot(), grown.iterations, grown.checks,
+                      None, math.inf, "stall")
+
+    dist = np.hypot(*(tree.xy - goal).T)
+    at_goal = np.flatnonzero(dist <= radius)
+    if at_goal.size:
+        end = int(at_goal[np.argmin(tree.costs[at_goal])])
+        status = PlannerStatus.EXACT
+    else:
+        nearest = int(np.argmin(dist))
+        if dist[nearest] < dist[0]:
+            end, status = nearest, PlannerStatus.APPROXIMATE
+        else:
+            end, status = 0, PlannerStatus.TIMEOUT
+    return finish(status, tree.path_to(end), tree.snapshot(), grown.iterations, grown.checks, first,
+                  tree.costs[end], reason)
+
+
+def _grow_tree(problem: Problem, config: SearchConfig, rng: np.random.Generator, grown: Grown,
+               t0: float) -> Grown:
+    """The iterations of `solve` in Python, from the root-only tree of `grown`: until a budget
+    runs out, the tree stalls or (with stop_on_goal) a vertex comes within goal_radius_m."""
+    tree, first = grown.tree, grown.first
+    ctx = SearchContext(tree, problem.checker)
+    ctx.count(grown.checks)
+    goal = np.asarray(problem.goal_xy, dtype=np.float64)
+    x_min, x_max, y_min, y_max = problem.bounds_m
+    lo, hi = np.array([x_min, y_min]), np.array([x_max, y_max])
     iterations = 0
     stall = 0
     reason = "iterations"
@@ -283,31 +348,15 @@ def solve(problem: Problem, config: SearchConfig, rng: np.random.Generator) -> P
         if added is None:
             stall += 1
             if config.stall_iterations is not None and stall >= config.stall_iterations:
-                if first is None:
-                    return finish(PlannerStatus.INFEASIBLE, empty, tree.snapshot(), iterations,
-                                  ctx.checks, first, math.inf, "stall")
                 reason = "stall"
                 break
             continue
         stall = 0
-        if first is None and _distance(tree.xy[added], goal) <= radius:
+        if first is None and _distance(tree.xy[added], goal) <= config.goal_radius_m:
             first = time.perf_counter() - t0
     else:
         reason = "goal"
-
-    dist = np.hypot(*(tree.xy - goal).T)
-    at_goal = np.flatnonzero(dist <= radius)
-    if at_goal.size:
-        end = int(at_goal[np.argmin(tree.costs[at_goal])])
-        status = PlannerStatus.EXACT
-    else:
-        nearest = int(np.argmin(dist))
-        if dist[nearest] < dist[0]:
-            end, status = nearest, PlannerStatus.APPROXIMATE
-        else:
-            end, status = 0, PlannerStatus.TIMEOUT
-    return finish(status, tree.path_to(end), tree.snapshot(), iterations, ctx.checks, first,
-                  tree.costs[end], reason)
+    return Grown(tree, iterations, ctx.checks, first, reason)
 
 
 def _distance(a: np.ndarray, b: np.ndarray) -> float:

@@ -186,15 +186,20 @@ class TreeStore:
 
     def path_to(self, i: int) -> np.ndarray:
         """(p, k) states from the start to vertex i."""
-        chain = []
-        while i >= 0:
-            chain.append(i)
-            i = int(self._parents[i])
-        return self._states[chain[::-1]].copy()
+        return path_to(self.states, self.parents, i)
 
     def snapshot(self) -> Tree:
         """A copy of the tree as a `Tree`."""
         return Tree(self.states.copy(), self.parents.copy(), self.costs.copy())
+
+
+def path_to(states: np.ndarray, parents: np.ndarray, i: int) -> np.ndarray:
+    """(p, k) rows of `states` from the root (parent -1) down the `parents` links to vertex i."""
+    chain = []
+    while i >= 0:
+        chain.append(i)
+        i = int(parents[i])
+    return states[chain[::-1]].copy()
 
 
 def _grow(a: np.ndarray, cap: int, fill: float | None = None) -> np.ndarray:

@@ -1,0 +1,289 @@
+"""The iterations of the compiled LDA-L-RRT* search (`local_search`): choose-parent, add and
+rewire on a tree kept in arrays, and `grow`, the loop of `search.solve` over them.
+
+Every function here is numba-compiled and evaluates the NumPy search's formulas
+(`search._grow_once`, `search._rewire`, `local_steering.LocalSteering.connect` and
+`keeps_children`) in their order of operations.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import grid_kernels
+from .local_extend import CHECKS, ITERATIONS, STALL, TIED, VERTICES, edge_ok, extend, footholds_ok, sample_count, wrap
+
+_COST_EPS = 1e-12
+
+# what a call of `grow` returns (or TIED)
+RAN = 0
+SOLVED = 1
+STALLED = 2
+
+
+class Query(NamedTuple):
+    """One query's goal, sampling box and search settings, as the compiled loop reads them."""
+
+    goal_x: float
+    goal_y: float
+    goal_bias: float
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    goal_radius_m: float
+    rewire: bool
+    stall_iterations: int
+    """-1: never."""
+
+
+class TreeArrays(NamedTuple):
+    """The tree's rows (capacity, not count): vertex states (x, y, theta), parents, costs,
+    children (a count and a linked list: first child, next sibling), the bounded turns each
+    vertex has proposed (left, right), and cos theta, sin theta of each heading."""
+
+    states: np.ndarray
+    parents: np.ndarray
+    costs: np.ndarray
+    child_count: np.ndarray
+    first_child: np.ndarray
+    next_sibling: np.ndarray
+    turns: np.ndarray
+    cos_heading: np.ndarray
+    sin_heading: np.ndarray
+
+
+@grid_kernels.compiled
+def _link(tree, child, parent):
+    """Make `child` a child of `parent`."""
+    tree.next_sibling[child] = tree.first_child[parent]
+    tree.first_child[parent] = child
+    tree.child_count[parent] += 1
+
+
+@grid_kernels.compiled
+def _unlink(tree, child):
+    """Take `child` out of its parent's children."""
+    parent = tree.parents[child]
+    if tree.first_child[parent] == child:
+        tree.first_child[parent] = tree.next_sibling[child]
+    else:
+        j = tree.first_child[parent]
+        while tree.next_sibling[j] != child:
+            j = tree.next_sibling[j]
+        tree.next_sibling[j] = tree.next_sibling[child]
+    tree.child_count[parent] -= 1
+
+
+@grid_kernels.compiled
+def _keeps_children(rule, grid, tree, vertex, x, y, phi, counters):
+    """`LocalSteering.keeps_children`: every child c of vertex keeps |wrap(theta_c - phi)| <=
+    dtheta, and (counted) the footholds of (x, y, phi) -> c keep to dz_safe."""
+    c = tree.first_child[vertex]
+    while c >= 0:
+        if not abs(wrap(tree.states[c, 2] - phi)) <= rule.dtheta:
+            return False
+        c = tree.next_sibling[c]
+    if not rule.footholds:
+        return True
+    counters[CHECKS] += tree.child_count[vertex]
+    c = tree.first_child[vertex]
+    while c >= 0:
+        s = tree.states
+        if not footholds_ok(rule, grid, x, y, phi, s[c, 0], s[c, 1], s[c, 2]):
+            return False
+        c = tree.next_sibling[c]
+    return True
+
+
+@grid_kernels.compiled
+def _is_ancestor(parents, a, b):
+    """Whether vertex a lies on the path from the root to vertex b (b itself included)."""
+    while b >= 0:
+        if b == a:
+            return True
+        b = parents[b]
+    return False
+
+
+@grid_kernels.compiled
+def _reparent(tree, n, vertex, parent, phi, cost):
+    """Give `vertex` the parent `parent` and heading phi at `cost`; its subtree's costs shift by
+    the change."""
+    _unlink(tree, vertex)
+    tree.parents[vertex] = parent
+    _link(tree, vertex, parent)
+    tree.states[vertex, 2] = phi
+    tree.cos_heading[vertex], tree.sin_heading[vertex] = math.cos(phi), math.sin(phi)
+    delta = cost - tree.costs[vertex]
+    stack = np.empty(n, dtype=np.int64)
+    stack[0] = vertex
+    top = 1
+    while top:
+        top -= 1
+        j = stack[top]
+        tree.costs[j] += delta
+        c = tree.first_child[j]
+        while c >= 0:
+            stack[top] = c
+            top += 1
+            c = tree.next_sibling[c]
+
+
+@grid_kernels.compiled
+def _connects(rule, px, py, ptheta, x, y):
+    """`LocalSteering.connect` of the edge (px, py, ptheta) -> (x, y): (ok, length, phi) with
+    phi = atan2(y - py, x - px), ok iff near_min_m <= length <= near_radius_m and
+    |wrap(phi - ptheta)| <= dtheta."""
+    dx, dy = x - px, y - py
+    length = math.hypot(dx, dy)
+    phi = math.atan2(dy, dx)
+    ok = rule.near_min_m <= length <= rule.near_radius_m and abs(wrap(phi - ptheta)) <= rule.dtheta
+    return ok, length, phi
+
+
+@grid_kernels.compiled
+def _rewire(rule, lookup, grid, tree, new, near, counters):
+    """`search._rewire`: each vertex of `near` (found before `new` was added) but the root and
+    new's parent is re-parented through `new` where that is cheaper by more than _COST_EPS, its
+    edge connects and is clear, new is not below it and its children stay valid."""
+    s, costs = tree.states, tree.costs
+    px, py, ptheta = s[new, 0], s[new, 1], s[new, 2]
+    m = near.shape[0]
+    better, phis, lengths = np.empty(m, dtype=np.int64), np.empty(m), np.empty(m)
+    b = 0
+    for x in near:
+        if x == new or x == 0 or x == tree.parents[new]:
+            continue
+        ok, length, phi = _connects(rule, px, py, ptheta, s[x, 0], s[x, 1])
+        if ok and costs[new] + length < costs[x] - _COST_EPS:
+            better[b], phis[b], lengths[b] = x, phi, length
+            b += 1
+    if b == 0:
+        return
+    clear = np.ones(b, dtype=np.bool_)
+    if rule.check_edges or rule.footholds:
+        counters[CHECKS] += b
+        k = 1
+        for j in range(b):
+            k = max(k, sample_count(rule, s[better[j], 0] - px, s[better[j], 1] - py))
+        for j in range(b):
+            x = better[j]
+            clear[j] = edge_ok(rule, lookup, grid, px, py, ptheta, s[x, 0], s[x, 1], phis[j], k)
+    n = counters[VERTICES]
+    for j in range(b):
+        if not clear[j]:
+            continue
+        x = better[j]
+        through_new = costs[new] + lengths[j]
+        if through_new >= costs[x] - _COST_EPS or _is_ancestor(tree.parents, x, new):
+            continue
+        if not _keeps_children(rule, grid, tree, x, s[x, 0], s[x, 1], phis[j], counters):
+            continue
+        _reparent(tree, n, x, new, phis[j], through_new)
+
+
+@grid_kernels.compiled
+def _grow_once(rule, lookup, grid, query, tree, counters, tx, ty, nearest):
+    """`search.grow_once` toward x_rand = (tx, ty) (`_extend`'s `nearest`): extend,
+    choose-parent, add, rewire; the new vertex's index, -1 when none was added, `TIED` (and
+    nothing done) where the nearest vertex is for the caller to resolve."""
+    n = counters[VERTICES]
+    found, x, y, theta, source = extend(rule, lookup, grid, tree, n, tx, ty, nearest, counters)
+    if not found:
+        return TIED if source == TIED else -1
+    s, costs = tree.states, tree.costs
+    parent = source
+    cost = costs[source] + math.hypot(x - s[source, 0], y - s[source, 1])
+    m = 0
+    near = np.empty(n, dtype=np.int64)
+    if query.rewire:
+        reach2 = (rule.near_radius_m * (1.0 + 1e-9)) ** 2
+        for i in range(n):
+            ex, ey = s[i, 0] - x, s[i, 1] - y
+            if ex * ex + ey * ey <= reach2 and math.hypot(ex, ey) <= rule.near_radius_m:
+                near[m] = i
+                m += 1
+    near = near[:m]
+    candidates, phis, cand_costs = np.empty(m, dtype=np.int64), np.empty(m), np.empty(m)
+    c = 0
+    for i in near:
+        if i == source:
+            continue
+        ok, length, phi = _connects(rule, s[i, 0], s[i, 1], s[i, 2], x, y)
+        if ok:
+            candidates[c], phis[c], cand_costs[c] = i, phi, costs[i] + length
+            c += 1
+    for o in np.argsort(cand_costs[:c], kind="mergesort"):
+        if not cand_costs[o] < cost - _COST_EPS:
+            break
+        i = candidates[o]
+        if rule.check_edges or rule.footholds:
+            counters[CHECKS] += 1
+            k = sample_count(rule, x - s[i, 0], y - s[i, 1])
+            if not edge_ok(rule, lookup, grid, s[i, 0], s[i, 1], s[i, 2], x, y, phis[o], k):
+                continue
+        parent, theta, cost = i, phis[o], cand_costs[o]
+        break
+    new = n
+    s[new, 0], s[new, 1], s[new, 2] = x, y, theta
+    tree.parents[new] = parent
+    costs[new] = cost
+    tree.child_count[new] = 0
+    tree.first_child[new] = -1
+    tree.turns[new, 0] = tree.turns[new, 1] = False
+    tree.cos_heading[new], tree.sin_heading[new] = math.cos(theta), math.sin(theta)
+    _link(tree, new, parent)
+    counters[VERTICES] = n + 1
+    if query.rewire:
+        _rewire(rule, lookup, grid, tree, new, near, counters)
+    return new
+
+
+@grid_kernels.compiled
+def grow(rng, rule, lookup, grid, query, tree, counters, solved, max_iterations, pending, nearest):
+    """Up to max_iterations iterations of `search.solve` (x_rand, then `_grow_once`), after the
+    iteration toward x_rand = pending[:2] that an earlier call left to resolve its nearest vertex
+    (where `nearest` >= 0 names it). Returns `SOLVED` after the first vertex within
+    goal_radius_m of the goal (unless `solved` already), `STALLED` after stall_iterations
+    iterations in a row added none, `TIED` with x_rand in `pending` where the nearest vertex is
+    a near-tie (the iteration is counted, not run), else `RAN`."""
+    if nearest >= 0:
+        event = _after(query, tree, counters, solved,
+                       _grow_once(rule, lookup, grid, query, tree, counters, pending[0], pending[1], nearest))
+        if event != RAN:
+            return event
+    for _ in range(max_iterations):
+        counters[ITERATIONS] += 1
+        if rng.random() < query.goal_bias:
+            tx, ty = query.goal_x, query.goal_y
+        else:
+            tx = query.x_min + (query.x_max - query.x_min) * rng.random()
+            ty = query.y_min + (query.y_max - query.y_min) * rng.random()
+        added = _grow_once(rule, lookup, grid, query, tree, counters, tx, ty, -1)
+        if added == TIED:
+            pending[0], pending[1] = tx, ty
+            return TIED
+        event = _after(query, tree, counters, solved, added)
+        if event != RAN:
+            return event
+    return RAN
+
+
+@grid_kernels.compiled
+def _after(query, tree, counters, solved, added):
+    """The stall count and the goal test after an iteration that added vertex `added` (-1:
+    none): `STALLED`, `SOLVED` or `RAN`."""
+    if added < 0:
+        counters[STALL] += 1
+        if query.stall_iterations > 0 and counters[STALL] >= query.stall_iterations:
+            return STALLED
+        return RAN
+    counters[STALL] = 0
+    if not solved and math.hypot(tree.states[added, 0] - query.goal_x,
+                                 tree.states[added, 1] - query.goal_y) <= query.goal_radius_m:
+        return SOLVED
+    return RAN
