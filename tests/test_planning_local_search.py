@@ -1,7 +1,7 @@
 """The compiled LDA-L-RRT* search (`planning.local_search`) grows the NumPy search's trees.
 
 Each query runs twice on the same map and seed: compiled, and with the compiled loop turned off
-(`local_rrt.compiled_rule` answering None), where `search.solve` runs `LocalSteering` in Python.
+(`local_rrt.compiled_loop` answering None), where `search.solve` runs `LocalSteering` in Python.
 Everything a run records must agree bit for bit: status, path, tree, costs, iteration and
 collision-check counts, and why the search stopped.
 """
@@ -15,7 +15,7 @@ import pytest
 from planning_helpers import LIMITS, LOCAL, with_search
 
 from bipednav_cli.experiment.maps import FootprintMap, GridMap
-from bipednav_cli.planning import local_rrt, local_search
+from bipednav_cli.planning import compiled_tree, local_rrt, local_search
 from bipednav_cli.planning.local_rrt import plan_lda_l_rrt
 from bipednav_cli.planning.local_steering import LocalSteering
 from bipednav_cli.planning.search import PlannerStatus
@@ -28,7 +28,7 @@ LONG_STEPS = dataclasses.replace(LIMITS, dz_safe=0.1, d_safe=0.3)
 def _both(monkeypatch, height_map, start, goal, cfg, limits, seed):
     compiled = plan_lda_l_rrt(height_map, start, goal, cfg, limits, rng=seed)
     with monkeypatch.context() as m:
-        m.setattr(local_rrt, "compiled_rule", lambda rule: None)
+        m.setattr(local_rrt, "compiled_loop", lambda rule: None)
         python = plan_lda_l_rrt(height_map, start, goal, cfg, limits, rng=seed)
     return compiled, python
 
@@ -90,8 +90,8 @@ def test_near_ties_are_broken_as_the_kd_tree_breaks_them(monkeypatch):
     """Long steps on hills stack many vertices on the same positions, so the nearest vertex is
     often a tie; the compiled loop asks the same KD tree the NumPy rule asks."""
     asked = []
-    nearest = local_search._TieBreaker.nearest
-    monkeypatch.setattr(local_search._TieBreaker, "nearest",
+    nearest = compiled_tree.TieBreaker.nearest
+    monkeypatch.setattr(compiled_tree.TieBreaker, "nearest",
                         lambda self, xy, q: asked.append(1) or nearest(self, xy, q))
     terrain = load_named("hills")
     start, goal = _query(terrain, 2)
@@ -103,9 +103,9 @@ def test_near_ties_are_broken_as_the_kd_tree_breaks_them(monkeypatch):
 
 def test_compiled_loop_serves_grid_maps_only():
     terrain = load_named("hills")
-    assert local_search.compiled_rule(LocalSteering(terrain, FOOTHOLDS)) is not None
+    assert local_search.compiled_loop(LocalSteering(terrain, FOOTHOLDS)) is not None
     footprint = FootprintMap(GridMap.true_map(terrain, 0.05), FOOTHOLDS.lateral_foot_offset_m)
-    assert local_search.compiled_rule(LocalSteering(footprint, FOOTHOLDS)) is not None
+    assert local_search.compiled_loop(LocalSteering(footprint, FOOTHOLDS)) is not None
 
     class Analytic:
         """A height map with no grid to hand over."""
@@ -119,7 +119,7 @@ def test_compiled_loop_serves_grid_maps_only():
             xy = np.asarray(xy)
             return (np.abs(xy[..., 0]) <= 5) & (np.abs(xy[..., 1]) <= 5)
 
-    assert local_search.compiled_rule(LocalSteering(Analytic(), LIMITS)) is None
+    assert local_search.compiled_loop(LocalSteering(Analytic(), LIMITS)) is None
     result = plan_lda_l_rrt(Analytic(), (0.0, 0.0, 0.0), (2.0, 0.0), LOCAL, LIMITS, rng=0)
     assert result.status is PlannerStatus.EXACT
 

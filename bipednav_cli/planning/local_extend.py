@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import grid_kernels
+from .compiled_tree import CHECKS, TIED
 
 _CHUNK_0 = 8
 _CHUNK_1 = 72  # the end of the second chunk: 8 + 64 vertices
@@ -22,12 +23,6 @@ _TIE_FLOOR_M = 1e-150
 _SQUARE_FLOOR = 1e-280  # squares of distances below this may have lost digits to underflow
 _FACING_MARGIN_RAD = 1e-5
 
-TIED = -2
-"""What `extend` returns as its source where the nearest vertex is a near-tie."""
-
-# counters[...] of a search, kept across calls: vertices, validity checks, iterations, the
-# iterations since a vertex was last added
-VERTICES, CHECKS, ITERATIONS, STALL = 0, 1, 2, 3
 
 
 class CompiledRule(NamedTuple):

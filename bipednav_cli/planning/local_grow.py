@@ -9,73 +9,14 @@ Every function here is numba-compiled and evaluates the NumPy search's formulas
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
 from . import grid_kernels
-from .local_extend import CHECKS, ITERATIONS, STALL, TIED, VERTICES, edge_ok, extend, footholds_ok, sample_count, wrap
+from .compiled_tree import CHECKS, RAN, TIED, VERTICES, add_vertex, after, draw_target, is_ancestor, move_subtree
+from .local_extend import edge_ok, extend, footholds_ok, sample_count, wrap
 
 _COST_EPS = 1e-12
-
-# what a call of `grow` returns (or TIED)
-RAN = 0
-SOLVED = 1
-STALLED = 2
-
-
-class Query(NamedTuple):
-    """One query's goal, sampling box and search settings, as the compiled loop reads them."""
-
-    goal_x: float
-    goal_y: float
-    goal_bias: float
-    x_min: float
-    x_max: float
-    y_min: float
-    y_max: float
-    goal_radius_m: float
-    rewire: bool
-    stall_iterations: int
-    """-1: never."""
-
-
-class TreeArrays(NamedTuple):
-    """The tree's rows (capacity, not count): vertex states (x, y, theta), parents, costs,
-    children (a count and a linked list: first child, next sibling), the bounded turns each
-    vertex has proposed (left, right), and cos theta, sin theta of each heading."""
-
-    states: np.ndarray
-    parents: np.ndarray
-    costs: np.ndarray
-    child_count: np.ndarray
-    first_child: np.ndarray
-    next_sibling: np.ndarray
-    turns: np.ndarray
-    cos_heading: np.ndarray
-    sin_heading: np.ndarray
-
-
-@grid_kernels.compiled
-def _link(tree, child, parent):
-    """Make `child` a child of `parent`."""
-    tree.next_sibling[child] = tree.first_child[parent]
-    tree.first_child[parent] = child
-    tree.child_count[parent] += 1
-
-
-@grid_kernels.compiled
-def _unlink(tree, child):
-    """Take `child` out of its parent's children."""
-    parent = tree.parents[child]
-    if tree.first_child[parent] == child:
-        tree.first_child[parent] = tree.next_sibling[child]
-    else:
-        j = tree.first_child[parent]
-        while tree.next_sibling[j] != child:
-            j = tree.next_sibling[j]
-        tree.next_sibling[j] = tree.next_sibling[child]
-    tree.child_count[parent] -= 1
 
 
 @grid_kernels.compiled
@@ -100,37 +41,11 @@ def _keeps_children(rule, grid, tree, vertex, x, y, phi, counters):
 
 
 @grid_kernels.compiled
-def _is_ancestor(parents, a, b):
-    """Whether vertex a lies on the path from the root to vertex b (b itself included)."""
-    while b >= 0:
-        if b == a:
-            return True
-        b = parents[b]
-    return False
-
-
-@grid_kernels.compiled
 def _reparent(tree, n, vertex, parent, phi, cost):
-    """Give `vertex` the parent `parent` and heading phi at `cost`; its subtree's costs shift by
-    the change."""
-    _unlink(tree, vertex)
-    tree.parents[vertex] = parent
-    _link(tree, vertex, parent)
+    """`move_subtree`, and the vertex's heading becomes phi (the direction of its new edge)."""
+    move_subtree(tree, n, vertex, parent, cost)
     tree.states[vertex, 2] = phi
     tree.cos_heading[vertex], tree.sin_heading[vertex] = math.cos(phi), math.sin(phi)
-    delta = cost - tree.costs[vertex]
-    stack = np.empty(n, dtype=np.int64)
-    stack[0] = vertex
-    top = 1
-    while top:
-        top -= 1
-        j = stack[top]
-        tree.costs[j] += delta
-        c = tree.first_child[j]
-        while c >= 0:
-            stack[top] = c
-            top += 1
-            c = tree.next_sibling[c]
 
 
 @grid_kernels.compiled
@@ -179,7 +94,7 @@ def _rewire(rule, lookup, grid, tree, new, near, counters):
             continue
         x = better[j]
         through_new = costs[new] + lengths[j]
-        if through_new >= costs[x] - _COST_EPS or _is_ancestor(tree.parents, x, new):
+        if through_new >= costs[x] - _COST_EPS or is_ancestor(tree.parents, x, new):
             continue
         if not _keeps_children(rule, grid, tree, x, s[x, 0], s[x, 1], phis[j], counters):
             continue
@@ -228,16 +143,10 @@ def _grow_once(rule, lookup, grid, query, tree, counters, tx, ty, nearest):
                 continue
         parent, theta, cost = i, phis[o], cand_costs[o]
         break
-    new = n
-    s[new, 0], s[new, 1], s[new, 2] = x, y, theta
-    tree.parents[new] = parent
-    costs[new] = cost
-    tree.child_count[new] = 0
-    tree.first_child[new] = -1
-    tree.turns[new, 0] = tree.turns[new, 1] = False
-    tree.cos_heading[new], tree.sin_heading[new] = math.cos(theta), math.sin(theta)
-    _link(tree, new, parent)
-    counters[VERTICES] = n + 1
+    s[n, 0], s[n, 1], s[n, 2] = x, y, theta
+    tree.turns[n, 0] = tree.turns[n, 1] = False
+    tree.cos_heading[n], tree.sin_heading[n] = math.cos(theta), math.sin(theta)
+    new = add_vertex(tree, counters, parent, cost)
     if query.rewire:
         _rewire(rule, lookup, grid, tree, new, near, counters)
     return new
@@ -252,38 +161,19 @@ def grow(rng, rule, lookup, grid, query, tree, counters, solved, max_iterations,
     iterations in a row added none, `TIED` with x_rand in `pending` where the nearest vertex is
     a near-tie (the iteration is counted, not run), else `RAN`."""
     if nearest >= 0:
-        event = _after(query, tree, counters, solved,
-                       _grow_once(rule, lookup, grid, query, tree, counters, pending[0], pending[1], nearest))
+        event = after(query, tree, counters, solved,
+                      _grow_once(rule, lookup, grid, query, tree, counters, pending[0], pending[1], nearest))
         if event != RAN:
             return event
     for _ in range(max_iterations):
-        counters[ITERATIONS] += 1
-        if rng.random() < query.goal_bias:
-            tx, ty = query.goal_x, query.goal_y
-        else:
-            tx = query.x_min + (query.x_max - query.x_min) * rng.random()
-            ty = query.y_min + (query.y_max - query.y_min) * rng.random()
+        tx, ty = draw_target(rng, query, counters)
         added = _grow_once(rule, lookup, grid, query, tree, counters, tx, ty, -1)
         if added == TIED:
             pending[0], pending[1] = tx, ty
             return TIED
-        event = _after(query, tree, counters, solved, added)
+        event = after(query, tree, counters, solved, added)
         if event != RAN:
             return event
     return RAN
 
 
-@grid_kernels.compiled
-def _after(query, tree, counters, solved, added):
-    """The stall count and the goal test after an iteration that added vertex `added` (-1:
-    none): `STALLED`, `SOLVED` or `RAN`."""
-    if added < 0:
-        counters[STALL] += 1
-        if query.stall_iterations > 0 and counters[STALL] >= query.stall_iterations:
-            return STALLED
-        return RAN
-    counters[STALL] = 0
-    if not solved and math.hypot(tree.states[added, 0] - query.goal_x,
-                                 tree.states[added, 1] - query.goal_y) <= query.goal_radius_m:
-        return SOLVED
-    return RAN

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..locomotion.safety import SafetyLimits
 from .geometry import wrap_angle
-from .local_search import CompiledLoop, compiled_rule
+from .local_search import compiled_loop
 from .local_steering import LocalSteering
 from .protocols import HeightMap, ModelErrorPredictor, PathLength, UncertaintyMap, ZeroModelError
 from .search import (PlannerResult, PlannerStatus, Problem, SearchConfig, as_generator, sampling_bounds, solve,
@@ -114,7 +114,6 @@ def plan_lda_l_rrt(
     rule = LocalSteering(height_map, limits, step_length_tol=config.step_length_tol,
                          check_edges=config.check_edges,
                          segment_resolution_m=config.segment_resolution_m, bounded_turn=config.bounded_turn)
-    compiled = compiled_rule(rule)
     problem = Problem(
         start=start,
         goal_xy=goal,
@@ -124,7 +123,7 @@ def plan_lda_l_rrt(
         cost=PathLength(),
         goal_valid=point_traversable(height_map, limits.z_safe),
         reachable=grid_reachability(height_map, limits.z_safe),
-        search_loop=None if compiled is None else CompiledLoop(*compiled),
+        search_loop=compiled_loop(rule),
     )
     return solve(problem, config.search, as_generator(rng, "local_rrt"))
 
