@@ -46,6 +46,7 @@ import numpy as np
 
 from ..locomotion.safety import SafetyLimits
 from .footholds import FootholdRule, edges_walkable, foothold_rule_active
+from .global_search import compiled_loop
 from .geometry import in_triangle, segment_resolution_m, segments_cross, segments_traversable, wrap_angle
 from .protocols import BoundedMap, HeightMap, PathLength
 from .search import (
@@ -458,6 +459,7 @@ def plan_global(
         cost=PathLength(),
         goal_valid=point_traversable(height_map, limits.z_safe),
         reachable=grid_reachability(height_map, limits.z_safe),
+        search_loop=compiled_loop(rule),
     )
     result = solve(problem, config.search, as_generator(rng, "global_rrt"))
     if config.append_goal and result.status is PlannerStatus.EXACT:
