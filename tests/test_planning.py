@@ -290,8 +290,11 @@ def test_budget_statuses_exact_approximate_timeout():
     assert np.hypot(*(few.path[-1, :2] - hills.default_goal)) == d.min() < d[0]
     seconds = plan_global(hills, start, hills.default_goal,
                           with_search(GLOBAL, iterations=10**6, time_budget_s=0.05), LIMITS, rng=0)
-    assert seconds.result.terminated_by == "seconds"
-    assert seconds.status in (PlannerStatus.APPROXIMATE, PlannerStatus.TIMEOUT)
+    assert seconds.result.terminated_by == "seconds" and 0 < seconds.result.iterations < 10**6
+    at_once = plan_global(hills, start, hills.default_goal,
+                          with_search(GLOBAL, iterations=10**6, time_budget_s=1e-9), LIMITS, rng=0)
+    assert at_once.result.terminated_by == "seconds" and at_once.result.iterations == 0
+    assert at_once.status is PlannerStatus.TIMEOUT and at_once.path.shape == (1, 2)
     there = plan_lda_l_rrt(hills, start, np.array(start[:2]) + 0.1, LOCAL, LIMITS, rng=0)
     assert there.status is PlannerStatus.EXACT and there.path.shape == (1, 3)
 
