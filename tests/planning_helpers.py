@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import dataclasses
 import math
 
@@ -24,6 +26,22 @@ an argument, so the tests plan what they always planned)."""
 def with_search(config, **budgets):
     """`config` with the given fields of its nested `search: SearchConfig` replaced."""
     return dataclasses.replace(config, search=dataclasses.replace(config.search, **budgets))
+
+
+def numpy_follows_libm() -> bool:
+    """Whether NumPy's float64 array arctan2, hypot, cos and sin give libm's results (those of
+    the compiled searches, which numba takes from libm) on this CPU. On CPUs with AVX-512 NumPy
+    may take its own SIMD arctan2, which differs in the last bit, and the NumPy search's trees
+    with it."""
+    libm = ctypes.CDLL(ctypes.util.find_library("m"))
+    for name in ("atan2", "hypot", "cos", "sin"):
+        getattr(libm, name).restype = ctypes.c_double
+        getattr(libm, name).argtypes = [ctypes.c_double] * (2 if name in ("atan2", "hypot") else 1)
+    x = np.random.default_rng(0).uniform(-10.0, 10.0, 20_000)
+    y = np.roll(x, 1)
+    ours = np.array([(libm.atan2(p, q), libm.hypot(p, q), libm.cos(p), libm.sin(p))
+                     for p, q in zip(x.tolist(), y.tolist())])
+    return np.array_equal(ours, np.column_stack([np.arctan2(x, y), np.hypot(x, y), np.cos(x), np.sin(x)]))
 
 
 # small budgets keep the tests fast; generous seconds keep them deterministic

@@ -3,7 +3,8 @@
 Each query runs twice on the same map and seed: compiled, and with the compiled loop turned off
 (`local_rrt.compiled_loop` answering None), where `search.solve` runs `LocalSteering` in Python.
 Everything a run records must agree bit for bit: status, path, tree, costs, iteration and
-collision-check counts, and why the search stopped.
+collision-check counts, and why the search stopped. Both take angles and lengths from libm
+unless NumPy's SIMD loops differ from it on this CPU (AVX-512), where those tests are skipped.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from planning_helpers import LIMITS, LOCAL, with_search
+from planning_helpers import numpy_follows_libm, LIMITS, LOCAL, with_search
 
 from bipednav_cli.experiment.maps import FootprintMap, GridMap
 from bipednav_cli.planning import compiled_tree, local_rrt, local_search
@@ -20,6 +21,11 @@ from bipednav_cli.planning.local_rrt import plan_lda_l_rrt
 from bipednav_cli.planning.local_steering import LocalSteering
 from bipednav_cli.planning.search import PlannerStatus
 from bipednav_cli.terrain import load_named
+
+needs_libm_numpy = pytest.mark.skipif(
+    not numpy_follows_libm(),
+    reason="NumPy's SIMD arctan2/hypot/cos/sin differ from libm's in the last bit on this CPU, so the NumPy "
+           "search grows other trees than the compiled one (which follows libm)")
 
 FOOTHOLDS = dataclasses.replace(LIMITS, dz_safe=0.05)
 LONG_STEPS = dataclasses.replace(LIMITS, dz_safe=0.1, d_safe=0.3)
@@ -61,6 +67,7 @@ CASES = [
 ]
 
 
+@needs_libm_numpy
 @pytest.mark.parametrize("name, limits, changes, draw", CASES)
 def test_compiled_search_grows_the_numpy_tree(monkeypatch, name, limits, changes, draw):
     terrain = load_named(name)
@@ -72,6 +79,7 @@ def test_compiled_search_grows_the_numpy_tree(monkeypatch, name, limits, changes
         _assert_same(compiled, python)
 
 
+@needs_libm_numpy
 def test_search_settings_and_footprint_map_agree(monkeypatch):
     """No rewiring, the whole budget (no stop at the goal), and a footprint map (validity on
     the dilated map with its ring of probes, footholds on the map below it)."""
@@ -86,6 +94,7 @@ def test_search_settings_and_footprint_map_agree(monkeypatch):
         _assert_same(compiled, python)
 
 
+@needs_libm_numpy
 def test_near_ties_are_broken_as_the_kd_tree_breaks_them(monkeypatch):
     """Long steps on hills stack many vertices on the same positions, so the nearest vertex is
     often a tie; the compiled loop asks the same KD tree the NumPy rule asks."""

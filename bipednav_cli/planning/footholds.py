@@ -246,7 +246,7 @@ def _edge_walkable_at(rule: FootholdRule, ax: float, ay: float, bx: float, by: f
     and reach in Python floats; compiled on a bilinear foothold map (`grid_kernels.walk_edge`),
     else through the map's one-point look-ups, stopping at the first step that breaks the rule."""
     dx, dy = bx - ax, by - ay
-    length = math.hypot(dx, dy)
+    length = float(np.hypot(dx, dy))  # libm's, as the compiled LDA-G search takes it
     theta = math.atan2(dy, dx)
     k = max(1, math.ceil(length / resolution_m))
     reach = min(d_safe / length, 1.0) if length > 0.0 else 1.0

@@ -360,7 +360,9 @@ def _grow_tree(problem: Problem, config: SearchConfig, rng: np.random.Generator,
 
 
 def _distance(a: np.ndarray, b: np.ndarray) -> float:
-    return float(math.hypot(a[0] - b[0], a[1] - b[1]))
+    """||a - b||_2 in the plane by libm's hypot (NumPy's; Python's `math.hypot` rounds its own way),
+    as the compiled searches measure it."""
+    return float(np.hypot(a[0] - b[0], a[1] - b[1]))
 
 
 def _grow_once(
