@@ -600,6 +600,7 @@ def print_tables(queries: list[Query], summary: dict, budgets: list[int], n_seed
     cols = [
         ("L/OMPL ttfs", "local", "lda", "ompl", "ttfs_s"),
         ("L/OMPL-s ttfs", "local", "lda", "ompl_s", "ttfs_s"),
+        ("G/OMPL ttfs", "global", "lda", "ompl", "ttfs_s"),
         ("RRT*/OMPL ttfs G", "global", "plain", "ompl", "ttfs_s"),
         ("RRT*/OMPL ttfs L", "local", "plain", "ompl", "ttfs_s"),
         ("OMPL/RRT* it/s G", "global", "ompl", "plain", f"ips@{big}"),
@@ -655,6 +656,7 @@ Columns (medians over seeds; each ratio is of two medians from this run):
   OMPL RRT* -s      the same, callback = `ScalarHeightLimit` (the same formulas in Python floats)
   L/OMPL ttfs       LDA-L-RRT* / OMPL RRT* time to first solution, local query (target <= 2)
   L/OMPL-s ttfs     the same against OMPL RRT* -s
+  G/OMPL ttfs       LDA-G-RRT* / OMPL RRT* time to first solution, global query
   RRT*/OMPL ttfs G|L our plain RRT* / OMPL RRT*, global | local query (the core's overhead)
   OMPL/RRT* it/s G  how many times more iterations per second OMPL runs, global query
   G/RRT* ttfs       LDA-G-RRT* / our plain RRT* time to first solution (cost of the barriers)

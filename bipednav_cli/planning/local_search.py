@@ -1,16 +1,16 @@
 """LDA-L-RRT*'s search compiled (numba) for grid maps: the iterations of `search.solve` under
 the `local_steering.LocalSteering` rule, in one loop with no Python in it.
 
-The rule and the RRT* iteration are the ones those modules define; this module evaluates them
-in the same order of operations on the same floats, so a query gives the same tree, path,
-iteration count and collision-check count as the NumPy search (`tests/test_planning_local_search`
-holds the two equal). It applies where every look-up the rule makes has a compiled form
-(`compiled_rule`): validity and the heights along edges on the map's `grid_lookup`, footholds
-on a plain bilinear foothold map (`footholds.FootholdRule.grid`), path-length cost.
+The rule and the RRT* iteration are the ones those modules define; the kernels (`local_extend`,
+`local_grow`) evaluate them in the same order of operations on the same floats, so a query
+gives the same tree, path, iteration count and collision-check count as the NumPy search
+(`tests/test_planning_local_search.py` holds the two equal). It applies where every look-up the
+rule makes has a compiled form (`compiled_loop`): validity and the heights along edges on the
+map's `grid_lookup`, footholds on a plain bilinear foothold map (`footholds.FootholdRule.grid`),
+path-length cost. `compiled_tree.CompiledLoop` runs it between checks of the budgets.
 
 One iteration, as in `search`:
-  1. x_rand = goal with probability goal_bias, else uniform over the sampling bounds, drawn
-     from the query's `numpy.random.Generator` itself (numba draws the same doubles);
+  1. x_rand (`compiled_tree.draw_target`);
   2. extend (`LocalSteering.extend`): the nearest vertex's candidate or bounded turn, then the
      other vertices facing x_rand in order of distance, in chunks of 8 and 64 and the rest (a
      chunk's states are all checked, its valid states' edges all counted, as the NumPy rule
@@ -21,21 +21,14 @@ One iteration, as in `search`:
   4. rewire the near vertices through the new one where cheaper, keeping their children's
      headings and footholds valid; the subtree costs follow.
 
-The nearest vertex is the arg-min of the distances ||x_rand - v||_2 (math.hypot, the lowest
+The nearest vertex is the arg-min of the distances ||x_rand - v||_2 (libm's hypot, the lowest
 index first); where the runner-up is within 1e-9 (relative) of it, the NumPy rule asks its KD
-tree (`tree.NearestNeighbors`), and so does this loop: it returns to Python, which keeps such an
-index over the tree's positions and resumes the iteration with its answer (`_TieBreaker`). Such
+tree (`tree.NearestNeighbors`), and so does this loop, through `compiled_tree.TieBreaker`. Such
 near-ties are vertices at the same position, which the bounded turn and the fallback make.
 
-Only the comparisons with the same floats are made in the same order; where a cheaper test
-decides them the same way, it comes first: squared distances before hypot, and a vertex whose
-heading is far off the direction to x_rand is passed over before its arc tangent is taken
-(`local_extend`).
-
-The loop runs `BATCH` iterations a call and returns to Python, which checks the time budget
-between calls, so a search stops at most one batch after its budget runs out; it returns
-early when the first vertex within goal_radius_m of the goal is added (its time is taken then)
-or when no vertex has been added in stall_iterations iterations.
+Where a cheaper test decides a comparison the same way, it comes first: squared distances
+before hypot, and a vertex whose heading is far off the direction to x_rand is passed over
+before its arc tangent is taken (`local_extend`).
 """
 
 from __future__ import annotations
