@@ -8,6 +8,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 
 from bipednav_cli.locomotion import SafetyLimits
 from bipednav_cli.planning import GlobalPlannerConfig, LocalPlannerConfig, crosses_barriers, step_lengths
@@ -44,12 +45,48 @@ def numpy_follows_libm() -> bool:
     return np.array_equal(ours, np.column_stack([np.arctan2(x, y), np.hypot(x, y), np.cos(x), np.sin(x)]))
 
 
+needs_libm_numpy = pytest.mark.skipif(
+    not numpy_follows_libm(),
+    reason="NumPy's SIMD arctan2/hypot/cos/sin differ from libm's in the last bit on this CPU, so the NumPy "
+           "search grows other trees than the compiled one (which follows libm)")
+"""For the tests that hold a compiled search equal to the NumPy one."""
+
+FOOTHOLDS = dataclasses.replace(LIMITS, dz_safe=0.05)
+"""`LIMITS` with the foothold rule on."""
+LONG_STEPS = dataclasses.replace(LIMITS, dz_safe=0.1, d_safe=0.3)
+"""Longer steps under a looser foothold rule (LDA-L stacks many vertices on one position)."""
+
+
+def assert_same_search(a, b):
+    """Two `PlannerResult`s agree bit for bit, timings apart."""
+    assert a.status is b.status
+    assert (a.iterations, a.collision_checks, a.terminated_by) == (b.iterations, b.collision_checks, b.terminated_by)
+    assert a.best_cost == b.best_cost
+    np.testing.assert_array_equal(a.path, b.path)
+    np.testing.assert_array_equal(a.tree.vertices, b.tree.vertices)
+    np.testing.assert_array_equal(a.tree.parents, b.tree.parents)
+    np.testing.assert_array_equal(a.tree.costs, b.tree.costs)
+
+
 # small budgets keep the tests fast; generous seconds keep them deterministic
 GLOBAL = with_search(GlobalPlannerConfig(), iterations=1200, time_budget_s=60.0)
 LOCAL = with_search(LocalPlannerConfig(), iterations=3000, time_budget_s=60.0)
 
 
 # ----- maps ------------------------------------------------------------------------------------
+
+
+class FlatWithoutGrid:
+    """Level ground over [-5, 5] x [-5, 5] m that hands no grid over (the planners' NumPy path)."""
+
+    extent_m = (-5.0, 5.0, -5.0, 5.0)
+
+    def height(self, xy):
+        return np.zeros(np.asarray(xy).shape[:-1])
+
+    def contains(self, xy):
+        xy = np.asarray(xy)
+        return (np.abs(xy[..., 0]) <= 5) & (np.abs(xy[..., 1]) <= 5)
 
 
 def grid_terrain(name: str, height_fn, extent=(-5.0, 5.0, -5.0, 5.0), n: int = 41) -> Terrain:

@@ -13,7 +13,9 @@ import dataclasses
 
 import numpy as np
 import pytest
-from planning_helpers import numpy_follows_libm, GLOBAL, LIMITS, with_search
+from planning_helpers import (
+    FOOTHOLDS, FlatWithoutGrid, GLOBAL, LIMITS, LONG_STEPS, assert_same_search, needs_libm_numpy, with_search,
+)
 
 from bipednav_cli.experiment.maps import FootprintMap, GridMap
 from bipednav_cli.planning import global_rrt, global_search
@@ -22,14 +24,6 @@ from bipednav_cli.planning.global_rrt import GlobalSteering, plan_global
 from bipednav_cli.planning.tree import NearestNeighbors
 from bipednav_cli.terrain import load_named
 
-needs_libm_numpy = pytest.mark.skipif(
-    not numpy_follows_libm(),
-    reason="NumPy's SIMD arctan2/hypot/cos/sin differ from libm's in the last bit on this CPU, so the NumPy "
-           "search grows other trees than the compiled one (which follows libm)")
-
-FOOTHOLDS = dataclasses.replace(LIMITS, dz_safe=0.05)
-LONG_STEPS = dataclasses.replace(LIMITS, dz_safe=0.1, d_safe=0.3)
-
 
 def _both(monkeypatch, height_map, start, goal, cfg, limits, seed):
     compiled = plan_global(height_map, start, goal, cfg, limits, rng=seed).result
@@ -37,16 +31,6 @@ def _both(monkeypatch, height_map, start, goal, cfg, limits, seed):
         m.setattr(global_rrt, "compiled_loop", lambda rule: None)
         python = plan_global(height_map, start, goal, cfg, limits, rng=seed).result
     return compiled, python
-
-
-def _assert_same(a, b):
-    assert a.status is b.status
-    assert (a.iterations, a.collision_checks, a.terminated_by) == (b.iterations, b.collision_checks, b.terminated_by)
-    assert a.best_cost == b.best_cost
-    np.testing.assert_array_equal(a.path, b.path)
-    np.testing.assert_array_equal(a.tree.vertices, b.tree.vertices)
-    np.testing.assert_array_equal(a.tree.parents, b.tree.parents)
-    np.testing.assert_array_equal(a.tree.costs, b.tree.costs)
 
 
 CASES = [
@@ -72,7 +56,7 @@ def test_compiled_search_grows_the_numpy_tree(monkeypatch, name, limits, footpri
         compiled, python = _both(monkeypatch, height_map, terrain.default_start, terrain.default_goal, cfg, limits,
                                  seed)
         assert python.iterations > 10
-        _assert_same(compiled, python)
+        assert_same_search(compiled, python)
 
 
 def test_nearest_vertex_is_the_kd_index_answer():
@@ -108,16 +92,4 @@ def test_compiled_loop_serves_grid_maps_only():
     start = np.asarray(terrain.default_start, dtype=np.float64)
     assert global_search.compiled_loop(GlobalSteering(terrain, start, GLOBAL, FOOTHOLDS)) is not None
 
-    class Analytic:
-        """A height map with no grid to hand over."""
-
-        extent_m = (-5.0, 5.0, -5.0, 5.0)
-
-        def height(self, xy):
-            return np.zeros(np.asarray(xy).shape[:-1])
-
-        def contains(self, xy):
-            xy = np.asarray(xy)
-            return (np.abs(xy[..., 0]) <= 5) & (np.abs(xy[..., 1]) <= 5)
-
-    assert global_search.compiled_loop(GlobalSteering(Analytic(), np.zeros(3), GLOBAL, LIMITS)) is None
+    assert global_search.compiled_loop(GlobalSteering(FlatWithoutGrid(), np.zeros(3), GLOBAL, LIMITS)) is None

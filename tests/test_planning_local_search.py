@@ -13,7 +13,9 @@ import dataclasses
 
 import numpy as np
 import pytest
-from planning_helpers import numpy_follows_libm, LIMITS, LOCAL, with_search
+from planning_helpers import (
+    FOOTHOLDS, FlatWithoutGrid, LIMITS, LOCAL, LONG_STEPS, assert_same_search, needs_libm_numpy, with_search,
+)
 
 from bipednav_cli.experiment.maps import FootprintMap, GridMap
 from bipednav_cli.planning import compiled_tree, local_rrt, local_search
@@ -22,14 +24,6 @@ from bipednav_cli.planning.local_steering import LocalSteering
 from bipednav_cli.planning.search import PlannerStatus
 from bipednav_cli.terrain import load_named
 
-needs_libm_numpy = pytest.mark.skipif(
-    not numpy_follows_libm(),
-    reason="NumPy's SIMD arctan2/hypot/cos/sin differ from libm's in the last bit on this CPU, so the NumPy "
-           "search grows other trees than the compiled one (which follows libm)")
-
-FOOTHOLDS = dataclasses.replace(LIMITS, dz_safe=0.05)
-LONG_STEPS = dataclasses.replace(LIMITS, dz_safe=0.1, d_safe=0.3)
-
 
 def _both(monkeypatch, height_map, start, goal, cfg, limits, seed):
     compiled = plan_lda_l_rrt(height_map, start, goal, cfg, limits, rng=seed)
@@ -37,16 +31,6 @@ def _both(monkeypatch, height_map, start, goal, cfg, limits, seed):
         m.setattr(local_rrt, "compiled_loop", lambda rule: None)
         python = plan_lda_l_rrt(height_map, start, goal, cfg, limits, rng=seed)
     return compiled, python
-
-
-def _assert_same(a, b):
-    assert a.status is b.status
-    assert (a.iterations, a.collision_checks, a.terminated_by) == (b.iterations, b.collision_checks, b.terminated_by)
-    assert a.best_cost == b.best_cost
-    np.testing.assert_array_equal(a.path, b.path)
-    np.testing.assert_array_equal(a.tree.vertices, b.tree.vertices)
-    np.testing.assert_array_equal(a.tree.parents, b.tree.parents)
-    np.testing.assert_array_equal(a.tree.costs, b.tree.costs)
 
 
 def _query(terrain, draw):
@@ -76,7 +60,7 @@ def test_compiled_search_grows_the_numpy_tree(monkeypatch, name, limits, changes
     for seed in (0, 1):
         compiled, python = _both(monkeypatch, terrain, start, goal, cfg, limits, seed)
         assert python.iterations > 100
-        _assert_same(compiled, python)
+        assert_same_search(compiled, python)
 
 
 @needs_libm_numpy
@@ -91,7 +75,7 @@ def test_search_settings_and_footprint_map_agree(monkeypatch):
                                (footprint, {}), (footprint, {"stall_iterations": 50})):
         cfg = dataclasses.replace(base, search=dataclasses.replace(base.search, **search))
         compiled, python = _both(monkeypatch, height_map, start, goal, cfg, FOOTHOLDS, 3)
-        _assert_same(compiled, python)
+        assert_same_search(compiled, python)
 
 
 @needs_libm_numpy
@@ -107,7 +91,7 @@ def test_near_ties_are_broken_as_the_kd_tree_breaks_them(monkeypatch):
     cfg = dataclasses.replace(with_search(LOCAL, iterations=2000, time_budget_s=120.0), window_margin_m=None)
     compiled, python = _both(monkeypatch, terrain, start, goal, cfg, LONG_STEPS, 0)
     assert asked
-    _assert_same(compiled, python)
+    assert_same_search(compiled, python)
 
 
 def test_compiled_loop_serves_grid_maps_only():
@@ -116,20 +100,8 @@ def test_compiled_loop_serves_grid_maps_only():
     footprint = FootprintMap(GridMap.true_map(terrain, 0.05), FOOTHOLDS.lateral_foot_offset_m)
     assert local_search.compiled_loop(LocalSteering(footprint, FOOTHOLDS)) is not None
 
-    class Analytic:
-        """A height map with no grid to hand over."""
-
-        extent_m = (-5.0, 5.0, -5.0, 5.0)
-
-        def height(self, xy):
-            return np.zeros(np.asarray(xy).shape[:-1])
-
-        def contains(self, xy):
-            xy = np.asarray(xy)
-            return (np.abs(xy[..., 0]) <= 5) & (np.abs(xy[..., 1]) <= 5)
-
-    assert local_search.compiled_loop(LocalSteering(Analytic(), LIMITS)) is None
-    result = plan_lda_l_rrt(Analytic(), (0.0, 0.0, 0.0), (2.0, 0.0), LOCAL, LIMITS, rng=0)
+    assert local_search.compiled_loop(LocalSteering(FlatWithoutGrid(), LIMITS)) is None
+    result = plan_lda_l_rrt(FlatWithoutGrid(), (0.0, 0.0, 0.0), (2.0, 0.0), LOCAL, LIMITS, rng=0)
     assert result.status is PlannerStatus.EXACT
 
 

@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import grid_kernels
-from .search import Grown
+from .search import Grown, spent_budget
 from .tree import NearestNeighbors, Tree, path_to
 
 BATCH = 256
@@ -282,11 +282,9 @@ class CompiledLoop:
         ties = TieBreaker()
         while first is None or not config.stop_on_goal:
             done = int(counters[ITERATIONS])
-            if done >= config.iterations:
-                reason = "iterations"
-                break
-            if time.perf_counter() - t0 >= config.time_budget_s:
-                reason = "seconds"
+            spent = spent_budget(config, done, t0)
+            if spent is not None:
+                reason = spent
                 break
             batch = min(BATCH, config.iterations - done)
             tree.reserve(batch)

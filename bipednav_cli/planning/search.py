@@ -322,6 +322,16 @@ def solve(problem: Problem, config: SearchConfig, rng: np.random.Generator) -> P
                   tree.costs[end], reason)
 
 
+def spent_budget(config: SearchConfig, iterations: int, t0: float) -> str | None:
+    """"iterations" once `iterations` have reached config.iterations, else "seconds" once
+    config.time_budget_s have passed since t0, else None: the check before each iteration."""
+    if iterations >= config.iterations:
+        return "iterations"
+    if time.perf_counter() - t0 >= config.time_budget_s:
+        return "seconds"
+    return None
+
+
 def _grow_tree(problem: Problem, config: SearchConfig, rng: np.random.Generator, grown: Grown,
                t0: float) -> Grown:
     """The iterations of `solve` in Python, from the root-only tree of `grown`: until a budget
@@ -336,11 +346,9 @@ def _grow_tree(problem: Problem, config: SearchConfig, rng: np.random.Generator,
     stall = 0
     reason = "iterations"
     while first is None or not config.stop_on_goal:
-        if iterations >= config.iterations:
-            reason = "iterations"
-            break
-        if time.perf_counter() - t0 >= config.time_budget_s:
-            reason = "seconds"
+        spent = spent_budget(config, iterations, t0)
+        if spent is not None:
+            reason = spent
             break
         iterations += 1
         target = goal if rng.random() < config.goal_bias else rng.uniform(lo, hi)
