@@ -11,6 +11,7 @@ setup:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --upgrade pip
 	$(BIN)/pip install -e '.[dev,ray]'
+	$(BIN)/python -m bipednav_cli.experiment.warm_up
 
 test:
 	$(BIN)/python -m pytest -q
