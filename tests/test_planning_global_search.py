@@ -42,6 +42,9 @@ CASES = [
     ("N37W112", LONG_STEPS, False, {}, {"rewire": False}),
     ("hills", LONG_STEPS, True, {}, {}),
     ("rolling", FOOTHOLDS, False, {"append_goal": False}, {"stall_iterations": 20}),
+    # steps longer than the near radius: the edge from the nearest vertex is the longest tested
+    ("hills", FOOTHOLDS, False, {"d_step": 1.0}, {}),
+    ("ridge", LIMITS, True, {"d_step": 0.5, "rewire_radius_m": 0.4}, {}),
 ]
 
 

@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import grid_kernels
+from .kernel_cache import compiled
 from .search import Grown, spent_budget
 from .tree import NearestNeighbors, Tree, path_to
 
@@ -70,7 +70,7 @@ class TreeArrays(NamedTuple):
     sin_heading: np.ndarray
 
 
-@grid_kernels.compiled
+@compiled
 def link(tree, child, parent):
     """Make `child` a child of `parent`."""
     tree.next_sibling[child] = tree.first_child[parent]
@@ -78,7 +78,7 @@ def link(tree, child, parent):
     tree.child_count[parent] += 1
 
 
-@grid_kernels.compiled
+@compiled
 def unlink(tree, child):
     """Take `child` out of its parent's children."""
     parent = tree.parents[child]
@@ -92,7 +92,7 @@ def unlink(tree, child):
     tree.child_count[parent] -= 1
 
 
-@grid_kernels.compiled
+@compiled
 def is_ancestor(parents, a, b):
     """Whether vertex a lies on the path from the root to vertex b (b itself included)."""
     while b >= 0:
@@ -102,7 +102,7 @@ def is_ancestor(parents, a, b):
     return False
 
 
-@grid_kernels.compiled
+@compiled
 def move_subtree(tree, n, vertex, parent, cost):
     """Give `vertex` the parent `parent` at `cost`; the costs of its subtree shift by the
     change (`tree.TreeStore.reparent`)."""
@@ -124,7 +124,7 @@ def move_subtree(tree, n, vertex, parent, cost):
             c = tree.next_sibling[c]
 
 
-@grid_kernels.compiled
+@compiled
 def draw_target(rng, query, counters):
     """Count an iteration and draw its x_rand (see the module docstring)."""
     counters[ITERATIONS] += 1
@@ -135,7 +135,7 @@ def draw_target(rng, query, counters):
     return tx, ty
 
 
-@grid_kernels.compiled
+@compiled
 def add_vertex(tree, counters, parent, cost):
     """Append the vertex whose state the caller wrote to row counters[VERTICES], under `parent`
     at `cost`; its index. Counts it toward the KD tree's rebuild schedule (a rebuild when the
@@ -152,7 +152,23 @@ def add_vertex(tree, counters, parent, cost):
     return new
 
 
-@grid_kernels.compiled
+@compiled
+def near_vertices(tree, n, indexed, x, y, radius):
+    """`tree.NearestNeighbors.within`: the vertices (ascending) with dx^2 + dy^2 <= r^2 among
+    the first `indexed` (the KD tree's test) and hypot <= r among the rest."""
+    s = tree.states
+    near = np.empty(n, dtype=np.int64)
+    m = 0
+    r2 = radius * radius
+    for i in range(n):
+        dx, dy = s[i, 0] - x, s[i, 1] - y
+        if (dx * dx + dy * dy <= r2) if i < indexed else (math.hypot(dx, dy) <= radius):
+            near[m] = i
+            m += 1
+    return near[:m]
+
+
+@compiled
 def after(query, tree, counters, solved, added):
     """The stall count and the goal test after an iteration that added vertex `added` (-1:
     none): `STALLED`, `SOLVED` or `RAN`."""

@@ -35,7 +35,8 @@ import numpy as np
 
 from . import grid_kernels
 from .compiled_tree import (CHECKS, INDEXED, RAN, TIED, VERTICES, CompiledLoop, add_vertex, after, draw_target,
-                            is_ancestor, move_subtree)
+                            is_ancestor, move_subtree, near_vertices)
+from .kernel_cache import compiled
 from .local_extend import Grid
 
 _COST_EPS = 1e-12
@@ -79,7 +80,9 @@ def compiled_loop(rule) -> CompiledLoop | None:
         unused.flags.writeable = False  # the type of a map's nodes, so no second compilation
         grid = Grid(unused, 0.0, 1.0, 0.0, 1.0)
     res = float(rule.resolution_m)
-    k_max = max(1, math.ceil(rule.near_radius_m * (1.0 + 1e-9) / res)) + 1
+    # the longest edge tested: a near vertex's, or the d_step edge from the nearest one
+    longest = max(rule.near_radius_m, rule.config.d_step) * (1.0 + 1e-9)
+    k_max = max(1, math.ceil(longest / res)) + 1
     fractions, stations = np.zeros((k_max + 1, k_max + 1)), np.zeros((k_max + 1, k_max + 1))
     for k in range(1, k_max + 1):
         fractions[k, : k + 1] = np.linspace(0.0, 1.0, k + 1)
@@ -97,13 +100,13 @@ def compiled_loop(rule) -> CompiledLoop | None:
     return CompiledLoop(grow, (params, lookup, grid), 2)
 
 
-@grid_kernels.compiled
+@compiled
 def _cross(ox, oy, ax, ay, bx, by):
     """z of (a - o) x (b - o) (`geometry._cross`)."""
     return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
 
 
-@grid_kernels.compiled
+@compiled
 def _crosses(px, py, qx, qy, ax, ay, bx, by):
     """Whether segment p-q properly crosses segment a-b (`geometry.segments_cross`)."""
     d1 = _cross(px, py, qx, qy, ax, ay)
@@ -113,7 +116,7 @@ def _crosses(px, py, qx, qy, ax, ay, bx, by):
     return d1 * d2 < 0 and d3 * d4 < 0
 
 
-@grid_kernels.compiled
+@compiled
 def _allowed(rule, ax, ay, bx, by, from_start):
     """Rules 1 and 2 for the edge a -> b (`GlobalSteering.edges_allowed`): it crosses neither
     barrier (tested only when a lies within 2 d_step + ||b - a|| of v_0), and an edge from v_0
@@ -131,7 +134,7 @@ def _allowed(rule, ax, ay, bx, by, from_start):
     return ok
 
 
-@grid_kernels.compiled
+@compiled
 def _walks(rule, grid, ax, ay, bx, by, reach, fractions):
     """`grid_kernels.walk_edge` of the edge a -> b heading atan2(b - a) at the stations
     `fractions`, the step reach `reach` (a fraction of the edge)."""
@@ -142,7 +145,7 @@ def _walks(rule, grid, ax, ay, bx, by, reach, fractions):
                                   rule.dz_safe)
 
 
-@grid_kernels.compiled
+@compiled
 def _walks_alone(rule, grid, ax, ay, bx, by):
     """`footholds._edge_walkable_at`: one edge at its own stations j / k, reach
     min(d_safe / L, 1) (1 for L = 0)."""
@@ -152,14 +155,14 @@ def _walks_alone(rule, grid, ax, ay, bx, by):
     return _walks(rule, grid, ax, ay, bx, by, reach, rule.stations[k, : k + 1])
 
 
-@grid_kernels.compiled
+@compiled
 def _heights_clear(rule, lookup, ax, ay, bx, by, k):
     """Height <= z_safe at the k + 1 samples of a -> b (`grid_kernels.segment_clear`)."""
     return grid_kernels.segment_clear(lookup.z, lookup.x_min, lookup.x_max, lookup.y_min, lookup.y_max,
                                       lookup.ring, ax, ay, bx, by, rule.z_safe, rule.fractions[k, : k + 1])
 
 
-@grid_kernels.compiled
+@compiled
 def _clear_alone(rule, lookup, grid, ax, ay, bx, by):
     """Rule 4 for one edge (`GlobalSteering.edges_clear` of one): its heights at its own sample
     count, then its foothold walk."""
@@ -169,7 +172,7 @@ def _clear_alone(rule, lookup, grid, ax, ay, bx, by):
     return not rule.footholds or _walks_alone(rule, grid, ax, ay, bx, by)
 
 
-@grid_kernels.compiled
+@compiled
 def _clear_from(rule, lookup, grid, ax, ay, xs, ys, m):
     """Rule 4 for the m edges a -> (xs[i], ys[i]) at once (`GlobalSteering.edges_clear`): heights
     at the sample count of the longest, then the footholds of those that passed, walked at the
@@ -203,7 +206,7 @@ def _clear_from(rule, lookup, grid, ax, ay, xs, ys, m):
     return clear
 
 
-@grid_kernels.compiled
+@compiled
 def _nearest(tree, n, indexed, tx, ty):
     """(vertex, distance) of `tree.NearestNeighbors.nearest` for x_rand: over the first
     `indexed` vertices the least dx^2 + dy^2 and its square root, over the rest the first
@@ -232,23 +235,7 @@ def _nearest(tree, n, indexed, tx, ty):
     return best, best_d
 
 
-@grid_kernels.compiled
-def _near(tree, n, indexed, x, y, radius):
-    """`tree.NearestNeighbors.within`: the vertices (ascending) with dx^2 + dy^2 <= r^2 among
-    the first `indexed` (the KD tree's test) and hypot <= r among the rest."""
-    s = tree.states
-    near = np.empty(n, dtype=np.int64)
-    m = 0
-    r2 = radius * radius
-    for i in range(n):
-        dx, dy = s[i, 0] - x, s[i, 1] - y
-        if (dx * dx + dy * dy <= r2) if i < indexed else (math.hypot(dx, dy) <= radius):
-            near[m] = i
-            m += 1
-    return near[:m]
-
-
-@grid_kernels.compiled
+@compiled
 def _rewire(rule, lookup, grid, tree, new, near, counters):
     """`search._rewire` under the LDA-G rule: the near vertices but the root and new's parent,
     rules 1 and 2 counted for each, rule 4 counted and checked at once for those it would make
@@ -288,7 +275,7 @@ def _rewire(rule, lookup, grid, tree, new, near, counters):
             move_subtree(tree, n, x, new, through_new)
 
 
-@grid_kernels.compiled
+@compiled
 def _grow_once(rule, lookup, grid, query, tree, counters, tx, ty, nearest, nearest_d):
     """`search._grow_once` under the LDA-G rule toward x_rand = (tx, ty) from `nearest` at
     `nearest_d` (-1: find them); the new vertex, -1 when none was added, TIED (and nothing done)
@@ -308,7 +295,7 @@ def _grow_once(rule, lookup, grid, query, tree, counters, tx, ty, nearest, neare
     if not grid_kernels.point_clear(lookup.z, lookup.x_min, lookup.x_max, lookup.y_min, lookup.y_max, lookup.ring,
                                     x, y, rule.z_safe):
         return -1
-    near_all = _near(tree, n, indexed, x, y, rule.near_radius_m) if query.rewire else np.empty(0, dtype=np.int64)
+    near_all = near_vertices(tree, n, indexed, x, y, rule.near_radius_m) if query.rewire else np.empty(0, dtype=np.int64)
     near = np.empty(near_all.shape[0] + 1, dtype=np.int64)
     m, placed = 0, False
     for i in near_all:
@@ -350,7 +337,7 @@ def _grow_once(rule, lookup, grid, query, tree, counters, tx, ty, nearest, neare
     return new
 
 
-@grid_kernels.compiled
+@compiled
 def grow(rng, rule, lookup, grid, query, tree, counters, solved, max_iterations, pending, nearest):
     """Up to max_iterations LDA-G iterations, after the one toward x_rand = pending[:2] that an
     earlier call left to resolve its nearest vertex (where `nearest` >= 0 names it, at distance

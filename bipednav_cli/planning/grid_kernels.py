@@ -42,24 +42,15 @@ from __future__ import annotations
 import functools
 import math
 
-import numba
 import numpy as np
 
 from ..terrain.grid import GridLookup
+from .kernel_cache import compiled
 
 PROBE_U = (0.0, 1.0, -1.0, 0.0, 0.0)
 """Probe offsets of one foot along its waypoint's heading, in units of the foothold radius: the
 foot, then ahead, behind and to either side (`PROBE_V` across it)."""
 PROBE_V = (0.0, 0.0, 0.0, 1.0, -1.0)
-
-
-def compiled(func):
-    """`numba.njit(cache=True, nogil=True)`, or without the cache where numba finds no folder to
-    write it to."""
-    try:
-        return numba.njit(cache=True, nogil=True)(func)
-    except RuntimeError:  # "cannot cache function ...: no locator available"
-        return numba.njit(nogil=True)(func)
 
 
 @compiled

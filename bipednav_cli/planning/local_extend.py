@@ -15,6 +15,7 @@ import numpy as np
 
 from . import grid_kernels
 from .compiled_tree import CHECKS, TIED
+from .kernel_cache import compiled
 
 _CHUNK_0 = 8
 _CHUNK_1 = 72  # the end of the second chunk: 8 + 64 vertices
@@ -60,19 +61,19 @@ class Grid(NamedTuple):
     y_max: float
 
 
-@grid_kernels.compiled
+@compiled
 def wrap(a):
     """wrap(a) = (a + pi) mod 2 pi - pi, Python's (and NumPy's) float modulo."""
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-@grid_kernels.compiled
+@compiled
 def sample_count(rule, dx, dy):
     """k = max(1, ceil(||(dx, dy)||_2 / resolution)) (`geometry.segment_sample_count`)."""
     return max(1, math.ceil(math.hypot(dx, dy) / rule.resolution_m))
 
 
-@grid_kernels.compiled
+@compiled
 def footholds_ok(rule, grid, ax, ay, ath, bx, by, bth):
     """`FootholdRule.edge_ok_at` of the edge (ax, ay, ath) -> (bx, by, bth): both ways its feet
     may fall keep to dz_safe (True without the foothold rule)."""
@@ -87,7 +88,7 @@ def footholds_ok(rule, grid, ax, ay, ath, bx, by, bth):
             and abs(az_p - bz_m) <= dz and abs(az_m - bz_p) <= dz)
 
 
-@grid_kernels.compiled
+@compiled
 def _heights_ok(rule, lookup, ax, ay, bx, by, k):
     """Height <= z_safe at the k + 1 samples of the edge (ax, ay) -> (bx, by), with check_edges
     (`geometry.segment_traversable_at`); True without."""
@@ -96,14 +97,14 @@ def _heights_ok(rule, lookup, ax, ay, bx, by, k):
         ax, ay, bx, by, rule.z_safe, rule.fractions[k, : k + 1])
 
 
-@grid_kernels.compiled
+@compiled
 def edge_ok(rule, lookup, grid, ax, ay, ath, bx, by, bth, k):
     """`LocalSteering._edge_ok_at`: `_heights_ok` at k + 1 samples, then `_footholds_ok`."""
     return (_heights_ok(rule, lookup, ax, ay, bx, by, k)
             and footholds_ok(rule, grid, ax, ay, ath, bx, by, bth))
 
 
-@grid_kernels.compiled
+@compiled
 def _first_valid(rule, lookup, grid, states, source, cx, cy, cth, counters):
     """The first candidate i (from vertex source[i] to (cx[i], cy[i], cth[i])) that is valid and
     whose edge passes `_edge_ok`, or -1: every candidate's state is checked and counted, every
@@ -140,7 +141,7 @@ def _first_valid(rule, lookup, grid, states, source, cx, cy, cth, counters):
     return -1
 
 
-@grid_kernels.compiled
+@compiled
 def _nearest(d2, ddx, ddy, n):
     """The arg-min of ||x_rand - v_i||_2 = hypot(ddx[i], ddy[i]) over the n vertices (the lowest
     index first), found on the squares d2 and confirmed on hypot, or -1 where the runner-up is
@@ -172,7 +173,7 @@ def _nearest(d2, ddx, ddy, n):
     return -1
 
 
-@grid_kernels.compiled
+@compiled
 def _first_of_chunk(rule, lookup, grid, states, source, ddx, ddy, dist, theta, lo, hi, counters):
     """`_first_valid` over the paper's candidates (x_1, y_1) + d_safe (dx, dy) / ||(dx, dy)||,
     theta' = atan2(dy, dx) from the vertices source[lo:hi]; the index into `source`, or -1."""
@@ -186,7 +187,7 @@ def _first_of_chunk(rule, lookup, grid, states, source, ddx, ddy, dist, theta, l
     return -1 if found < 0 else lo + found
 
 
-@grid_kernels.compiled
+@compiled
 def _facing(rule, tree, n, nearest, ddx, ddy, d2):
     """The vertices but `nearest` at a positive distance from x_rand whose heading passes
     |wrap(atan2(dy, dx) - theta_v)| <= dtheta, in order of distance (stable): (vertices, dx,
@@ -230,7 +231,7 @@ def _facing(rule, tree, n, nearest, ddx, ddy, d2):
     return kept, dx, dy, dist[:m][order], theta[:m][order]
 
 
-@grid_kernels.compiled
+@compiled
 def _nearest_childless(tree, n, ddx, ddy, d2):
     """The childless vertex nearest x_rand (the lowest index first), found on the squares and
     settled on hypot among those within rounding of the least."""
@@ -248,7 +249,7 @@ def _nearest_childless(tree, n, ddx, ddy, d2):
     return near
 
 
-@grid_kernels.compiled
+@compiled
 def extend(rule, lookup, grid, tree, n, tx, ty, nearest, counters):
     """`LocalSteering.extend` toward x_rand = (tx, ty) from the nearest vertex `nearest` (-1:
     find it): (found, x, y, theta, source vertex); source `TIED` (and nothing done) where the

@@ -12,14 +12,15 @@ import math
 
 import numpy as np
 
-from . import grid_kernels
-from .compiled_tree import CHECKS, RAN, TIED, VERTICES, add_vertex, after, draw_target, is_ancestor, move_subtree
+from .compiled_tree import (CHECKS, INDEXED, RAN, TIED, VERTICES, add_vertex, after, draw_target, is_ancestor,
+                            move_subtree, near_vertices)
+from .kernel_cache import compiled
 from .local_extend import edge_ok, extend, footholds_ok, sample_count, wrap
 
 _COST_EPS = 1e-12
 
 
-@grid_kernels.compiled
+@compiled
 def _keeps_children(rule, grid, tree, vertex, x, y, phi, counters):
     """`LocalSteering.keeps_children`: every child c of vertex keeps |wrap(theta_c - phi)| <=
     dtheta, and (counted) the footholds of (x, y, phi) -> c keep to dz_safe."""
@@ -40,7 +41,7 @@ def _keeps_children(rule, grid, tree, vertex, x, y, phi, counters):
     return True
 
 
-@grid_kernels.compiled
+@compiled
 def _reparent(tree, n, vertex, parent, phi, cost):
     """`move_subtree`, and the vertex's heading becomes phi (the direction of its new edge)."""
     move_subtree(tree, n, vertex, parent, cost)
@@ -48,7 +49,7 @@ def _reparent(tree, n, vertex, parent, phi, cost):
     tree.cos_heading[vertex], tree.sin_heading[vertex] = math.cos(phi), math.sin(phi)
 
 
-@grid_kernels.compiled
+@compiled
 def _connects(rule, px, py, ptheta, x, y):
     """`LocalSteering.connect` of the edge (px, py, ptheta) -> (x, y): (ok, length, phi) with
     phi = atan2(y - py, x - px), ok iff near_min_m <= length <= near_radius_m and
@@ -60,7 +61,7 @@ def _connects(rule, px, py, ptheta, x, y):
     return ok, length, phi
 
 
-@grid_kernels.compiled
+@compiled
 def _rewire(rule, lookup, grid, tree, new, near, counters):
     """`search._rewire`: each vertex of `near` (found before `new` was added) but the root and
     new's parent is re-parented through `new` where that is cheaper by more than _COST_EPS, its
@@ -101,7 +102,7 @@ def _rewire(rule, lookup, grid, tree, new, near, counters):
         _reparent(tree, n, x, new, phis[j], through_new)
 
 
-@grid_kernels.compiled
+@compiled
 def _grow_once(rule, lookup, grid, query, tree, counters, tx, ty, nearest):
     """`search.grow_once` toward x_rand = (tx, ty) (`_extend`'s `nearest`): extend,
     choose-parent, add, rewire; the new vertex's index, -1 when none was added, `TIED` (and
@@ -113,16 +114,11 @@ def _grow_once(rule, lookup, grid, query, tree, counters, tx, ty, nearest):
     s, costs = tree.states, tree.costs
     parent = source
     cost = costs[source] + math.hypot(x - s[source, 0], y - s[source, 1])
-    m = 0
-    near = np.empty(n, dtype=np.int64)
     if query.rewire:
-        reach2 = (rule.near_radius_m * (1.0 + 1e-9)) ** 2
-        for i in range(n):
-            ex, ey = s[i, 0] - x, s[i, 1] - y
-            if ex * ex + ey * ey <= reach2 and math.hypot(ex, ey) <= rule.near_radius_m:
-                near[m] = i
-                m += 1
-    near = near[:m]
+        near = near_vertices(tree, n, counters[INDEXED], x, y, rule.near_radius_m)
+    else:
+        near = np.empty(0, dtype=np.int64)
+    m = near.shape[0]
     candidates, phis, cand_costs = np.empty(m, dtype=np.int64), np.empty(m), np.empty(m)
     c = 0
     for i in near:
@@ -152,7 +148,7 @@ def _grow_once(rule, lookup, grid, query, tree, counters, tx, ty, nearest):
     return new
 
 
-@grid_kernels.compiled
+@compiled
 def grow(rng, rule, lookup, grid, query, tree, counters, solved, max_iterations, pending, nearest):
     """Up to max_iterations iterations of `search.solve` (x_rand, then `_grow_once`), after the
     iteration toward x_rand = pending[:2] that an earlier call left to resolve its nearest vertex

@@ -56,7 +56,9 @@ def compiled_loop(rule) -> CompiledLoop | None:
             return None
         grid = Grid(*rule.footholds.grid)
     else:
-        grid = Grid(np.zeros((2, 2)), 0.0, 1.0, 0.0, 1.0)
+        unused = np.zeros((2, 2))
+        unused.flags.writeable = False  # the type of a map's nodes, so no second compilation
+        grid = Grid(unused, 0.0, 1.0, 0.0, 1.0)
     k_max = max(1, math.ceil(rule.near_radius_m / rule.resolution_m)) + 1
     fractions = np.zeros((k_max + 1, k_max + 1))
     for k in range(1, k_max + 1):
