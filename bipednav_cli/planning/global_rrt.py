@@ -46,8 +46,8 @@ import numpy as np
 
 from ..locomotion.safety import SafetyLimits
 from .footholds import FootholdRule, edges_walkable, foothold_rule_active
-from .global_search import compiled_loop
 from .geometry import in_triangle, segment_resolution_m, segments_cross, segments_traversable, wrap_angle
+from .global_search import compiled_loop
 from .protocols import BoundedMap, HeightMap, PathLength
 from .search import (
     Extension,
