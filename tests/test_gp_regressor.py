@@ -12,7 +12,7 @@ import pytest
 
 from gp_helpers import EXTENT_M, KERNEL_NAMES, assert_allclose, terrain_height_m
 from bipednav_cli.gp import exact
-from bipednav_cli.gp import regressor as regressor_module
+from bipednav_cli.gp import compiled as compiled_module
 from bipednav_cli.gp.config import GPConfig
 from bipednav_cli.gp.kernels import gram
 from bipednav_cli.gp.model import bucket_size, pad_data
@@ -254,7 +254,7 @@ def test_add_nothing_changes_nothing(terrain, fitted):
 def test_growing_data_compiles_a_bounded_number_of_times(terrain, monkeypatch):
     X, z, X_query = terrain
     # executables are shared process-wide: start from none, whatever ran before
-    monkeypatch.setattr(regressor_module._Compiled, "_executables", {})
+    monkeypatch.setattr(compiled_module.Compiled, "_executables", {})
     rng = np.random.default_rng(1)
     X_more = rng.uniform(0.0, 20.0, (200, 2))
     gp = TerrainGP(_config("rbf"), EXTENT_M, SEED)
@@ -283,7 +283,7 @@ def test_a_second_gp_reuses_the_first_ones_executables(terrain, monkeypatch):
     """Executables are shared by the process's GPs: a second GP of the same configuration on
     the same shapes compiles nothing and computes the same numbers."""
     X, z, X_query = terrain
-    monkeypatch.setattr(regressor_module._Compiled, "_executables", {})
+    monkeypatch.setattr(compiled_module.Compiled, "_executables", {})
     runs = []
     for _ in range(2):
         gp = TerrainGP(_config("ak"), EXTENT_M, SEED)

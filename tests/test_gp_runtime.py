@@ -70,20 +70,28 @@ _CACHED_FIT = """
             if event == "/jax/compilation_cache/cache_" + key:
                 counts[key] += 1
     jax.monitoring.register_event_listener(listen)
+    from bipednav_cli.gp.compiled import executable_store
     from bipednav_cli.gp.config import GPConfig
     from bipednav_cli.gp.regressor import TerrainGP
     rng = np.random.default_rng(3)
     X = rng.uniform(-5.0, 5.0, (120, 2))
-    gp = TerrainGP(GPConfig(kernel="ak", iterations_initial=20), (-5.0, 5.0, -5.0, 5.0), 0)
-    gp.fit(X, np.sin(X[:, 0]) * np.cos(X[:, 1]))
-    mean = np.asarray(gp.predict(X[:7]).mean)
-    print(json.dumps({"folder": str(folder), **counts, "loss": gp.losses[-1], "mean": mean.tolist()}))
+    out = {"folder": str(folder), "compiles": 0}
+    for name, config in {"ak": GPConfig(kernel="ak", iterations_initial=20),
+                         "sparse": GPConfig(kernel="rbf", sparse=True, num_inducing=16, iterations_initial=5)}.items():
+        gp = TerrainGP(config, (-5.0, 5.0, -5.0, 5.0), 0)
+        gp.fit(X, np.sin(X[:, 0]) * np.cos(X[:, 1]))
+        gp.add(X[:5] + 0.1, np.zeros(5))
+        p = gp.predict(X[:7])
+        out[name] = [gp.losses[-1], np.asarray(p.mean).tolist(), np.asarray(p.var).tolist()]
+        out["compiles"] += gp.timings.compiles
+    print(json.dumps({**out, **counts, "loads": executable_store().loads}))
 """
 
 
-def test_a_fresh_process_loads_the_compiled_gp_from_the_persistent_cache(tmp_path):
-    """The GP's LAPACK host calls are named FFI targets, so its fit and prediction go into JAX's
-    persistent cache: a second fresh process compiles nothing and computes the same numbers."""
+def test_a_fresh_process_loads_the_compiled_gp_from_the_executable_store(tmp_path):
+    """The first process compiles the GP's executables (exact with the Attentive Kernel, sparse
+    with its LAPACK Cholesky) and stores them; a second fresh process loads every one of them,
+    compiles nothing and computes the same numbers."""
     import json
 
     env = {**os.environ, "BIPEDNAV_JAX_CACHE": str(tmp_path / "jax")}
@@ -96,10 +104,13 @@ def test_a_fresh_process_loads_the_compiled_gp_from_the_persistent_cache(tmp_pat
         runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
     first, second = runs
     assert first["folder"] == str(tmp_path / "jax")
-    assert first["misses"] >= 3 and first["hits"] == 0
-    assert second["hits"] >= first["misses"] and second["misses"] == 0
-    assert second["loss"] == first["loss"] and second["mean"] == first["mean"]
-    assert any((tmp_path / "jax").iterdir())
+    assert first["compiles"] >= 6 and first["loads"] == 0
+    assert len(list((tmp_path / "jax" / "executables").glob("*.exe"))) == first["compiles"]
+    assert second["loads"] == second["compiles"] == first["compiles"]
+    # JAX compiles nothing in the second (the small eager operations around the GP come from its
+    # persistent cache)
+    assert second["misses"] == 0
+    assert second["ak"] == first["ak"] and second["sparse"] == first["sparse"]
 
 
 def test_compilation_cache_folder_from_the_environment(monkeypatch, tmp_path):

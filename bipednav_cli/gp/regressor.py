@@ -9,8 +9,6 @@ between retrains, and separate fit / predict / compile timings.
 from __future__ import annotations
 
 import dataclasses
-import functools
-import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Callable, NamedTuple
@@ -21,6 +19,7 @@ import numpy as np
 
 from ..runtime import enable_float64
 from ..seeding import jax_key, rng
+from .compiled import Compiled
 from .config import GPConfig
 from .exact import ExactPosterior, condition, extend_factor, predict, weights_from_factor
 from .fit import FitResult, fit, fit_lbfgs
@@ -56,50 +55,6 @@ class Timings(NamedTuple):
     compiles: int
 
 
-def _leaf_type(x: Any) -> tuple:
-    """What an executable fixes about one argument: shape, dtype and weak typing."""
-    weak = getattr(x, "weak_type", isinstance(x, (bool, int, float, complex)))
-    return np.shape(x), str(getattr(x, "dtype", type(x))), bool(weak)
-
-
-class _Compiled:
-    """Ahead-of-time compiled executables shared by every TerrainGP of the process, keyed by
-    function, argument structure and leaf types (`_leaf_type`), static arguments and the JAX
-    settings tracing reads (x64, default device), so a process that runs one episode after
-    another (a benchmark's worker) compiles or loads each one once. Each instance counts the
-    executables it compiled and the seconds it spent on them. Safe to use from several
-    threads: a key is compiled once."""
-
-    _executables: dict[Any, Any] = {}
-    _lock = threading.Lock()
-
-    def __init__(self) -> None:
-        self.seconds = 0.0
-        self._count = 0
-
-    def __len__(self) -> int:
-        return self._count
-
-    def bind(self, fn: Callable, *args, **static) -> Callable[[], Any]:
-        """`fn(*args, **static)` compiled here, in the calling thread (whose JAX settings the
-        trace reads), as a call without arguments that may run on any thread."""
-        leaves, tree = jax.tree_util.tree_flatten(args)
-        key = (fn, tree, tuple(_leaf_type(x) for x in leaves), tuple(sorted(static.items())),
-               bool(jax.config.jax_enable_x64), str(jax.config.jax_default_device))
-        with _Compiled._lock:
-            exe = _Compiled._executables.get(key)
-            if exe is None:
-                t0 = time.perf_counter()
-                exe = fn.lower(*args, **static).compile()
-                self.seconds += time.perf_counter() - t0
-                self._count += 1
-                _Compiled._executables[key] = exe
-        return functools.partial(exe, *args)
-
-    def __call__(self, fn: Callable, *args, **static):
-        return self.bind(fn, *args, **static)()
-
-
 class TerrainGP:
     """A GP over terrain height z(x, y), trained online. All public arrays are in metres."""
 
@@ -132,7 +87,7 @@ class TerrainGP:
         self._factored_box: np.ndarray | None = None
         """The box the current posterior was conditioned within (None: all observations)."""
         self._clusters: dict[bytes, Clusters] = {}
-        self._compiled = _Compiled()
+        self._compiled = Compiled()
         self._fit_s = 0.0
         self._predict_s = 0.0
         self.losses: list[float] = []
@@ -263,7 +218,7 @@ class TerrainGP:
 
     def _fit_from(self, start: GPModel, data: TrainData, Z, iterations: int) -> Callable[[], FitResult]:
         """One fit from `start` with the configured optimiser, `iterations` its steps (Adam) or
-        its iteration cap (L-BFGS), compiled (`_Compiled.bind`) and ready to run."""
+        its iteration cap (L-BFGS), compiled (`compiled.Compiled.bind`) and ready to run."""
         c = self.config
         if c.optimizer == "lbfgs":
             return self._compiled.bind(fit_lbfgs, start, data, Z, max_iterations=iterations,

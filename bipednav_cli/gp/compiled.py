@@ -1,0 +1,230 @@
+"""Compiled GP executables: built once a process, and kept on disk between processes.
+
+JAX's persistent compilation cache saves the XLA compilation, but a fresh process still traces
+and lowers every function before it can look the executable up: 1.5 s of a 2 s "compilation"
+in an episode measured on this project's 2-core machines (0.9 s tracing, 0.6 s lowering, 0.4 s
+loading). `ExecutableStore` keeps each serialized executable (`jax.experimental.
+serialize_executable`) under a key a fresh process can compute without tracing: the function's
+name, the arguments' structure and leaf types, the static arguments, the JAX settings tracing
+reads, the versions of the libraries that trace and compile, the processor, and a stamp of the
+source files of the code traced (`SOURCE_STAMP`). A stored executable is the one XLA compiled,
+so it computes the same numbers bit for bit.
+
+The store is a folder beside JAX's own cache (`executables/` inside
+`jax_compilation_cache_dir`), so one switch, `BIPEDNAV_JAX_CACHE=off` or no cache folder, turns
+both off. A file that cannot be read back is compiled again and written anew; files are written
+whole (a temporary file renamed), so two processes writing one key never leave half of one.
+Like JAX's cache, the folder is trusted: loading an executable runs what it holds.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.metadata
+import os
+import pickle
+import platform
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import numpy as np
+
+STORE_FOLDER = "executables"
+"""The store's folder inside JAX's compilation cache folder."""
+
+_TRACED_SOURCES = ("gp", "runtime.py", "registry.py")
+"""What the GP's traced functions are made of, relative to the package: the stamp covers them."""
+_LIBRARIES = ("jax", "jaxlib", "optax", "numpy", "scipy", "ml_dtypes")
+
+
+def _leaf_type(x: Any) -> tuple:
+    """What an executable fixes about one argument: shape, dtype and weak typing."""
+    weak = getattr(x, "weak_type", isinstance(x, (bool, int, float, complex)))
+    return np.shape(x), str(getattr(x, "dtype", type(x))), bool(weak)
+
+
+def stamp_of(root: Path) -> str:
+    """sha256 over the names and bytes of the traced sources (`_TRACED_SOURCES`) under the
+    package folder `root`."""
+    files = sorted(p for name in _TRACED_SOURCES for p in ((root / name).rglob("*.py") if (root / name).is_dir()
+                                                            else [root / name]))
+    digest = hashlib.sha256()
+    for path in files:
+        digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+@functools.cache
+def source_stamp() -> str:
+    """`stamp_of` this package: any edit to the traced sources gives every key a new value."""
+    return stamp_of(Path(__file__).resolve().parents[1])
+
+
+@functools.cache
+def _machine() -> str:
+    """The libraries' versions, the backend and the processor the executables are built for."""
+    versions = []
+    for name in _LIBRARIES:
+        try:
+            versions.append(f"{name}={importlib.metadata.version(name)}")
+        except importlib.metadata.PackageNotFoundError:
+            versions.append(f"{name}=?")
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            lines = f.read().splitlines()
+        cpu = "|".join(next((ln for ln in lines if ln.startswith(key)), "") for key in ("model name", "flags"))
+    except OSError:
+        pass
+    device = jax.devices()[0]
+    return "\n".join([*versions, device.platform, device.client.platform_version, platform.machine(), cpu,
+                      os.environ.get("XLA_FLAGS", "")])
+
+
+def executable_key(fn: Callable, args: tuple, static: dict) -> str:
+    """The store's key of `fn(*args, **static)`: sha256 of the function's module and name, the
+    arguments' tree structure and leaf types, the static arguments, the JAX settings that tracing
+    reads (x64, default device, matmul precision), `_machine()` and `source_stamp()`."""
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    name = f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
+    settings = (bool(jax.config.jax_enable_x64), str(jax.config.jax_default_device),
+                str(jax.config.jax_default_matmul_precision))
+    text = repr((name, str(tree), tuple(_leaf_type(x) for x in leaves), tuple(sorted(static.items())), settings))
+    return hashlib.sha256("\n".join([text, _machine(), source_stamp()]).encode()).hexdigest()
+
+
+@functools.cache
+def _prepare_lapack() -> None:
+    """Let jaxlib load its LAPACK kernels, as it does the first time it lowers a LAPACK call
+    (triangular solve, Cholesky): an executable loaded without lowering finds them unset and
+    crashes the process at its first triangular solve."""
+    import jax.scipy.linalg
+
+    a = np.eye(2)
+    jax.jit(jax.scipy.linalg.solve_triangular).lower(a, a)
+
+
+class ExecutableStore:
+    """Serialized compiled executables in `folder`, one file a key (`executable_key`)."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder)
+        self.loads = 0
+        """Executables this store handed back from disk (in this process)."""
+
+    def _path(self, key: str) -> Path:
+        return self.folder / f"{key}.exe"
+
+    def load(self, key: str, args: tuple):
+        """The executable stored under `key`, loaded; None if there is none, it cannot be read,
+        or it takes arguments of another structure than `args`."""
+        from jax.experimental.serialize_executable import deserialize_and_load
+
+        _prepare_lapack()
+        try:
+            payload, in_tree, out_tree = pickle.loads(self._path(key).read_bytes())
+            exe = deserialize_and_load(payload, in_tree, out_tree)
+        except Exception:  # missing, truncated, or from a JAX that reads it no more: compile again
+            return None
+        if exe.in_tree != jax.tree_util.tree_structure((args, {})):
+            return None
+        self.loads += 1
+        return exe
+
+    def save(self, key: str, exe) -> bool:
+        """Write `exe` under `key` whole (a temporary file renamed); False where JAX cannot
+        serialize it or the folder cannot be written (the run goes on without)."""
+        from jax.experimental.serialize_executable import serialize
+
+        try:
+            blob = pickle.dumps(serialize(exe), protocol=pickle.HIGHEST_PROTOCOL)
+            self.folder.mkdir(parents=True, exist_ok=True)
+            tmp = self.folder / f".{key}.{os.getpid()}.{threading.get_ident()}.tmp"
+            tmp.write_bytes(blob)
+            os.replace(tmp, self._path(key))
+        except (OSError, ValueError, TypeError, pickle.PicklingError, NotImplementedError):
+            return False
+        return True
+
+
+_stores: dict[str, ExecutableStore] = {}
+
+
+_stores: dict[str, ExecutableStore] = {}
+
+
+def executable_store() -> ExecutableStore | None:
+    """The store inside JAX's persistent cache folder (`jax_compilation_cache_dir`), None when
+    JAX has none (the cache is off)."""
+    folder = jax.config.jax_compilation_cache_dir
+    if not folder:
+        return None
+    return _stores.setdefault(str(folder), ExecutableStore(Path(folder) / STORE_FOLDER))
+
+
+def compile_fresh(fn: Callable, *args, **static):
+    """`fn.lower(*args, **static).compile()` with JAX's persistent cache switched off for the
+    call: an executable JAX loaded from that cache serializes without its machine code (in JAX
+    0.10, a fresh process that loads it fails with "NOT_FOUND: Function ... not found"), so what
+    the store keeps must come from XLA itself. JAX decides once whether a process uses its cache,
+    at its first compilation after `reset_cache`; the decision is reset before and after."""
+    from jax.experimental.compilation_cache.compilation_cache import reset_cache
+
+    before = bool(jax.config.jax_enable_compilation_cache)
+    jax.config.update("jax_enable_compilation_cache", False)
+    reset_cache()
+    try:
+        return fn.lower(*args, **static).compile()
+    finally:
+        jax.config.update("jax_enable_compilation_cache", before)
+        reset_cache()
+
+
+class Compiled:
+    """Ahead-of-time compiled executables shared by every TerrainGP of the process, keyed by
+    function, argument structure and leaf types (`_leaf_type`), static arguments and the JAX
+    settings tracing reads (x64, default device), so a process that runs one episode after
+    another (a benchmark's worker) compiles or loads each one once; a fresh process takes them
+    from the `executable_store` where an earlier one left them. Each instance counts the
+    executables it compiled or loaded and the seconds it spent on them. Safe to use from several
+    threads: a key is compiled once."""
+
+    _executables: dict[Any, Any] = {}
+    _lock = threading.Lock()
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self._count = 0
+
+    def __len__(self) -> int:
+        return self._count
+
+    def bind(self, fn: Callable, *args, **static) -> Callable[[], Any]:
+        """`fn(*args, **static)` compiled here, in the calling thread (whose JAX settings the
+        trace reads), as a call without arguments that may run on any thread."""
+        leaves, tree = jax.tree_util.tree_flatten(args)
+        key = (fn, tree, tuple(_leaf_type(x) for x in leaves), tuple(sorted(static.items())),
+               bool(jax.config.jax_enable_x64), str(jax.config.jax_default_device))
+        with Compiled._lock:
+            exe = Compiled._executables.get(key)
+            if exe is None:
+                t0 = time.perf_counter()
+                store = executable_store()
+                stored = None if store is None else executable_key(fn, args, static)
+                exe = None if store is None else store.load(stored, args)
+                if exe is None and store is None:
+                    exe = fn.lower(*args, **static).compile()
+                elif exe is None:
+                    exe = compile_fresh(fn, *args, **static)
+                    store.save(stored, exe)
+                self.seconds += time.perf_counter() - t0
+                self._count += 1
+                Compiled._executables[key] = exe
+        return functools.partial(exe, *args)
+
+    def __call__(self, fn: Callable, *args, **static):
+        return self.bind(fn, *args, **static)()
