@@ -213,8 +213,8 @@ def test_show_into_an_unwritable_folder_is_an_output_error(tmp_path):
     blocker.write_text("a file, not a folder")
     result = invoke("show", "hills", "--out", str(blocker / "sub" / "x.png"))
     assert isinstance(result.exception, OutputError)
-    result = invoke("show", "hills", "--out", str(tmp_path))
-    assert isinstance(result.exception, OutputError)
+    result = invoke("show", "hills", "--out", str(tmp_path))  # a folder: a usage error
+    assert result.exit_code == 2 and "Invalid value for '--out'" in result.output
 
 
 def test_show_requires_out():

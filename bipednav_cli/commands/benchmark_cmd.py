@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .options import ConfigFile, Overrides, RescaleElevation
+from .options import ConfigFile, Overrides, RescaleElevation, output_path
 
 
 def benchmark_command(
@@ -22,7 +22,7 @@ def benchmark_command(
     jobs: Annotated[Optional[int], typer.Option("--jobs", help="Workers (default: the CPU count; 1 runs in this process).")] = None,
     address: Annotated[Optional[str], typer.Option("--address", help="Address of an existing Ray cluster (with --executor ray).")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the interrupted sweep in --out, running only its missing runs.")] = False,
-    out: Annotated[Path, typer.Option("--out", help="Sweep folder: sweep.json, runs.csv, cadences.csv, runs/<run>/.")],
+    out: Annotated[Path, typer.Option("--out", parser=output_path, help="Sweep folder: sweep.json, runs.csv, cadences.csv, runs/<run>/.")],
     vary: Annotated[Optional[list[str]], typer.Option("--vary", help="A config axis KEY=V1,V2,...: every (kernel, terrain, seed) runs with each value (repeatable: every combination).")] = None,
     rescale_elevation: RescaleElevation = False,
     config: ConfigFile = None,

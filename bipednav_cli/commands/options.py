@@ -23,6 +23,22 @@ def _finite(value):
     return value
 
 
+def output_path(value: str) -> Path:
+    """`--out`'s text as a path; an empty one (an unset shell variable, say) is refused rather
+    than taken as the current folder."""
+    if not str(value).strip():
+        raise typer.BadParameter("needs a path; got an empty string")
+    return Path(value)
+
+
+def output_file_path(value: str) -> Path:
+    """`output_path` for an option that names a file: a folder is refused too."""
+    path = output_path(value)
+    if path.is_dir():
+        raise typer.BadParameter(f"{path} is a folder; give a file name")
+    return path
+
+
 ConfigFile = Annotated[
     Optional[Path],
     typer.Option("--config", help="YAML file of config sections (see README).", dir_okay=False),
@@ -32,7 +48,7 @@ Overrides = Annotated[
     typer.Option("--set", help="Dotted override, e.g. --set gp.iterations_initial=100 (repeatable)."),
 ]
 Seed = Annotated[int, typer.Option("--seed", min=0, help="Run seed; every random stream derives from it.")]
-OutDir = Annotated[Path, typer.Option("--out", help="Output folder (created; files appear all at once).")]
+OutDir = Annotated[Path, typer.Option("--out", parser=output_path, help="Output folder (created; files appear all at once).")]
 TerrainName = Annotated[str, typer.Option("--terrain", help="Terrain name or file (see `bipednav terrains list`).")]
 Start = Annotated[
     Optional[tuple[float, float, float]],

@@ -8,12 +8,14 @@ from typing import Annotated, Optional
 
 import typer
 
+from .options import output_file_path
+
 
 def report_command(
     folders: Annotated[list[Path], typer.Argument(help="A `bipednav benchmark --out` folder, or two to compare (A then B).", show_default=False)],
     *,
     fmt: Annotated[str, typer.Option("--format", help="md, csv, latex or html (two folders: md, csv or html).")] = "md",
-    out: Annotated[Optional[Path], typer.Option("--out", help="Write the report here (default: stdout); with md, csv or latex Fig. 9 goes beside it as <stem>_fig9.png.", dir_okay=False)] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", parser=output_file_path, help="Write the report here (default: stdout); with md, csv or latex Fig. 9 goes beside it as <stem>_fig9.png.")] = None,
     assets: Annotated[Optional[Path], typer.Option("--assets", help="html: copy each run's figure into this folder and link it, instead of embedding it.", file_okay=False)] = None,
 ) -> None:
     """Aggregate a sweep's run records into Table I (ours beside the paper's) and Fig. 9, or
