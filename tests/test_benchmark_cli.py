@@ -282,10 +282,17 @@ def _running(pid: int, birth: str) -> bool:
     return stat is not None and stat[0] not in ("Z", "X") and stat[19] == birth
 
 
-def _start_and_wait(argv: list[str], log: Path, ready, timeout_s: float = 180.0) -> subprocess.Popen:
-    """Start `argv`; return once `ready(descendant pids)` holds (the process still running)."""
+def _start_and_wait(argv: list[str], log: Path, ready, timeout_s: float = 180.0,
+                    compiling: bool = False) -> subprocess.Popen:
+    """Start `argv`; return once `ready(descendant pids)` holds (the process still running).
+
+    `compiling`: with the compilation caches off (`BIPEDNAV_JAX_CACHE=off`), so that each worker
+    compiles the GP afresh and its first run lasts seconds, however fast the executables an
+    earlier test left in the session's cache would load: a sweep meant to be stopped mid-run
+    must not end before the signal (the records are the same either way)."""
+    env = {**os.environ, "BIPEDNAV_JAX_CACHE": "off"} if compiling else None
     with open(log, "w") as err:
-        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True, env=env)
     deadline = time.monotonic() + timeout_s
     while not ready(_descendants(proc.pid)):
         if proc.poll() is not None or time.monotonic() > deadline:
@@ -322,7 +329,7 @@ def _spawn_workers(pids) -> list[int]:
 def test_a_killed_sweep_leaves_no_worker_and_resumes(baseline, tmp_path, capsys):
     out = tmp_path / "killed"
     argv = [sys.executable, "-c", _MAIN] + BASE + ["--jobs", "2", "--out", str(out)] + SETS
-    proc = _start_and_wait(argv, tmp_path / "stderr.txt", lambda pids: len(_spawn_workers(pids)) == 2)
+    proc = _start_and_wait(argv, tmp_path / "stderr.txt", lambda pids: len(_spawn_workers(pids)) == 2, compiling=True)
     time.sleep(1.0)  # into the runs: past the workers' start-up
     left = _kill_and_wait(proc)
     assert not left, f"still running after the sweep was killed: {[_cmdline(p) for p in left]}"
@@ -345,7 +352,7 @@ def test_ctrl_c_stops_a_sweep_at_once_with_exit_130_and_it_resumes(baseline, tmp
     out = tmp_path / "interrupted"
     argv = [sys.executable, "-c", _MAIN] + BASE + ["--jobs", "2", "--out", str(out)] + SETS
     log = tmp_path / "stderr.txt"
-    proc = _start_and_wait(argv, log, lambda pids: len(_spawn_workers(pids)) == 2)
+    proc = _start_and_wait(argv, log, lambda pids: len(_spawn_workers(pids)) == 2, compiling=True)
     time.sleep(1.0)  # into the runs: past the workers' start-up
     below = _descendants(proc.pid)
     os.killpg(proc.pid, signal.SIGINT)
@@ -425,7 +432,7 @@ def test_a_killed_ray_sweep_leaves_no_task_computing(tmp_path):
     out = tmp_path / "killed_ray"
     argv = [sys.executable, "-c", _MAIN] + BASE + ["--executor", "ray", "--jobs", "2", "--out", str(out)] + SETS
     tasks = lambda pids: [p for p in pids if _cmdline(p).startswith("ray::_ray_call")]
-    proc = _start_and_wait(argv, tmp_path / "stderr.txt", lambda pids: len(tasks(pids)) == 2)
+    proc = _start_and_wait(argv, tmp_path / "stderr.txt", lambda pids: len(tasks(pids)) == 2, compiling=True)
     time.sleep(1.0)
     left = _kill_and_wait(proc, keep=lambda pid: not _cmdline(pid).startswith(_RAY_AGENTS), within_s=8.0)
     assert not left, f"still running after the sweep was killed: {[_cmdline(p) for p in left]}"
