@@ -82,6 +82,7 @@ def main(argv: list[str] | None = None) -> None:
         if message is None:
             raise
         text = message()  # empty where click printed the help itself (a group without arguments)
+        text = _numbers_message(exc, argv) or text
         if text:
             typer.echo(f"error: {text} (see '{_command_path(exc, argv)} --help')", err=True)
         sys.exit(getattr(exc, "exit_code", 2))
@@ -89,6 +90,23 @@ def main(argv: list[str] | None = None) -> None:
         if code == INTERRUPTED:
             typer.echo("error: interrupted", err=True)
         sys.exit(code)
+
+
+def _numbers_message(exc, argv: list[str] | None) -> str | None:
+    """For an option of several numbers (`--start X Y THETA`, `--goal X Y`) whose values did not
+    parse, a message that says how many it takes and shows what it got (the parser's own names
+    neither, and one value too few takes the next option's name as a number); None otherwise."""
+    param = getattr(exc, "param", None)
+    nargs = getattr(param, "nargs", 1)
+    if not isinstance(nargs, int) or nargs < 2 or "valid number" not in exc.format_message():
+        return None
+    words = sys.argv[1:] if argv is None else argv
+    flags = [w for w in getattr(param, "opts", ()) if w in words]
+    if not flags:
+        return None
+    at = len(words) - 1 - words[::-1].index(flags[0])
+    got = " ".join(words[at + 1:at + 1 + nargs])
+    return f"Invalid value for '{flags[0]}': it takes {nargs} numbers; got '{got}'"
 
 
 def _command_path(exc, argv: list[str] | None) -> str:
