@@ -290,7 +290,9 @@ def _start_and_wait(argv: list[str], log: Path, ready, timeout_s: float = 180.0,
     compiles the GP afresh and its first run lasts seconds, however fast the executables an
     earlier test left in the session's cache would load: a sweep meant to be stopped mid-run
     must not end before the signal (the records are the same either way)."""
-    env = {**os.environ, "BIPEDNAV_JAX_CACHE": "off"} if compiling else None
+    env = None
+    if compiling:  # `main` run in this process (run_cli) has set JAX's own variable: drop it too
+        env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"} | {"BIPEDNAV_JAX_CACHE": "off"}
     with open(log, "w") as err:
         proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True, env=env)
     deadline = time.monotonic() + timeout_s
@@ -361,7 +363,7 @@ def test_ctrl_c_stops_a_sweep_at_once_with_exit_130_and_it_resumes(baseline, tmp
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert code == 130
+    assert code == 130, log.read_text()[-3000:]
     lines = [line for line in log.read_text().splitlines() if line.strip()]
     assert lines[-1] == "error: interrupted" and "Traceback" not in log.read_text()
     deadline = time.monotonic() + 5.0

@@ -77,7 +77,8 @@ _CACHED_FIT = """
     X = rng.uniform(-5.0, 5.0, (120, 2))
     out = {"folder": str(folder), "compiles": 0}
     for name, config in {"ak": GPConfig(kernel="ak", iterations_initial=20),
-                         "sparse": GPConfig(kernel="rbf", sparse=True, num_inducing=16, iterations_initial=5)}.items():
+                         "sparse": GPConfig(kernel="rbf", sparse=True, num_inducing=16, iterations_initial=5),
+                         "nn": GPConfig(kernel="nn", iterations_initial=5, nn_clusters=3, nn_neighbours=20)}.items():
         gp = TerrainGP(config, (-5.0, 5.0, -5.0, 5.0), 0)
         gp.fit(X, np.sin(X[:, 0]) * np.cos(X[:, 1]))
         gp.add(X[:5] + 0.1, np.zeros(5))
@@ -90,7 +91,7 @@ _CACHED_FIT = """
 
 def test_a_fresh_process_loads_the_compiled_gp_from_the_executable_store(tmp_path):
     """The first process compiles the GP's executables (exact with the Attentive Kernel, sparse
-    with its LAPACK Cholesky) and stores them; a second fresh process loads every one of them,
+    with its LAPACK Cholesky, the NN kernel's local prediction) and stores them; a second fresh process loads every one of them,
     compiles nothing and computes the same numbers."""
     import json
 
@@ -104,13 +105,13 @@ def test_a_fresh_process_loads_the_compiled_gp_from_the_executable_store(tmp_pat
         runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
     first, second = runs
     assert first["folder"] == str(tmp_path / "jax")
-    assert first["compiles"] >= 6 and first["loads"] == 0
+    assert first["compiles"] >= 8 and first["loads"] == 0
     assert len(list((tmp_path / "jax" / "executables").glob("*.exe"))) == first["compiles"]
     assert second["loads"] == second["compiles"] == first["compiles"]
     # JAX compiles nothing in the second (the small eager operations around the GP come from its
     # persistent cache)
     assert second["misses"] == 0
-    assert second["ak"] == first["ak"] and second["sparse"] == first["sparse"]
+    assert all(second[name] == first[name] for name in ("ak", "sparse", "nn"))
 
 
 def test_compilation_cache_folder_from_the_environment(monkeypatch, tmp_path):

@@ -91,6 +91,26 @@ def test_best_and_worst_run_per_kernel(sweep):
     assert "worst: RBF / a / seed 1: stepped on untraversable ground" in page
 
 
+def test_run_figures_tell_the_page_their_size(sweep, tmp_path):
+    """Every run figure's <img> carries the image's own width and height, so the page keeps the
+    room for a lazily loaded one and a link to a figure stays on it as the ones above load."""
+    import base64
+
+    from PIL import Image
+
+    page = _page(sweep)
+    tags = re.findall(r'<img loading="lazy"[^>]*>', page)
+    assert len(tags) == 12
+    for tag in tags:
+        width, height, data = re.search(r'width="(\d+)" height="(\d+)" src="data:image/jpeg;base64,([^"]+)"',
+                                        tag).groups()
+        assert Image.open(io.BytesIO(base64.b64decode(data))).size == (int(width), int(height))
+    linked = _page(sweep, assets=tmp_path / "figures", page_dir=tmp_path)
+    for width, height, src in re.findall(r'<img[^>]* width="(\d+)" height="(\d+)" src="([^"]+\.png)"', linked):
+        assert Image.open(tmp_path / src).size == (int(width), int(height))
+    assert re.search(r'<img[^>]* width="\d+" height="\d+" src="[^"]+\.png"', linked)
+
+
 def test_assets_folder_keeps_the_figures_beside_the_page(sweep, tmp_path):
     out = tmp_path / "site" / "report.html"
     res = CliRunner().invoke(app, ["report", str(sweep), "--format", "html", "--out", str(out),

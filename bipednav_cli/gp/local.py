@@ -13,7 +13,7 @@ the size of the training set. With n equal to all training points it is the exac
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -75,17 +75,19 @@ def _predict_batched(model: GPModel, Xn: jax.Array, yn: jax.Array, Xq: jax.Array
 
 
 def predict_local(model: GPModel, X_train: np.ndarray, y_train: np.ndarray, X_query: np.ndarray,
-                  clusters: Clusters, n_neighbours: int) -> Prediction:
+                  clusters: Clusters, n_neighbours: int, *, run: Callable | None = None) -> Prediction:
     """Latent posterior at X_query by the clustered local approximation (see module docstring),
-    in float64 (`runtime.enable_float64`)."""
+    in float64 (`runtime.enable_float64`). `run(fn, *args)`, if given, calls the batched
+    prediction (a `compiled.Compiled`, which keeps its executable between processes); else it
+    is called through `jax.jit`."""
     enable_float64()
     X_train = np.asarray(X_train, np.float64)
     y_train = np.asarray(y_train, np.float64)
     X_query = np.asarray(X_query, np.float64)
     idx = nearest_training(X_train, clusters.centres, n_neighbours)
     safe_members = np.where(clusters.members >= 0, clusters.members, clusters.members[:, :1])
-    mean, var = _predict_batched(model, jnp.asarray(X_train[idx]), jnp.asarray(y_train[idx]),
-                                 jnp.asarray(X_query[safe_members]))
+    args = (model, jnp.asarray(X_train[idx]), jnp.asarray(y_train[idx]), jnp.asarray(X_query[safe_members]))
+    mean, var = _predict_batched(*args) if run is None else run(_predict_batched, *args)
     mean, var = np.asarray(mean), np.asarray(var)
     out_mean = np.empty(len(X_query))
     out_var = np.empty(len(X_query))

@@ -317,7 +317,7 @@ class TerrainGP:
         c0 = self._compiled.seconds
         if self._uses_local:
             p = predict_local(self.model, self._X, self._y, Xq, self._clusters_for(Xq),
-                              self.config.nn_neighbours)
+                              self.config.nn_neighbours, run=self._compiled)
             if include_noise:
                 p = Prediction(p.mean, p.var + float(self.model.noise_variance))
             mean, var = np.asarray(p.mean), np.asarray(p.var)

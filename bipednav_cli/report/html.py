@@ -111,6 +111,13 @@ class RunFigure(NamedTuple):
 
     href: str
     src: str
+    size: tuple[int, int] | None = None
+    """The image's (width, height) in pixels, given to the page so that it keeps the room for a
+    lazily loaded image (a link to a figure then stays on it while the ones above load)."""
+
+    def size_attributes(self) -> str:
+        """` width="W" height="H"` for the <img> tag, or nothing when the size is unknown."""
+        return "" if self.size is None else f' width="{self.size[0]}" height="{self.size[1]}"'
 
 
 def manifest_of(folder: Path) -> dict:
@@ -176,9 +183,10 @@ def _png_uri(data: bytes, mime: str = "image/png") -> str:
     return f"data:{mime};base64,{base64.b64encode(data).decode('ascii')}"
 
 
-def _embedded_copy(path: Path) -> bytes | None:
-    """A JPEG copy of a PNG, at most `EMBEDDED_WIDTH_PX` wide; None for a file that is not an
-    image (a damaged run.png: its run is listed without a figure, as one without a run.png)."""
+def _embedded_copy(path: Path) -> tuple[bytes, tuple[int, int]] | None:
+    """A JPEG copy of a PNG, at most `EMBEDDED_WIDTH_PX` wide, and its (width, height); None for
+    a file that is not an image (a damaged run.png: its run is listed without a figure, as one
+    without a run.png)."""
     from PIL import Image, UnidentifiedImageError
 
     try:
@@ -188,9 +196,21 @@ def _embedded_copy(path: Path) -> bytes | None:
                 im = im.resize((EMBEDDED_WIDTH_PX, round(im.height * EMBEDDED_WIDTH_PX / im.width)), Image.LANCZOS)
             buf = io.BytesIO()
             im.save(buf, format="JPEG", quality=75, optimize=True)
+            size = im.size
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError):
         return None
-    return buf.getvalue()
+    return buf.getvalue(), size
+
+
+def _image_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) of an image file from its header, None if it is not one."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            return im.size
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError):
+        return None
 
 
 def run_figures(records: SweepRecords, assets: Path | None = None, page_dir: Path | None = None
@@ -206,13 +226,13 @@ def run_figures(records: SweepRecords, assets: Path | None = None, page_dir: Pat
         if assets is None:
             copy = _embedded_copy(png)
             if copy is not None:
-                out[run_id] = RunFigure(f"#fig-{i}", _png_uri(copy, "image/jpeg"))
+                out[run_id] = RunFigure(f"#fig-{i}", _png_uri(copy[0], "image/jpeg"), copy[1])
             continue
         with atomic_file(Path(assets) / f"{run_id}.png") as tmp:
             shutil.copyfile(png, tmp)
         rel = Path(os.path.relpath(Path(assets) / f"{run_id}.png", page_dir or Path.cwd())).as_posix()
         rel = urllib.parse.quote(rel)
-        out[run_id] = RunFigure(rel, rel)
+        out[run_id] = RunFigure(rel, rel, _image_size(png))
     return out
 
 
@@ -343,7 +363,8 @@ def render_html(records: SweepRecords, assets: Path | None = None, page_dir: Pat
         pair = []
         for which, run in (("best", best), ("worst", worst)):
             fig = figures.get(str(run["run_id"]))
-            img = f'<img alt="{which} run of {html.escape(kernel)}" src="{html.escape(fig.src)}">' if fig else ""
+            img = (f'<img alt="{which} run of {html.escape(kernel)}"{fig.size_attributes()} '
+                   f'src="{html.escape(fig.src)}">' if fig else "")
             pair.append(f"<figure>{img}<figcaption>{which}: {html.escape(_run_label(run))}</figcaption></figure>")
         extremes.append(f"<h3>{html.escape(kernel_label(kernel))}</h3><div class=\"pair\">{''.join(pair)}</div>")
     parts.append(_section("Best and worst run per kernel", *extremes))
@@ -351,8 +372,8 @@ def render_html(records: SweepRecords, assets: Path | None = None, page_dir: Pat
                           runs_table(runs, figures)))
     if assets is None and figures:
         parts.append(_section("Run figures", *(
-            f'<figure id="{html.escape(fig.href[1:])}"><img loading="lazy" alt="{html.escape(run_id)}" '
-            f'src="{fig.src}"><figcaption>{html.escape(run_id)}</figcaption></figure>'
+            f'<figure id="{html.escape(fig.href[1:])}"><img loading="lazy" alt="{html.escape(run_id)}"'
+            f'{fig.size_attributes()} src="{fig.src}"><figcaption>{html.escape(run_id)}</figcaption></figure>'
             for run_id, fig in figures.items())))
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
