@@ -240,7 +240,11 @@ def test_ray_executor_gives_the_records_of_the_local_one(baseline, tmp_path, cap
 # ---------------------------------------------------------------------------------------------
 # A sweep killed outright (SIGKILL) must leave no worker computing.
 
-_MAIN = "import sys; from bipednav_cli.commands.app import main; sys.exit(main(sys.argv[1:]))"
+# `bipednav` as a terminal starts it, with Ctrl-C raising KeyboardInterrupt, even where the suite
+# itself runs with SIGINT ignored (a background job of a non-interactive shell: its children
+# inherit the ignored signal, and Python then installs no handler).
+_MAIN = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+         "from bipednav_cli.commands.app import main; sys.exit(main(sys.argv[1:]))")
 _LINUX_PROC = pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads the process table in /proc")
 
 
