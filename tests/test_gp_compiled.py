@@ -70,8 +70,8 @@ def test_a_file_the_store_cannot_read_is_compiled_again_and_written_anew(store, 
 
 def test_an_executable_for_other_arguments_is_not_used(store):
     model, data, _ = _problem()
-    exe = compiled.compile_fresh(_condition, model, data)
-    assert store.save("k", exe)
+    exe, fresh = compiled.compile_fresh(_condition, model, data)
+    assert fresh and store.save("k", exe)
     assert store.load("k", (model, data)) is not None
     assert store.load("k", (model, data, data)) is None
     assert store.load("k", ((model, data),)) is None
@@ -109,5 +109,26 @@ def test_a_folder_that_cannot_be_written_leaves_the_run_without_a_store(tmp_path
     blocked = tmp_path / "file"
     blocked.write_text("")
     store = compiled.ExecutableStore(blocked / "executables")
-    assert not store.save("k", compiled.compile_fresh(_condition, model, data))
+    assert not store.save("k", compiled.compile_fresh(_condition, model, data)[0])
     assert store.load("k", (model, data)) is None
+
+
+def test_what_cannot_be_serialized_is_not_stored_and_leaves_no_file(tmp_path):
+    store = compiled.ExecutableStore(tmp_path / "executables")
+    assert not store.save("k", object())
+    assert not store.folder.exists() or list(store.folder.iterdir()) == []
+    store.folder.mkdir(parents=True)
+    assert not store.save("k", object())
+    assert list(store.folder.iterdir()) == []
+
+
+def test_functions_made_inside_others_are_not_stored(store):
+    def make(scale):
+        return jax.jit(lambda x: x * scale)
+
+    x = jnp.ones(3)
+    c = compiled.Compiled()
+    assert np.array_equal(c(make(2.0), x), [2.0, 2.0, 2.0])
+    assert np.array_equal(c(make(3.0), x), [3.0, 3.0, 3.0])
+    assert not store.folder.exists() and not compiled._storable(make(2.0))
+    assert compiled._storable(_condition)

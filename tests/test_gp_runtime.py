@@ -114,6 +114,49 @@ def test_a_fresh_process_loads_the_compiled_gp_from_the_executable_store(tmp_pat
     assert all(second[name] == first[name] for name in ("ak", "sparse", "nn"))
 
 
+_PLAIN_JIT_FIRST = """
+    import json, sys, jax, numpy as np
+    from bipednav_cli.runtime import enable_compilation_cache, enable_float64
+    enable_float64()
+    enable_compilation_cache()
+    from bipednav_cli.gp import compiled
+    from bipednav_cli.gp.config import GPConfig
+    from bipednav_cli.gp.exact import condition
+    from bipednav_cli.gp.model import pad_data
+    from bipednav_cli.gp.regressor import TerrainGP, _condition_jit
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1.0, 1.0, (40, 2))
+    model = TerrainGP(GPConfig(kernel="rbf"), (-1.0, 1.0, -1.0, 1.0), 0).model
+    data = pad_data(X, np.sin(3.0 * X[:, 0]), 64)
+    out = {}
+    if sys.argv[1] in ("plain", "both"):  # the same function jitted elsewhere, as model_error does
+        out["plain"] = np.asarray(jax.jit(condition)(model, data).L).tolist()
+    if sys.argv[1] in ("both", "stored"):
+        out["stored"] = np.asarray(compiled.Compiled()(_condition_jit, model, data).L).tolist()
+    print(json.dumps({**out, "loads": compiled.executable_store().loads}))
+"""
+
+
+def test_an_executable_jax_took_from_its_own_cache_is_never_stored(tmp_path):
+    """A process calls a function through plain `jax.jit` (JAX's persistent cache filled by an
+    earlier process, so JAX hands back the executable it loaded, which serializes without its
+    machine code), then through `Compiled`: what the store keeps is compiled afresh, and a third
+    process loads it and runs it."""
+    import json
+
+    env = {**os.environ, "BIPEDNAV_JAX_CACHE": str(tmp_path / "jax")}
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    runs = []
+    for step in ("plain", "both", "stored"):
+        done = subprocess.run([sys.executable, "-c", textwrap.dedent(_PLAIN_JIT_FIRST), step], env=env,
+                              capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-3000:]
+        runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
+    plain, both, stored = runs
+    assert both["loads"] == 0 and stored["loads"] == 1
+    assert stored["stored"] == both["stored"] == both["plain"] == plain["plain"]
+
+
 def test_compilation_cache_folder_from_the_environment(monkeypatch, tmp_path):
     from bipednav_cli.runtime import CACHE_ENV, compilation_cache_dir
 

@@ -82,17 +82,30 @@ def _machine() -> str:
         pass
     device = jax.devices()[0]
     return "\n".join([*versions, device.platform, device.client.platform_version, platform.machine(), cpu,
-                      os.environ.get("XLA_FLAGS", "")])
+                      os.environ.get("XLA_FLAGS", ""), platform.python_version()])
+
+
+def _storable(fn: Callable) -> bool:
+    """Only a function defined at a module's top level is stored: its module and name say which
+    it is (closures made by one factory, or lambdas, share theirs)."""
+    name = getattr(fn, "__qualname__", "")
+    return bool(name) and "<locals>" not in name and "<lambda>" not in name
+
+
+_TRACE_SETTINGS = ("jax_enable_x64", "jax_default_device", "jax_default_matmul_precision",
+                   "jax_softmax_custom_jvp", "jax_default_prng_impl", "jax_numpy_dtype_promotion",
+                   "jax_numpy_rank_promotion", "jax_optimization_level", "jax_exec_time_optimization_effort",
+                   "jax_memory_fitting_effort")
+"""JAX settings that change what a function traces to or how XLA compiles it."""
 
 
 def executable_key(fn: Callable, args: tuple, static: dict) -> str:
     """The store's key of `fn(*args, **static)`: sha256 of the function's module and name, the
-    arguments' tree structure and leaf types, the static arguments, the JAX settings that tracing
-    reads (x64, default device, matmul precision), `_machine()` and `source_stamp()`."""
+    arguments' tree structure and leaf types, the static arguments, the JAX settings that change
+    the program (`_TRACE_SETTINGS`), `_machine()` and `source_stamp()`."""
     leaves, tree = jax.tree_util.tree_flatten(args)
     name = f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
-    settings = (bool(jax.config.jax_enable_x64), str(jax.config.jax_default_device),
-                str(jax.config.jax_default_matmul_precision))
+    settings = tuple(str(getattr(jax.config, name, None)) for name in _TRACE_SETTINGS)
     text = repr((name, str(tree), tuple(_leaf_type(x) for x in leaves), tuple(sorted(static.items())), settings))
     return hashlib.sha256("\n".join([text, _machine(), source_stamp()]).encode()).hexdigest()
 
@@ -140,18 +153,20 @@ class ExecutableStore:
         serialize it or the folder cannot be written (the run goes on without)."""
         from jax.experimental.serialize_executable import serialize
 
+        tmp = self.folder / f".{key}.{os.getpid()}.{threading.get_ident()}.tmp"
         try:
             blob = pickle.dumps(serialize(exe), protocol=pickle.HIGHEST_PROTOCOL)
             self.folder.mkdir(parents=True, exist_ok=True)
-            tmp = self.folder / f".{key}.{os.getpid()}.{threading.get_ident()}.tmp"
             tmp.write_bytes(blob)
             os.replace(tmp, self._path(key))
-        except (OSError, ValueError, TypeError, pickle.PicklingError, NotImplementedError):
+        except Exception:  # not serializable, not picklable, no room: the run goes on without
             return False
+        finally:
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
         return True
-
-
-_stores: dict[str, ExecutableStore] = {}
 
 
 _stores: dict[str, ExecutableStore] = {}
@@ -166,19 +181,49 @@ def executable_store() -> ExecutableStore | None:
     return _stores.setdefault(str(folder), ExecutableStore(Path(folder) / STORE_FOLDER))
 
 
-def compile_fresh(fn: Callable, *args, **static):
-    """`fn.lower(*args, **static).compile()` with JAX's persistent cache switched off for the
-    call: an executable JAX loaded from that cache serializes without its machine code (in JAX
-    0.10, a fresh process that loads it fails with "NOT_FOUND: Function ... not found"), so what
-    the store keeps must come from XLA itself. JAX decides once whether a process uses its cache,
-    at its first compilation after `reset_cache`; the decision is reset before and after."""
+_BACKEND_COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
+_compiles_here = threading.local()
+
+
+@functools.cache
+def _count_backend_compiles() -> None:
+    """Count, per thread, the compilations XLA itself runs (JAX's monitoring event)."""
+    def listen(event: str, duration_s: float, **kwargs) -> None:
+        if event == _BACKEND_COMPILE_EVENT:
+            _compiles_here.count = getattr(_compiles_here, "count", 0) + 1
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+
+
+def _backend_compiles() -> int:
+    _count_backend_compiles()
+    return getattr(_compiles_here, "count", 0)
+
+
+def compile_fresh(fn: Callable, *args, **static) -> tuple[Any, bool]:
+    """`fn.lower(*args, **static).compile()` by XLA itself, and whether it was: an executable JAX
+    took from its persistent cache serializes without its machine code (in JAX 0.10, a fresh
+    process that loads it fails with "NOT_FOUND: Function ... not found"), so only one that XLA
+    compiled here may be stored. JAX's persistent cache is switched off for the call (JAX decides
+    once whether a process uses it, at its first compilation after `reset_cache`: the decision
+    is reset before and after); where JAX still hands back an executable it holds in memory (the
+    same function called through `jax.jit` earlier in the process), its in-memory caches are
+    cleared and the function compiled again. Compiles must come from one thread at a time
+    (`Compiled.bind` holds its lock): the switch is process-wide."""
     from jax.experimental.compilation_cache.compilation_cache import reset_cache
 
     before = bool(jax.config.jax_enable_compilation_cache)
     jax.config.update("jax_enable_compilation_cache", False)
     reset_cache()
     try:
-        return fn.lower(*args, **static).compile()
+        for attempt in range(2):
+            count = _backend_compiles()
+            exe = fn.lower(*args, **static).compile()
+            if _backend_compiles() > count:
+                return exe, True
+            if attempt == 0:
+                jax.clear_caches()
+        return exe, False
     finally:
         jax.config.update("jax_enable_compilation_cache", before)
         reset_cache()
@@ -213,14 +258,15 @@ class Compiled:
             exe = Compiled._executables.get(key)
             if exe is None:
                 t0 = time.perf_counter()
-                store = executable_store()
+                store = executable_store() if _storable(fn) else None
                 stored = None if store is None else executable_key(fn, args, static)
                 exe = None if store is None else store.load(stored, args)
                 if exe is None and store is None:
                     exe = fn.lower(*args, **static).compile()
                 elif exe is None:
-                    exe = compile_fresh(fn, *args, **static)
-                    store.save(stored, exe)
+                    exe, fresh = compile_fresh(fn, *args, **static)
+                    if fresh:
+                        store.save(stored, exe)
                 self.seconds += time.perf_counter() - t0
                 self._count += 1
                 Compiled._executables[key] = exe
