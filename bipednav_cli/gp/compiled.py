@@ -7,7 +7,7 @@ loading). `ExecutableStore` keeps each serialized executable (`jax.experimental.
 serialize_executable`) under a key a fresh process can compute without tracing: the function's
 name, the arguments' structure and leaf types, the static arguments, the JAX settings tracing
 reads, the versions of the libraries that trace and compile, the processor, and a stamp of the
-source files of the code traced (`SOURCE_STAMP`). A stored executable is the one XLA compiled,
+source files of the code traced (`source_stamp`). A stored executable is the one XLA compiled,
 so it computes the same numbers bit for bit.
 
 The store is a folder beside JAX's own cache (`executables/` inside
@@ -99,14 +99,18 @@ _TRACE_SETTINGS = ("jax_enable_x64", "jax_default_device", "jax_default_matmul_p
 """JAX settings that change what a function traces to or how XLA compiles it."""
 
 
+def _settings() -> tuple[str, ...]:
+    """The values of `_TRACE_SETTINGS` now."""
+    return tuple(str(getattr(jax.config, setting, None)) for setting in _TRACE_SETTINGS)
+
+
 def executable_key(fn: Callable, args: tuple, static: dict) -> str:
     """The store's key of `fn(*args, **static)`: sha256 of the function's module and name, the
     arguments' tree structure and leaf types, the static arguments, the JAX settings that change
     the program (`_TRACE_SETTINGS`), `_machine()` and `source_stamp()`."""
     leaves, tree = jax.tree_util.tree_flatten(args)
     name = f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
-    settings = tuple(str(getattr(jax.config, name, None)) for name in _TRACE_SETTINGS)
-    text = repr((name, str(tree), tuple(_leaf_type(x) for x in leaves), tuple(sorted(static.items())), settings))
+    text = repr((name, str(tree), tuple(_leaf_type(x) for x in leaves), tuple(sorted(static.items())), _settings()))
     return hashlib.sha256("\n".join([text, _machine(), source_stamp()]).encode()).hexdigest()
 
 
@@ -137,9 +141,10 @@ class ExecutableStore:
         or it takes arguments of another structure than `args`."""
         from jax.experimental.serialize_executable import deserialize_and_load
 
-        _prepare_lapack()
         try:
-            payload, in_tree, out_tree = pickle.loads(self._path(key).read_bytes())
+            blob = self._path(key).read_bytes()
+            _prepare_lapack()
+            payload, in_tree, out_tree = pickle.loads(blob)
             exe = deserialize_and_load(payload, in_tree, out_tree)
         except Exception:  # missing, truncated, or from a JAX that reads it no more: compile again
             return None
@@ -229,10 +234,25 @@ def compile_fresh(fn: Callable, *args, **static) -> tuple[Any, bool]:
         reset_cache()
 
 
+def _build(fn: Callable, args: tuple, static: dict):
+    """`fn(*args, **static)` compiled: loaded from the `executable_store`, else compiled (and
+    stored where XLA compiled it here, `compile_fresh`); without a store, compiled by JAX."""
+    store = executable_store() if _storable(fn) else None
+    if store is None:
+        return fn.lower(*args, **static).compile()
+    key = executable_key(fn, args, static)
+    exe = store.load(key, args)
+    if exe is None:
+        exe, fresh = compile_fresh(fn, *args, **static)
+        if fresh:
+            store.save(key, exe)
+    return exe
+
+
 class Compiled:
     """Ahead-of-time compiled executables shared by every TerrainGP of the process, keyed by
     function, argument structure and leaf types (`_leaf_type`), static arguments and the JAX
-    settings tracing reads (x64, default device), so a process that runs one episode after
+    settings that change the program (`_TRACE_SETTINGS`), so a process that runs one episode after
     another (a benchmark's worker) compiles or loads each one once; a fresh process takes them
     from the `executable_store` where an earlier one left them. Each instance counts the
     executables it compiled or loaded and the seconds it spent on them. Safe to use from several
@@ -252,21 +272,12 @@ class Compiled:
         """`fn(*args, **static)` compiled here, in the calling thread (whose JAX settings the
         trace reads), as a call without arguments that may run on any thread."""
         leaves, tree = jax.tree_util.tree_flatten(args)
-        key = (fn, tree, tuple(_leaf_type(x) for x in leaves), tuple(sorted(static.items())),
-               bool(jax.config.jax_enable_x64), str(jax.config.jax_default_device))
+        key = (fn, tree, tuple(_leaf_type(x) for x in leaves), tuple(sorted(static.items())), _settings())
         with Compiled._lock:
             exe = Compiled._executables.get(key)
             if exe is None:
                 t0 = time.perf_counter()
-                store = executable_store() if _storable(fn) else None
-                stored = None if store is None else executable_key(fn, args, static)
-                exe = None if store is None else store.load(stored, args)
-                if exe is None and store is None:
-                    exe = fn.lower(*args, **static).compile()
-                elif exe is None:
-                    exe, fresh = compile_fresh(fn, *args, **static)
-                    if fresh:
-                        store.save(stored, exe)
+                exe = _build(fn, args, static)
                 self.seconds += time.perf_counter() - t0
                 self._count += 1
                 Compiled._executables[key] = exe
