@@ -132,3 +132,40 @@ def test_functions_made_inside_others_are_not_stored(store):
     assert np.array_equal(c(make(3.0), x), [3.0, 3.0, 3.0])
     assert not store.folder.exists() and not compiled._storable(make(2.0))
     assert compiled._storable(_condition)
+
+
+def test_a_damaged_or_foreign_file_is_not_loaded(store):
+    model, data, _ = _problem()
+    exe, _ = compiled.compile_fresh(_condition, model, data)
+    assert store.save("k", exe)
+    path = store.folder / "k.exe"
+    good = path.read_bytes()
+    assert good.startswith(compiled._HEADER) and store.load("k", (model, data)) is not None
+    flipped = bytearray(good)
+    flipped[len(good) // 2] ^= 0x01
+    path.write_bytes(bytes(flipped))
+    assert store.load("k", (model, data)) is None
+    path.write_bytes(good.partition(b"\n")[2].partition(b"\n")[2])  # the bare pickle, no header
+    assert store.load("k", (model, data)) is None
+    path.write_bytes(good)
+    assert store.load("k", (model, data)) is not None
+
+
+def test_the_store_stays_under_its_limit_removing_the_least_recently_used(tmp_path):
+    import os
+
+    model, data, _ = _problem()
+    exe, _ = compiled.compile_fresh(_condition, model, data)
+    probe = compiled.ExecutableStore(tmp_path / "probe")
+    assert probe.save("k", exe)
+    size = (probe.folder / "k.exe").stat().st_size
+    store = compiled.ExecutableStore(tmp_path / "executables", limit_bytes=3 * size)
+    for age, key in enumerate(("c", "b", "a")):
+        assert store.save(key, exe)
+        os.utime(store.folder / f"{key}.exe", (1e9 - 100 * age, 1e9 - 100 * age))
+    assert store.load("a", (model, data)) is not None  # the oldest, used now
+    assert store.save("d", exe)
+    assert sorted(p.stem for p in store.folder.glob("*.exe")) == ["a", "c", "d"]
+    tiny = compiled.ExecutableStore(tmp_path / "tiny", limit_bytes=size // 2)
+    assert tiny.save("x", exe) and tiny.save("y", exe)
+    assert [p.stem for p in tiny.folder.glob("*.exe")] == ["y"]

@@ -12,9 +12,12 @@ so it computes the same numbers bit for bit.
 
 The store is a folder beside JAX's own cache (`executables/` inside
 `jax_compilation_cache_dir`), so one switch, `BIPEDNAV_JAX_CACHE=off` or no cache folder, turns
-both off. A file that cannot be read back is compiled again and written anew; files are written
-whole (a temporary file renamed), so two processes writing one key never leave half of one.
-Like JAX's cache, the folder is trusted: loading an executable runs what it holds.
+both off. Each file opens with a header and the sha256 of what follows, so a damaged file is
+never loaded: it, like any file that cannot be read back, is compiled again and written anew.
+Files are written whole (a temporary file renamed), so two processes writing one key never leave
+half of one. The folder is kept under `STORE_LIMIT_BYTES`: past it, a save removes the files
+least recently used (a load marks its file used). Like JAX's cache, the folder is trusted:
+loading an executable runs what it holds.
 """
 
 from __future__ import annotations
@@ -35,6 +38,13 @@ import numpy as np
 
 STORE_FOLDER = "executables"
 """The store's folder inside JAX's compilation cache folder."""
+
+STORE_LIMIT_BYTES = 1 << 30
+"""The most the store's files take together (1 GiB; an episode's executables are 2 to 5 MB a
+kernel)."""
+
+_HEADER = b"bipednav-executable 1\n"
+"""The first line of a stored file; the sha256 of the pickled executable follows, then the pickle."""
 
 _TRACED_SOURCES = ("gp", "runtime.py", "registry.py")
 """What the GP's traced functions are made of, relative to the package: the stamp covers them."""
@@ -126,10 +136,12 @@ def _prepare_lapack() -> None:
 
 
 class ExecutableStore:
-    """Serialized compiled executables in `folder`, one file a key (`executable_key`)."""
+    """Serialized compiled executables in `folder`, one file a key (`executable_key`), their
+    sizes summed at most `limit_bytes` after each save."""
 
-    def __init__(self, folder: Path) -> None:
+    def __init__(self, folder: Path, limit_bytes: int = STORE_LIMIT_BYTES) -> None:
         self.folder = Path(folder)
+        self.limit_bytes = limit_bytes
         self.loads = 0
         """Executables this store handed back from disk (in this process)."""
 
@@ -141,15 +153,22 @@ class ExecutableStore:
         or it takes arguments of another structure than `args`."""
         from jax.experimental.serialize_executable import deserialize_and_load
 
+        path = self._path(key)
         try:
-            blob = self._path(key).read_bytes()
+            blob = _checked(path.read_bytes())
+            if blob is None:
+                return None
             _prepare_lapack()
             payload, in_tree, out_tree = pickle.loads(blob)
             exe = deserialize_and_load(payload, in_tree, out_tree)
-        except Exception:  # missing, truncated, or from a JAX that reads it no more: compile again
+        except Exception:  # missing, or from a JAX that reads it no more: compile again
             return None
         if exe.in_tree != jax.tree_util.tree_structure((args, {})):
             return None
+        try:
+            os.utime(path)
+        except OSError:
+            pass
         self.loads += 1
         return exe
 
@@ -162,7 +181,7 @@ class ExecutableStore:
         try:
             blob = pickle.dumps(serialize(exe), protocol=pickle.HIGHEST_PROTOCOL)
             self.folder.mkdir(parents=True, exist_ok=True)
-            tmp.write_bytes(blob)
+            tmp.write_bytes(_HEADER + hashlib.sha256(blob).hexdigest().encode() + b"\n" + blob)
             os.replace(tmp, self._path(key))
         except Exception:  # not serializable, not picklable, no room: the run goes on without
             return False
@@ -171,7 +190,40 @@ class ExecutableStore:
                 tmp.unlink()
             except OSError:
                 pass
+        self._trim(keep=self._path(key))
         return True
+
+    def _trim(self, keep: Path) -> None:
+        """Remove the least recently used files (oldest modification time; `load` renews it)
+        until the store holds at most `limit_bytes`, never `keep`; files another process removes
+        meanwhile are passed over."""
+        files = []
+        for path in self.folder.glob("*.exe"):
+            try:
+                st = path.stat()
+            except OSError:
+                continue
+            files.append((st.st_mtime_ns, path.name, st.st_size, path))
+        total = sum(size for _, _, size, _ in files)
+        for _, _, size, path in sorted(files):
+            if total <= self.limit_bytes:
+                break
+            if path == keep:
+                continue
+            try:
+                path.unlink()
+            except OSError:
+                continue
+            total -= size
+
+
+def _checked(data: bytes) -> bytes | None:
+    """The pickle a stored file holds, or None if the file lacks the header or the bytes after
+    it do not have the sha256 it records (a damaged or foreign file)."""
+    if not data.startswith(_HEADER):
+        return None
+    digest, _, blob = data[len(_HEADER):].partition(b"\n")
+    return blob if hashlib.sha256(blob).hexdigest().encode() == digest else None
 
 
 _stores: dict[str, ExecutableStore] = {}
