@@ -468,6 +468,24 @@ def test_existing_folders_need_resume_and_the_same_arguments(baseline, tmp_path,
     assert code == 1 and "not a sweep folder" in err
 
 
+def test_a_run_folder_whose_row_is_not_its_own_stops_the_resume_with_one_line(baseline, tmp_path, capsys):
+    out = tmp_path / "foreign"
+    shutil.copytree(baseline, out)
+    row_file = out / "runs" / "rbf__hills__seed0" / "row.json"
+    row = json.loads(row_file.read_text())
+    before = (out / "runs.csv").read_text()
+    for content, why in (("[]", "a JSON list, not an object"),
+                         (json.dumps({"a": 1}), "its run_id is None"),
+                         (json.dumps({**row, "run_id": "rbf__hills__seed1"}), "its run_id is 'rbf__hills__seed1'"),
+                         (json.dumps({k: v for k, v in row.items() if k != "terrain"}), "no terrain column"),
+                         (json.dumps({**row, "steps": "many"}), "column steps: 'many' is not an integer")):
+        row_file.write_text(content)
+        code, _, err = run_cli(BASE + ["--jobs", "1", "--resume", "--out", str(out)] + SETS, capsys)
+        assert code == 1 and len(err.strip().splitlines()) == 1, err
+        assert f"{row_file} is not this run's row ({why}); remove its run folder" in err
+        assert (out / "runs.csv").read_text() == before
+
+
 def test_more_seeds_extend_a_fixed_sweep_and_keep_its_runs(baseline, tmp_path, capsys):
     out = tmp_path / "extended"
     shutil.copytree(baseline, out)

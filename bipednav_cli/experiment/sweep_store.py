@@ -29,7 +29,8 @@ from typing import TYPE_CHECKING, Any
 
 from ..errors import ConfigError, OutputError
 from ..outputs import atomic_file, check_writable, write_json_atomic
-from ..records import CADENCE_COLUMNS, CADENCES_CSV, MANIFEST, ROW_JSON, RUN_COLUMNS, RUNS_CSV, RUNS_DIR
+from ..records import (CADENCE_COLUMNS, CADENCES_CSV, MANIFEST, ROW_JSON, RUN_COLUMNS, RUNS_CSV, RUNS_DIR,
+                       RecordError, RunRow)
 from ..provenance import provenance
 
 if TYPE_CHECKING:
@@ -155,10 +156,27 @@ def _load_rows(out_dir: Path) -> dict[str, dict[str, Any]]:
         row_file = entry / ROW_JSON
         if entry.is_dir() and row_file.is_file():
             try:
-                rows[entry.name] = json.loads(row_file.read_text())
-            except (OSError, json.JSONDecodeError) as exc:
+                row = json.loads(row_file.read_text())
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
                 raise OutputError(f"cannot read {row_file}: {exc}; remove its run folder to run it again") from None
+            problem = _row_problem(row, entry.name)
+            if problem is not None:
+                raise OutputError(f"{row_file} is not this run's row ({problem}); remove its run folder to run it again")
+            rows[entry.name] = row
     return rows
+
+
+def _row_problem(row: Any, run_id: str) -> str | None:
+    """Why `row` (a row.json's content) is not the row of the run `run_id`, or None if it is."""
+    if not isinstance(row, dict):
+        return f"a JSON {type(row).__name__}, not an object"
+    if row.get("run_id") != run_id:
+        return f"its run_id is {row.get('run_id')!r}"
+    try:
+        RunRow.from_csv(row)
+    except RecordError as exc:
+        return str(exc)
+    return None
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]], columns: tuple[str, ...]) -> None:
