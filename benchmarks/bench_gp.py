@@ -531,6 +531,7 @@ def report(rows, targets, meta, stat: str = "median", infos: Optional[list] = No
         f"bipednav GP benchmark  {meta['date']}  git {meta['git']}  cpu_count={meta['cpu_count']}  "
         f"torch threads={meta['torch_threads']}  float64  load avg {meta['loadavg_start'][0]:.1f} -> "
         f"{meta.get('loadavg_end', os.getloadavg())[0]:.1f}",
+        f"jax device {', '.join(meta.get('jax_devices', ['?']))}  (ours runs there; LAPACK, sklearn and GPyTorch on the CPU)",
         f"jax {meta['versions'].get('jax')}  scipy {meta['versions'].get('scipy')}  sklearn "
         f"{meta['versions'].get('sklearn')}  torch {meta['versions'].get('torch', '-')}  "
         f"gpytorch {meta['versions'].get('gpytorch', '-')}",

@@ -16,21 +16,34 @@ LAPACK is reached through named host calls (`host_call.HostCall`, XLA's typed FF
 fits go into JAX's persistent cache): SciPy's OpenBLAS in column-major order, so no array is
 transposed in memory, and a factorisation that retries with growing jitter instead of
 returning NaNs. The routines are called without the GIL (`lapack`), so fits in two threads
-overlap there too.
+overlap there too. Those targets exist for the CPU only: a program lowered for a GPU or TPU gets
+`device_linalg`'s functions in their place (`jax.lax.platform_dependent`), which follow the same
+rules in XLA's own operations; a CPU program is the same as it was without them.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import device_linalg
+from .device_linalg import JITTER_LADDER
 from .host_call import HostCall
 from .lapack import blas_threads, potrf_upper, potri_upper, potrs_upper
 
-JITTER_LADDER = (0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
+HOST_PLATFORMS = ("cpu",)
+"""The platforms whose programs call LAPACK on the host (`host_call`); any other lowers the
+`device_linalg` twin of each call."""
+
+
+def _on_platform(host: Callable, device: Callable, *args):
+    """`host(*args)` in a program lowered for one of `HOST_PLATFORMS`, `device(*args)` in any
+    other (`jax.lax.platform_dependent`: the choice is made when the program is lowered)."""
+    return jax.lax.platform_dependent(*args, **{name: host for name in HOST_PLATFORMS}, default=device)
 
 
 def _upper_factor(K: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -93,8 +106,9 @@ _CHOLESKY = HostCall("bipednav_cholesky", _cholesky_into, lambda K: (jax.ShapeDt
 
 
 def cholesky(K: jax.Array) -> jax.Array:
-    """`cholesky_np` usable inside jit."""
-    return _CHOLESKY(K)[0]
+    """`cholesky_np` usable inside jit: on the host where the program runs on a CPU,
+    `device_linalg.cholesky` elsewhere."""
+    return _on_platform(lambda K: _CHOLESKY(K)[0], device_linalg.cholesky, K)
 
 
 def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
@@ -142,12 +156,12 @@ def nll_from_gram(K: jax.Array, y: jax.Array, n_points: jax.Array) -> jax.Array:
 
     `n_points` is the number of real (unpadded) points; padded rows of K must be the identity
     and padded entries of y zero, so they add nothing."""
-    half_logdet, a = _SOLVE(K, y)
+    half_logdet, a = _on_platform(_SOLVE, device_linalg.solve, K, y)
     return _nll(half_logdet, a, y, n_points)
 
 
 def _nll_fwd(K, y, n_points):
-    half_logdet, a, lower_inv = _SOLVE_AND_INVERT(K, y)
+    half_logdet, a, lower_inv = _on_platform(_SOLVE_AND_INVERT, device_linalg.solve_and_invert, K, y)
     return _nll(half_logdet, a, y, n_points), (lower_inv, a)
 
 
