@@ -32,3 +32,26 @@ def test_a_folder_is_refused_where_out_names_a_file(argv, tmp_path, capsys):
     assert code == 2
     assert f"{folder} is a folder; give a file name" in err
     assert list(folder.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv", [["report", "SWEEP"], ["terrains", "show", "hills"]], ids=["report", "terrains-show"])
+def test_a_pipe_is_refused_where_out_names_a_file_and_nothing_is_written_beside_it(argv, tmp_path, capsys):
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    pipe = tmp_path / "pipe.png"
+    os.mkfifo(pipe)
+    argv = [str(sweep) if a == "SWEEP" else a for a in argv]
+    code, _, err = run_cli([*argv, "--out", str(pipe)], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert f"{pipe} is not a regular file (a device or a pipe); give a file name" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe.png", "sweep"]
+
+
+@pytest.mark.parametrize("name", ["x.jpg", "noext", "x.png.txt"])
+def test_terrains_show_takes_only_a_png_name(name, tmp_path, capsys):
+    code, _, err = run_cli(["terrains", "show", "hills", "--out", str(tmp_path / name)], capsys)
+    assert code == 2 and f"does not end in .png; the figure is written as PNG" in err
+    assert list(tmp_path.iterdir()) == []
+    code, _, err = run_cli(["terrains", "show", "hills", "--out", str(tmp_path / "x.PNG")], capsys)
+    assert code == 0, err
+    assert (tmp_path / "x.PNG").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -437,6 +438,11 @@ def test_global_plan_failure_messages():
     off_map = plan_global(hills, hills.default_start, (20.0, -1.5), GLOBAL, LIMITS, rng=0)
     assert off_map.failure_message() == (
         "global plan INVALID_GOAL: the goal (20.00, -1.50) is off the map or on untraversable ground")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a point far off the map raises no overflow warning
+        far = plan_global(hills, hills.default_start, (1e308, -1e308), GLOBAL, LIMITS, rng=0)
+    assert far.failure_message() == (
+        "global plan INVALID_GOAL: the goal (1e+308, -1e+308) is off the map or on untraversable ground")
     stalled = plan_global(Annulus((0.0, 0.0), 0.15, 1.0), (0.0, 0.0, 0.0), (3.0, 0.0),
                           with_search(GLOBAL, stall_iterations=50), LIMITS, rng=0)
     assert stalled.status is PlannerStatus.INFEASIBLE and stalled.result.terminated_by == "stall"

@@ -32,10 +32,21 @@ def output_path(value: str) -> Path:
 
 
 def output_file_path(value: str) -> Path:
-    """`output_path` for an option that names a file: a folder is refused too."""
+    """`output_path` for an option that names a file: a folder is refused too, and anything else
+    that is not a regular file (a device, a pipe), before any output is written."""
     path = output_path(value)
     if path.is_dir():
         raise typer.BadParameter(f"{path} is a folder; give a file name")
+    if path.exists() and not path.is_file():
+        raise typer.BadParameter(f"{path} is not a regular file (a device or a pipe); give a file name")
+    return path
+
+
+def png_file_path(value: str) -> Path:
+    """`output_file_path` for a PNG figure: the name must end in .png."""
+    path = output_file_path(value)
+    if path.suffix.lower() != ".png":
+        raise typer.BadParameter(f"{path} does not end in .png; the figure is written as PNG")
     return path
 
 

@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 
 from ..errors import TerrainError
-from .options import RescaleElevation, output_file_path
+from .options import RescaleElevation, png_file_path
 
 app = typer.Typer(
     help="List the named terrains (shipped and on $BIPEDNAV_TERRAIN_PATH) or draw one.",
@@ -139,7 +139,7 @@ def show(
         ),
     ],
     *,
-    out: Annotated[Path, typer.Option("--out", parser=output_file_path, help="PNG file to write.")],
+    out: Annotated[Path, typer.Option("--out", parser=png_file_path, help="PNG file to write (.png).")],
     z_safe: ZSafe = 0.15,
     foot_offset: FootOffset = None,
     rescale_elevation: RescaleElevation = False,

@@ -289,7 +289,7 @@ class GlobalPlan:
         blamed on the safety barriers' heading cone at the start.
         """
         status, start, goal = self.result.status, self.start, self.goal
-        at_start = f"({start[0]:.2f}, {start[1]:.2f})"
+        at_start = f"({_coordinate(start[0])}, {_coordinate(start[1])})"
         if status is PlannerStatus.INFEASIBLE and self.result.terminated_by == "stall":
             return (f"global plan INFEASIBLE: the tree stopped growing from {at_start}; "
                     "no traversable first step lies inside the safety barriers' heading cone")
@@ -297,7 +297,7 @@ class GlobalPlan:
             PlannerStatus.INVALID_START:
                 f"the start {at_start} is off the map or on untraversable ground",
             PlannerStatus.INVALID_GOAL:
-                f"the goal ({goal[0]:.2f}, {goal[1]:.2f}) is off the map or on untraversable ground",
+                f"the goal ({_coordinate(goal[0])}, {_coordinate(goal[1])}) is off the map or on untraversable ground",
             PlannerStatus.INFEASIBLE: "the goal cannot be reached from the start over traversable ground",
             PlannerStatus.TIMEOUT: "the global planner ran out of budget before it left the start",
             PlannerStatus.APPROXIMATE: "the global planner ran out of budget before it reached the goal",
@@ -487,3 +487,9 @@ def plan_global(
         start=start,
         goal=goal.copy(),
     )
+
+
+def _coordinate(value: float) -> str:
+    """A coordinate in metres for a message: two decimals on a map's scale, `g` beyond it."""
+    value = float(value)
+    return f"{value:.2f}" if abs(value) < 1e6 else f"{value:.4g}"

@@ -258,8 +258,9 @@ class Terrain:
         p = _as_points(xy)
         ny, nx = self.shape
         x_min, x_max, y_min, y_max = self.extent_m
-        u = (p[..., 0] - x_min) / (x_max - x_min) * (nx - 1)
-        v = (p[..., 1] - y_min) / (y_max - y_min) * (ny - 1)
+        with np.errstate(over="ignore"):  # a point far off the map: clipped to its edge
+            u = (p[..., 0] - x_min) / (x_max - x_min) * (nx - 1)
+            v = (p[..., 1] - y_min) / (y_max - y_min) * (ny - 1)
         return np.clip(u, 0.0, nx - 1), np.clip(v, 0.0, ny - 1)
 
 
