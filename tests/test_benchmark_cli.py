@@ -516,6 +516,8 @@ def test_more_seeds_extend_a_fixed_sweep_and_keep_its_runs(baseline, tmp_path, c
     (["benchmark", "--jobs", "0"], "--jobs must be at least 1"),
     (["benchmark", "--address", "1.2.3.4:6379"], "--address is for --executor ray only"),
     (["benchmark", "--set", "gp.kernal=ak"], "unknown config key 'gp.kernal'"),
+    (["benchmark", "--set", "local_planner.candidates=1000000"],
+     "candidates must be at least 1 and at most 1000 (each is a whole LDA-L-RRT* run, kept until the selection); got 1000000"),
     (["benchmark", "--set", "gp.kernel=rbf"], "'gp.kernel' has no effect in a benchmark: its kernels are the --kernel axis"),
     (["benchmark", "--protocol", "paper", "--set", "retrain_every=10"],
      "'retrain_every' has no effect under --protocol paper: its schedule sets the cadence"),

@@ -39,6 +39,10 @@ def _default_search() -> SearchConfig:
                         stop_on_goal=True, rewire=True, stall_iterations=1000)
 
 
+MAX_CANDIDATES = 1000
+"""The most candidate trajectories a local plan may ask for (the paper uses m = 3)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class LocalPlannerConfig:
     """LDA-L-RRT*, its smoothing pass and the selection among m candidates."""
@@ -79,8 +83,9 @@ class LocalPlannerConfig:
             raise TypeError("search must be a SearchConfig")
         if not 0 <= self.step_length_tol < 1:
             raise ValueError("step_length_tol must lie in [0, 1)")
-        if self.candidates < 1:
-            raise ValueError("candidates must be at least 1")
+        if not 1 <= self.candidates <= MAX_CANDIDATES:
+            raise ValueError(f"candidates must be at least 1 and at most {MAX_CANDIDATES} (each is a whole "
+                             f"LDA-L-RRT* run, kept until the selection); got {self.candidates}")
         if self.alpha < 0 or self.beta < 0:
             raise ValueError("alpha and beta must be non-negative")
         ERROR_MEASURES.get(self.error_measure)
