@@ -111,6 +111,21 @@ def test_report_formats_hold_the_kernel_rows_and_the_paper_column(baseline, tmp_
     assert code == 0 and r"\begin{tabular}" in tex and "RBF (paper)" in tex and "retrain every" in tex
 
 
+def test_the_report_of_a_sweep_that_stopped_early_says_how_many_runs_it_lacks(baseline, tmp_path, capsys):
+    code, out, err = run_cli(["report", str(baseline)], capsys)
+    assert code == 0 and "protocol: fixed; 2 runs;" in out and "not run yet" not in out + err
+    out_dir = tmp_path / "stopped"
+    shutil.copytree(baseline, out_dir)
+    (out_dir / "runs.csv").unlink()
+    shutil.rmtree(out_dir / "runs" / "rbf__hills__seed1")
+    lacks = "1 of 2 runs, 1 not run yet (the sweep stopped early: the same `bipednav benchmark` command with --resume runs them)"
+    code, out, err = run_cli(["report", str(out_dir)], capsys)
+    assert code == 0 and f"protocol: fixed; {lacks};" in out
+    assert f"note: {out_dir} holds {lacks}" in err
+    code, _, err = run_cli(["report", str(out_dir), "--format", "html", "--out", str(tmp_path / "r.html")], capsys)
+    assert code == 0 and lacks in (tmp_path / "r.html").read_text()
+
+
 def test_interrupted_sweep_resumes_each_missing_run_once(baseline, tmp_path, capsys):
     out = tmp_path / "cut"
     spec = SweepSpec(kernels=("rbf",), terrains=("hills",), seeds=2, overrides=TINY)

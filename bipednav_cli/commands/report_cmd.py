@@ -22,7 +22,7 @@ def report_command(
     compare two sweeps run by run."""
     from ..errors import BipednavError
     from ..outputs import check_writable
-    from ..report.table import FORMATS, load_sweep
+    from ..report.table import FORMATS
 
     FORMATS.get(fmt)
     if len(folders) > 2:
@@ -38,23 +38,34 @@ def report_command(
             raise BipednavError(f"two sweeps compare as {', '.join(COMPARISON_FORMATS)}, not {fmt!r}")
         if assets is not None:
             raise BipednavError("--assets goes with the report of one sweep")
-        text = render_comparison(load_sweep(folders[0]), load_sweep(folders[1]), fmt)
+        text = render_comparison(*(_loaded(f) for f in folders), fmt)
         _emit(text, out)
         return
     folder = folders[0]
     if fmt == "html":
         from ..report.html import render_html
 
-        records = load_sweep(folder)
+        records = _loaded(folder)
         if assets is not None:
             check_writable(assets)
         page_dir = Path.cwd() if out is None else out.parent
         _emit(render_html(records, assets, page_dir), out)
         return
-    records = load_sweep(folder)
+    records = _loaded(folder)
     text = FORMATS.get(fmt)(records)
     _fig9(records, folder, out)
     _emit(text, out)
+
+
+def _loaded(folder: Path):
+    """`load_sweep(folder)`, with a note on stderr when the sweep lacks some of its runs."""
+    from ..report.sweep_jobs import run_count
+    from ..report.table import load_sweep
+
+    records = load_sweep(folder)
+    if records.missing:
+        typer.echo(f"note: {folder} holds {run_count(len(records.runs), records.missing)}", err=True)
+    return records
 
 
 def _emit(text: str, out: Path | None) -> None:

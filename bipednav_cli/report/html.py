@@ -19,7 +19,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-import json
 import math
 import os
 import shlex
@@ -32,10 +31,11 @@ from typing import NamedTuple
 import pandas as pd
 
 from ..outputs import atomic_file
-from ..records import MANIFEST, OUTCOMES, RUN_PNG, RUNS_DIR, UNSAFE_OUTCOMES
+from ..records import OUTCOMES, RUN_PNG, RUNS_DIR, UNSAFE_OUTCOMES
 from .epoch_figure import epoch_figure, fig9_data
 from .outcomes import outcome_legend, outcome_of
 from .success_figure import success_figure
+from .sweep_jobs import manifest_of, run_count
 from .table import (SweepRecords, cadence_grid, fmt_number, kernel_label, kernel_table, kernels_of, outcome_grid,
                     scope_grid, success_grid, success_table, table_notes)
 from .variants import compact_grid, runs_with, variant_values
@@ -120,15 +120,6 @@ class RunFigure(NamedTuple):
         return "" if self.size is None else f' width="{self.size[0]}" height="{self.size[1]}"'
 
 
-def manifest_of(folder: Path) -> dict:
-    """The sweep's sweep.json, or {} when it is missing or unreadable."""
-    try:
-        data = json.loads((Path(folder) / MANIFEST).read_text())
-    except (OSError, json.JSONDecodeError):
-        return {}
-    return data if isinstance(data, dict) else {}
-
-
 def sweep_command(manifest: dict) -> str:
     """The `bipednav benchmark` command line that makes the sweep (from its arguments, each quoted
     for a POSIX shell), or ''."""
@@ -162,7 +153,7 @@ def sweep_facts(records: SweepRecords, manifest: dict) -> list[tuple[str, str]]:
              ("seeds", f"{seeds[0]} to {seeds[-1]} ({len(seeds)})" if seeds else "-"),
              ("cadences", ", ".join(str(c) for c in args.get("cadences", [])) or "-"),
              ("varied keys", ", ".join(f"{k} = {', '.join(map(str, v))}" for k, v in vary) or "none"),
-             ("runs", str(len(runs))),
+             ("runs", run_count(len(runs), records.missing)),
              ("time", f"{float(pd.to_numeric(runs['total_time_s'], errors='coerce').sum()):.0f} s, the sum of the "
                       "runs' own times"),
              ("versions", ", ".join(f"{k} {v}" for k, v in (manifest.get("versions") or {}).items()) or "-"),

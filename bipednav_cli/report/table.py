@@ -32,6 +32,7 @@ from ..errors import BipednavError
 from ..records import CADENCES_CSV, OUTCOMES, ROW_JSON, RUN_COLUMNS, RUNS_CSV, RUNS_DIR, RecordError, RunRow, parse_bool
 from ..registry import Registry
 from .outcomes import failure_grid, outcome_legend, outcome_table, wilson_interval
+from .sweep_jobs import planned_runs, run_count
 from .variants import compact_grid, runs_with, variant_values
 
 PAPER_GRID_CELLS = 2500
@@ -101,6 +102,8 @@ class SweepRecords(NamedTuple):
     cadences: pd.DataFrame | None
     """One row per (kernel, terrain) decided (cadences.csv), if present."""
     protocol: str
+    missing: int = 0
+    """Runs a fixed-protocol sweep's sweep.json lists that have no record (an interrupted sweep)."""
 
 
 class Stat(NamedTuple):
@@ -148,7 +151,9 @@ def load_sweep(folder: Path) -> SweepRecords:
         except (pd.errors.EmptyDataError, KeyError):
             cadences = None
     protocol = str(runs["protocol"].dropna().iloc[0]) if runs["protocol"].notna().any() else "fixed"
-    return SweepRecords(folder, runs, cadences, protocol)
+    planned = planned_runs(folder, protocol)
+    missing = 0 if planned is None else len(set(planned) - set(runs["run_id"].dropna().astype(str)))
+    return SweepRecords(folder, runs, cadences, protocol, missing)
 
 
 def _run_rows(folder: Path) -> list[RunRow]:
@@ -369,7 +374,7 @@ def render_markdown(records: SweepRecords) -> str:
     """Markdown: Table I overall (ours and paper), per terrain, success rates and cadences."""
     table = kernel_table(records)
     parts = [f"# Benchmark report: {records.folder}", "",
-             f"protocol: {records.protocol}; {len(records.runs)} runs; {table_notes(records)}", "",
+             f"protocol: {records.protocol}; {run_count(len(records.runs), records.missing)}; {table_notes(records)}", "",
              "## Table I, all terrains", "", md_table(*scope_grid(table, "overall", True))]
     for scope in dict.fromkeys(table["scope"]):
         if scope != "overall":
