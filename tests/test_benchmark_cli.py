@@ -154,6 +154,26 @@ def test_interrupted_sweep_resumes_each_missing_run_once(baseline, tmp_path, cap
     assert code == 0 and "2 runs (0 run now, 2 resumed)" in stdout
 
 
+def test_a_resumed_sweep_logs_one_line_a_run_against_the_whole_total_and_no_bar(tmp_path, capsys):
+    out = tmp_path / "two-terrains"
+    sw = Sweep(SweepSpec(kernels=("rbf",), terrains=("hills", "rolling"), seeds=1, overrides=TINY))
+
+    def stop_after_first(event):
+        if isinstance(event, RunFinished):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(sw, out, InProcessExecutor(), open_sweep(sw, out, resume=False), on_event=stop_after_first)
+    argv = ["benchmark", "--kernel", "rbf", "--terrain", "hills", "--terrain", "rolling", "--seeds", "1",
+            "--jobs", "1", "--resume", "--out", str(out)] + SETS
+    code, stdout, err = run_cli(argv, capsys)
+    assert code == 0 and "2 runs (1 run now, 1 resumed)" in stdout, err
+    lines = err.strip().splitlines()
+    assert lines[0] == "[1/2] resumed rbf__hills__seed0: step budget of 20 steps ran out"
+    assert lines[1].startswith("[2/2] rbf__rolling__seed0: ") and len(lines) == 2
+    assert "━" not in err and "fixed sweep" not in err
+
+
 def test_a_run_that_raises_is_recorded_and_the_sweep_goes_on(monkeypatch, tmp_path, capsys):
     calls = []
 

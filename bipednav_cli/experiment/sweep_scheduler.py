@@ -131,6 +131,8 @@ class _Scheduler:
         self.attempts = {g: 0 for g in self.level}
         self.outcomes: dict[Group, GroupOutcome] = {}
         self.counts = {"total": 0, "done": 0, "ran": 0, "resumed": 0}
+        self.resumed_unheard: list[str] = []
+        """Runs found on disk that `announce` has not reported yet."""
 
     def save_runs(self) -> None:
         ordered = sorted(self.rows, key=self.order.__getitem__)
@@ -179,15 +181,23 @@ class _Scheduler:
                     self.waiting[g].add(j.run_id)
                     self.executor.submit(self.job_fn, j)
             counts["total"] += len(jobs)
-            counts["done"] += len(resumed)
-            counts["resumed"] += len(resumed)
             if resumed:
                 self.save_runs()
-            self.emit(Scheduled(counts["total"], counts["done"]))
-            for r in resumed:
-                self.emit(RunFinished(r, self.rows[r], counts["done"], counts["total"], resumed=True))
+            self.resumed_unheard += resumed
             if self.waiting[g] or self.decide(g):
                 return
+
+    def announce(self) -> None:
+        """Tell `on_event` the runs scheduled so far (`Scheduled`), then each run found on disk
+        since the last call, one `RunFinished` at a time: called once every group has its first
+        level, so that the first line already has the fixed protocol's whole total."""
+        counts = self.counts
+        self.emit(Scheduled(counts["total"], counts["done"]))
+        heard, self.resumed_unheard = self.resumed_unheard, []
+        for r in heard:
+            counts["done"] += 1
+            counts["resumed"] += 1
+            self.emit(RunFinished(r, self.rows[r], counts["done"], counts["total"], resumed=True))
 
     def finish(self, output: RunOutput) -> None:
         """Publish a run that came back, then decide its group if its level is complete."""
@@ -204,6 +214,7 @@ class _Scheduler:
         self.waiting[g].discard(output.run_id)
         if not self.waiting[g] and not self.decide(g):
             self.start_level(g)
+            self.announce()
 
     def summary(self) -> SweepSummary:
         final = [RunRow.from_csv(r) for r in self.rows.values()]
@@ -227,6 +238,7 @@ def run_sweep(sweep: Sweep, out_dir: Path, executor, done_rows: dict[str, dict[s
     sweep_store.write_manifest(sweep, out_dir)
     for g in state.level:
         state.start_level(g)
+    state.announce()
     while executor.pending():
         _, output = executor.next_done()
         state.finish(output)
