@@ -175,6 +175,40 @@ def test_available_names_and_earlier_folders_win(tmp_path, monkeypatch):
     assert load_named("n01w001").name == "N01W001"  # a unique case-insensitive match
 
 
+def test_two_files_of_one_name_in_one_folder_make_it_ambiguous(tmp_path, monkeypatch, capsys):
+    from cli_helpers import run_cli
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    np.save(a / "mesa.npy", np.full((4, 4), 0.1))
+    np.savetxt(a / "mesa.csv", np.full((4, 4), 0.2), delimiter=",")
+    np.save(b / "mesa.npy", np.full((4, 4), 0.3))  # a later folder: shadowed, not ambiguous
+    np.save(b / "butte.npy", np.full((4, 4), 0.1))
+    monkeypatch.setenv(registry.ENV_VAR, os.pathsep.join([str(a), str(b)]))
+    assert registry.ambiguous() == {"mesa": [a / "mesa.csv", a / "mesa.npy"]}
+    why = f"terrain name 'mesa' is ambiguous: {a} holds mesa.csv, mesa.npy; give the file's path"
+    for name in ("mesa", "MESA"):
+        with pytest.raises(TerrainError) as excinfo:
+            registry.resolve(name)
+        one_line_error(excinfo, why)
+    assert registry.resolve(a / "mesa.csv") == a / "mesa.csv"
+    assert registry.resolve("butte") == b / "butte.npy"
+    code, out, err = run_cli(["terrains", "list"], capsys)
+    assert code == 0 and f"! {why}" in out.splitlines()
+    assert any(line.split("│")[1].strip() == "mesa !" for line in out.splitlines() if "│" in line)
+
+
+def test_a_folder_or_a_device_is_not_a_terrain_file(tmp_path):
+    with pytest.raises(TerrainError) as excinfo:
+        registry.resolve(tmp_path)
+    one_line_error(excinfo, f"{tmp_path} is a folder, not a terrain file (to add its terrains by name, put it on "
+                            "BIPEDNAV_TERRAIN_PATH)")
+    with pytest.raises(TerrainError) as excinfo:
+        registry.resolve("/dev/null")
+    one_line_error(excinfo, "/dev/null is not a regular file (a device or a pipe), not a terrain file")
+
+
 def test_resolve_accepts_paths_and_rejects_unknown_names(tmp_path, monkeypatch):
     monkeypatch.setenv(registry.ENV_VAR, str(tmp_path))
     own = tmp_path / "elsewhere" / "crater.csv"

@@ -85,6 +85,7 @@ def list_terrains(
     from rich.table import Table
 
     from ..terrain import available, load_named, units_warning
+    from ..terrain.registry import ambiguity_message, ambiguous
 
     foot_offset_m = _foot_offset_m(foot_offset)
     table = Table(title="terrains", title_justify="left")
@@ -97,7 +98,13 @@ def list_terrains(
     table.add_column("default start -> goal")
     table.add_column(f"route, feet {foot_offset_m:g} m")
     notes: list[str] = []
+    clashes = ambiguous()
     for name, path in available().items():
+        if name in clashes:
+            notes.append(ambiguity_message(name, clashes[name]))
+            table.add_row(f"{name} !", "-", ", ".join(_shown_path(p) for p in clashes[name]), "-",
+                          "[red]ambiguous name[/red]", "-", "-", "-")
+            continue
         try:
             terrain = load_named(path, name=name, rescale=rescale_elevation)
         except TerrainError as exc:

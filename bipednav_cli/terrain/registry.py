@@ -4,8 +4,9 @@ The search path is the shipped folder (the synthetic `hills`, `rolling`, `ridge`
 the paper's N17E102, N24W102, N37W112 made from its images), then every
 folder of the environment variable BIPEDNAV_TERRAIN_PATH (separated by `os.pathsep`; missing
 folders are skipped). A terrain's name is its file name without the terrain suffix
-("N17E102.png" -> "N17E102", "N37W112.hgt.gz" -> "N37W112"). When two files share a name the one
-in the earlier folder wins; within one folder, the first in sorted file-name order.
+("N17E102.png" -> "N17E102", "N37W112.hgt.gz" -> "N37W112"). When two folders hold a file of one
+name the earlier folder wins, as on a shell's PATH; two files of one name in the same folder
+(h.csv and h.png) make the name ambiguous, and it is refused: give the file's path.
 
 The shipped folder is the repository's top-level terrains/. A wheel carries it as the package
 data `bipednav_cli._terrains`; a source checkout or editable install reaches it through that
@@ -66,14 +67,41 @@ def available() -> dict[str, Path]:
     """
     found: dict[str, Path] = {}
     for folder in search_path():
-        try:
-            entries = sorted(folder.iterdir())
-        except OSError:
-            continue
-        for path in entries:
-            if not path.name.startswith(".") and path.is_file() and terrain_suffix(path):
-                found.setdefault(terrain_stem(path), path)
+        for name, files in _by_name(folder).items():
+            found.setdefault(name, files[0])
     return found
+
+
+def _by_name(folder: Path) -> dict[str, list[Path]]:
+    """The terrain files of `folder` (hidden ones skipped), grouped by name, each group sorted."""
+    groups: dict[str, list[Path]] = {}
+    try:
+        entries = sorted(folder.iterdir())
+    except OSError:
+        return groups
+    for path in entries:
+        if not path.name.startswith(".") and path.is_file() and terrain_suffix(path):
+            groups.setdefault(terrain_stem(path), []).append(path)
+    return groups
+
+
+def ambiguous() -> dict[str, list[Path]]:
+    """Names whose winning folder holds more than one terrain file of that name: name -> the
+    files, in sorted order."""
+    names_of: dict[Path, list[str]] = {}
+    for name, path in available().items():
+        names_of.setdefault(path.parent, []).append(name)
+    clashes: dict[str, list[Path]] = {}
+    for folder, names in names_of.items():
+        groups = _by_name(folder)
+        clashes.update({n: groups[n] for n in names if len(groups.get(n, ())) > 1})
+    return clashes
+
+
+def ambiguity_message(name: str, files: list[Path]) -> str:
+    """One line: `name` names several files of one folder, so a path must say which."""
+    return (f"terrain name {name!r} is ambiguous: {files[0].parent} holds "
+            f"{', '.join(p.name for p in files)}; give the file's path")
 
 
 def resolve(name_or_path: str | Path) -> Path:
@@ -86,13 +114,19 @@ def resolve(name_or_path: str | Path) -> Path:
         return candidate
     name = str(name_or_path)
     names = available()
-    if name in names:
-        return names[name]
     folded = [n for n in names if n.lower() == name.lower()]
-    if len(folded) == 1:
-        return names[folded[0]]
+    chosen = name if name in names else folded[0] if len(folded) == 1 else None
+    if chosen is not None:
+        same = _by_name(names[chosen].parent).get(chosen, [])
+        if len(same) > 1:
+            raise TerrainError(ambiguity_message(chosen, same))
+        return names[chosen]
     if candidate.is_file():
         return candidate  # load_terrain names the file and the suffixes it supports
+    if candidate.is_dir():
+        raise TerrainError(f"{name} is a folder, not a terrain file (to add its terrains by name, put it on {ENV_VAR})")
+    if candidate.exists():
+        raise TerrainError(f"{name} is not a regular file (a device or a pipe), not a terrain file")
     if os.sep in name or (os.altsep and os.altsep in name) or terrain_suffix(candidate):
         raise TerrainError(f"no such terrain file: {name}")
     raise TerrainError(
