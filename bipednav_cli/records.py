@@ -35,7 +35,7 @@ OUTCOMES = {
     "reached": "reached the goal",
     "unsafe_untraversable": "stepped on untraversable ground",
     "unsafe_fell": "fell",
-    "cornered": "cornered: no way ahead on the map in force",
+    "cornered": "no way ahead on the map in force",
     "planner_timeout": "a planner ran out of budget",
     "budget_spent": "the step or epoch budget ran out",
     "no_route": "no safe route on the true map",

@@ -116,3 +116,14 @@ def test_provenance_names_the_processor(tmp_path, monkeypatch):
     monkeypatch.setattr(provenance, "Path", lambda p: tmp_path / "missing")
     monkeypatch.setattr(provenance.platform, "processor", lambda: "fallback")
     assert provenance.cpu_model() == "fallback"
+
+
+def test_an_outcome_description_does_not_repeat_its_name():
+    from bipednav_cli.report.outcomes import outcome_legend
+
+    from bipednav_cli.records import OUTCOMES
+
+    for name, text in OUTCOMES.items():
+        assert not text.lower().startswith(name.replace("_", " ")), name
+    assert "cornered: no way ahead on the map in force" in outcome_legend()
+    assert "cornered: cornered" not in outcome_legend()

@@ -187,3 +187,15 @@ def test_outcomes_table_separates_unsafe_ends_from_safe_stops(tmp_path):
     row = success[success["terrain"] == "overall"].iloc[0]
     assert 0 < row["rate_low"] < 0.25 < row["rate_high"] < 1
     assert "outcomes" in set(pd.read_csv(__import__("io").StringIO(render(records, "csv")))["table"])
+
+
+def test_the_cadence_table_lists_the_kernels_in_the_order_of_the_other_tables():
+    from bipednav_cli.report.table import cadence_grid
+
+    rows = [("rbf", "hills"), ("ak", "hills"), ("rbf", "ridge"), ("custom", "hills"), ("nn", "hills")]
+    cadences = pd.DataFrame([{"kernel": k, "terrain": t, "reached": True, "retrain_every_steps": 20, "successes": 3,
+                              "runs_at_cadence": 3, "levels_tried": 1, "attempts": 3} for k, t in rows])
+    _, body = cadence_grid(cadences)
+    assert [(r[0], r[1]) for r in body] == [("AK", "hills"), ("RBF", "hills"), ("RBF", "ridge"), ("NN", "hills"),
+                                            (body[-1][0], "hills")]
+    assert body[-1][0].lower().startswith("custom")

@@ -337,11 +337,14 @@ def outcome_grid(records: SweepRecords) -> tuple[list[str], list[list[str]]]:
 
 
 def cadence_grid(cadences: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
-    """Header and rows of the retrain cadence per kernel and terrain (cadences.csv)."""
+    """Header and rows of the retrain cadence per kernel and terrain (cadences.csv), the kernels
+    in the order of the other tables (`KERNEL_ORDER` first), each kernel's terrains as in the file."""
     header = ["kernel", "terrain", "reached", "retrain every # steps", "successes", "levels tried", "attempts"]
+    rank = {k: i for i, k in enumerate(KERNEL_ORDER)}
+    rows = sorted(cadences.itertuples(), key=lambda r: rank.get(r.kernel, len(rank)))
     body = [[kernel_label(r.kernel), r.terrain, "yes" if r.reached else "no",
              str(r.retrain_every_steps), f"{r.successes}/{r.runs_at_cadence}", str(r.levels_tried), str(r.attempts)]
-            for r in cadences.itertuples()]
+            for r in rows]
     return header, body
 
 
