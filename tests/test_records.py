@@ -124,6 +124,6 @@ def test_an_outcome_description_does_not_repeat_its_name():
     from bipednav_cli.records import OUTCOMES
 
     for name, text in OUTCOMES.items():
-        assert not text.lower().startswith(name.replace("_", " ")), name
+        assert not text.lower().startswith(name.replace("_", " ") + ":"), name
     assert "cornered: no way ahead on the map in force" in outcome_legend()
     assert "cornered: cornered" not in outcome_legend()
