@@ -91,6 +91,15 @@ def test_plan_refuses_a_kernel_key_beside_map(tmp_path, capsys, map_kind, why):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("key", ["sensor.samples=3", "backend=mujoco", "max_steps=3", "retrain_every=5"])
+def test_plan_refuses_an_episode_key_as_one_not_plan(key, tmp_path, capsys):
+    code, _, err = run_cli(["plan", "--set", key, "--out", str(tmp_path / "o")], capsys)
+    name = key.split("=")[0]
+    assert code == 1 and len(err.strip().splitlines()) == 1
+    assert f"config key {name!r} is for an episode (simulate and benchmark), not plan; plan's sections: " in err
+    assert not (tmp_path / "o").exists()
+
+
 def test_start_on_untraversable_ground(tmp_path, capsys):
     terrain = load_named("hills")
     z = terrain.elevation_m

@@ -51,6 +51,7 @@ def plan_command(
     flags = list(overrides or [])
     if samples is not None:
         flags.append(f"sampling.samples={samples}")
+    _refuse_episode_keys(given_keys(config, flags))
     cfg = merge(PlanConfig(), config, flags)
     rules = ineffective_rules(cfg)
     if map_kind == "true":
@@ -101,3 +102,20 @@ def _walk_line(walk) -> str:
     line = (f"{e['backend']}: walked {e['steps_walked']} of {e['steps_planned']} steps{dev} in {e['wall_s']:.2f} s "
             f"({e['sim_time_s']:.2f} s simulated)")
     return line if e["completed"] else f"{line}; {e['reason']}"
+
+
+def _refuse_episode_keys(given: set[str]) -> None:
+    """A key of an episode's config that a plan has not (`sensor.*`, `backend`, `max_steps`, ...)
+    is refused as belonging to `simulate` and `benchmark`, not as unknown."""
+    import dataclasses
+
+    from ..errors import ConfigError
+    from ..experiment.episode import EpisodeConfig
+    from ..experiment.plan_job import PlanConfig
+
+    plan_fields = {f.name for f in dataclasses.fields(PlanConfig)}
+    episode_only = {f.name for f in dataclasses.fields(EpisodeConfig)} - plan_fields
+    for key in sorted(given):
+        if key.split(".")[0] in episode_only:
+            raise ConfigError(f"config key {key!r} is for an episode (simulate and benchmark), not plan; "
+                              f"plan's sections: {', '.join(sorted(plan_fields))}")
