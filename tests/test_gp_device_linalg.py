@@ -58,6 +58,21 @@ def test_the_device_factor_follows_the_host_rules():
     np.testing.assert_allclose(device, np.tril(device))
 
 
+def test_the_device_factor_of_a_batch_is_each_matrix_s_own():
+    B = np.random.default_rng(1).normal(size=(30, 4))
+    broken = _pd(30, 5)
+    broken[2, 2] = np.nan
+    batch = np.stack([_pd(30, 4), B @ B.T, broken])
+    alone = [_device_factor(K) for K in batch]
+    vmapped = np.asarray(jax.jit(jax.vmap(device_linalg.cholesky))(jnp.asarray(batch)))
+    nested = np.asarray(jax.jit(jax.vmap(jax.vmap(device_linalg.cholesky)))(jnp.asarray(np.stack([batch, batch]))))
+    for i, L in enumerate(alone):
+        np.testing.assert_allclose(vmapped[i], L, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(nested[1, i], L, rtol=1e-10, atol=1e-12)
+    shared = np.asarray(jax.jit(jax.vmap(device_linalg.cholesky, in_axes=None, axis_size=2))(jnp.asarray(batch[0])))
+    np.testing.assert_allclose(shared, np.stack([alone[0], alone[0]]), rtol=1e-12)
+
+
 def test_the_device_solve_and_inverse_are_the_marginal_likelihood_terms():
     K = _pd(30, 2)
     y = np.random.default_rng(3).normal(size=30)
