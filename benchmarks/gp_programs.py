@@ -26,8 +26,10 @@ KERNELS = ("rbf", "nn", "ak")
 
 
 def canonical(hlo_text: str) -> str:
-    """The optimized HLO text without metadata, its `%names` renumbered by first appearance."""
+    """The optimized HLO text without metadata and the module's name, its `%names` renumbered by
+    first appearance."""
     text = re.sub(r", metadata=\{[^}]*\}", "", hlo_text)
+    text = re.sub(r"^HloModule [^,\s]+", "HloModule m", text)
     lines = [ln for ln in text.splitlines()
              if not re.match(r"^(\d+ |FileNames|FunctionNames|FileLocations|StackFrames)", ln)]
     names: dict[str, str] = {}
