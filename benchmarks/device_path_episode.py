@@ -6,7 +6,8 @@ host calls, and the command runs as usual. Both compilation caches are switched 
 process (`BIPEDNAV_JAX_CACHE=off`), so nothing it compiles is kept for a normal run to load.
 The numbers agree with a normal run's to rounding, not bit for bit, and the CPU runs XLA's own
 Cholesky and triangular solves, which are several times slower here than LAPACK through the
-host calls: time it on a GPU, not here.
+host calls: time it on a GPU, not here. One process only: `benchmark` is refused, since its
+workers would import the GP afresh and call LAPACK.
 
     .venv/bin/python benchmarks/device_path_episode.py simulate --terrain N24W102 --kernel ak --out runs/device-ak
 """
@@ -18,6 +19,9 @@ import sys
 
 
 def main() -> None:
+    if sys.argv[1:2] == ["benchmark"]:
+        sys.exit("device_path_episode.py: benchmark's workers would import the GP afresh, with LAPACK; "
+                 "run simulate, plan or map")
     os.environ["BIPEDNAV_JAX_CACHE"] = "off"
     os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
     from bipednav_cli.gp import linalg

@@ -56,5 +56,21 @@ def provenance() -> dict[str, Any]:
         "versions": package_versions(),
         "git_revision": git_revision(),
         "host": {"name": platform.node(), "machine": platform.machine(), "cpu": cpu_model(),
-                 "cpu_count": os.cpu_count()},
+                 "cpu_count": os.cpu_count(), "jax_device": jax_device()},
     }
+
+
+def jax_device() -> str | None:
+    """The device JAX runs the GP on ("cpu", or a GPU's platform and kind), None where this
+    process has not imported JAX (a command that never fits a GP). A GPU's results differ from
+    the CPU's by rounding (`gp/device_linalg.py`)."""
+    import sys
+
+    jax = sys.modules.get("jax")
+    if jax is None:
+        return None
+    try:
+        device = jax.devices()[0]
+    except RuntimeError:
+        return None
+    return device.platform if device.platform == "cpu" else f"{device.platform}: {device.device_kind}"

@@ -13,11 +13,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jax.extend.core import jaxprs_in_params
 
 from bipednav_cli.gp import device_linalg, linalg
 from bipednav_cli.gp.config import GPConfig
 from bipednav_cli.gp.exact import condition, predict
-from bipednav_cli.gp.fit import fit
+from bipednav_cli.gp.fit import fit, fit_lbfgs
 from bipednav_cli.gp.local import _predict_batched
 from bipednav_cli.gp.model import pad_data
 from bipednav_cli.gp.regressor import TerrainGP
@@ -71,6 +72,25 @@ def test_the_device_factor_of_a_batch_is_each_matrix_s_own():
         np.testing.assert_allclose(nested[1, i], L, rtol=1e-10, atol=1e-12)
     shared = np.asarray(jax.jit(jax.vmap(device_linalg.cholesky, in_axes=None, axis_size=2))(jnp.asarray(batch[0])))
     np.testing.assert_allclose(shared, np.stack([alone[0], alone[0]]), rtol=1e-12)
+
+
+def _eigh_places(jaxpr, under_cond: bool = False) -> list[bool]:
+    """For each eigh in `jaxpr` (nested jaxprs included): whether it sits in a `cond` branch."""
+    places = []
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == "eigh":
+            places.append(under_cond)
+        for sub in jaxprs_in_params(eqn.params):
+            places += _eigh_places(sub, under_cond or eqn.primitive.name == "cond")
+    return places
+
+
+def test_a_vmapped_factor_runs_the_eigendecomposition_only_in_an_unbatched_cond():
+    batch = jnp.asarray(np.stack([_pd(12, 0), _pd(12, 1)]))
+    jaxpr = jax.make_jaxpr(jax.vmap(device_linalg.cholesky))(batch).jaxpr
+    assert _eigh_places(jaxpr) == [True]  # not batched into a select, which would run it always
+    conds = [e for e in jaxpr.eqns if e.primitive.name == "cond"]
+    assert len(conds) == 1 and conds[0].invars[0].aval.shape == ()
 
 
 def test_the_device_solve_and_inverse_are_the_marginal_likelihood_terms():
@@ -127,6 +147,7 @@ def test_the_gp_lowers_for_accelerators_without_host_calls(platform):
     programs = [
         export.export(jax.jit(fit, static_argnames=("iterations",)), platforms=[platform])(model, data, None,
                                                                                            iterations=2),
+        export.export(fit_lbfgs, platforms=[platform])(model, data, None, max_iterations=2),
         export.export(jax.jit(condition), platforms=[platform])(model, data),
         export.export(jax.jit(predict, static_argnames=("include_noise",)), platforms=[platform])(
             model, data, post, Xq, include_noise=False),

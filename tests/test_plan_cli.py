@@ -96,7 +96,7 @@ def test_plan_refuses_an_episode_key_as_one_not_plan(key, tmp_path, capsys):
     code, _, err = run_cli(["plan", "--set", key, "--out", str(tmp_path / "o")], capsys)
     name = key.split("=")[0]
     assert code == 1 and len(err.strip().splitlines()) == 1
-    assert f"config key {name!r} is for an episode (simulate and benchmark), not plan; plan's sections: " in err
+    assert f"config key {name!r} is for an episode (simulate and benchmark), not plan; plan's keys: " in err
     assert not (tmp_path / "o").exists()
 
 

@@ -107,7 +107,11 @@ def test_provenance_names_the_processor(tmp_path, monkeypatch):
     from bipednav_cli import provenance
 
     host = provenance.provenance()["host"]
-    assert set(host) == {"name", "machine", "cpu", "cpu_count"} and isinstance(host["cpu"], str)
+    assert set(host) == {"name", "machine", "cpu", "cpu_count", "jax_device"} and isinstance(host["cpu"], str)
+    import jax
+
+    assert host["jax_device"] == ("cpu" if jax.devices()[0].platform == "cpu" else host["jax_device"])
+    assert provenance.jax_device() is not None
     cpuinfo = tmp_path / "cpuinfo"
     cpuinfo.write_text("processor\t: 0\nmodel name\t: Test CPU 9000\nflags\t\t: fpu\n")
     real_path = provenance.Path

@@ -272,8 +272,8 @@ def test_an_output_file_is_never_put_in_place_of_a_device_or_pipe_and_a_link_is_
 
     fifo = tmp_path / "pipe.png"
     os.mkfifo(fifo)
-    result = invoke("show", "hills", "--out", str(fifo))
-    assert isinstance(result.exception, OutputError) and "not a regular file" in str(result.exception)
+    result = invoke("show", "hills", "--out", str(fifo))  # refused as a usage error, before any work
+    assert result.exit_code == 2 and "not a regular file" in result.output
     assert stat.S_ISFIFO(fifo.lstat().st_mode)
     with pytest.raises(OutputError, match="not a regular file"):
         with atomic_file(fifo) as tmp:

@@ -118,4 +118,4 @@ def _refuse_episode_keys(given: set[str]) -> None:
     for key in sorted(given):
         if key.split(".")[0] in episode_only:
             raise ConfigError(f"config key {key!r} is for an episode (simulate and benchmark), not plan; "
-                              f"plan's sections: {', '.join(sorted(plan_fields))}")
+                              f"plan's keys: {', '.join(sorted(plan_fields))}")

@@ -72,7 +72,8 @@ class GroupOutcome(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class Scheduled:
-    """Event: the sweep now knows `total` runs, `done` of them finished (resumed ones included)."""
+    """Event: the sweep now knows `total` runs, `done` of them finished (the resumed ones reported
+    so far: each comes after it as its own `RunFinished`)."""
 
     total: int
     done: int

@@ -43,6 +43,9 @@ STORE_LIMIT_BYTES = 1 << 30
 """The most the store's files take together (1 GiB; an episode's executables are 2 to 5 MB a
 kernel)."""
 
+_STALE_TMP_S = 3600.0
+"""A temporary file this old is a killed writer's, and a save removes it."""
+
 _HEADER = b"bipednav-executable 1\n"
 """The first line of a stored file; the sha256 of the pickled executable follows, then the pickle."""
 
@@ -110,8 +113,11 @@ _TRACE_SETTINGS = ("jax_enable_x64", "jax_default_device", "jax_default_matmul_p
 
 
 def _settings() -> tuple[str, ...]:
-    """The values of `_TRACE_SETTINGS` now."""
-    return tuple(str(getattr(jax.config, setting, None)) for setting in _TRACE_SETTINGS)
+    """The values of `_TRACE_SETTINGS` now, and the platforms whose programs call LAPACK on the
+    host (`linalg.HOST_PLATFORMS`: emptied, a CPU program takes the GPU's linear algebra)."""
+    from . import linalg
+
+    return (*(str(getattr(jax.config, setting, None)) for setting in _TRACE_SETTINGS), repr(linalg.HOST_PLATFORMS))
 
 
 def executable_key(fn: Callable, args: tuple, static: dict) -> str:
@@ -195,8 +201,15 @@ class ExecutableStore:
 
     def _trim(self, keep: Path) -> None:
         """Remove the least recently used files (oldest modification time; `load` renews it)
-        until the store holds at most `limit_bytes`, never `keep`; files another process removes
-        meanwhile are passed over."""
+        until the store holds at most `limit_bytes`, never `keep`, and killed writers' temporary
+        files older than `_STALE_TMP_S`; files another process removes meanwhile are passed over."""
+        stale_before = time.time() - _STALE_TMP_S
+        for path in self.folder.glob(".*.tmp"):  # left by a process killed while it wrote
+            try:
+                if path.stat().st_mtime < stale_before:
+                    path.unlink()
+            except OSError:
+                pass
         files = []
         for path in self.folder.glob("*.exe"):
             try:

@@ -5,8 +5,10 @@ exist for the CPU only. `linalg` lowers these functions in their place for any o
 (`jax.lax.platform_dependent`), so one traced program compiles for either, and a CPU program is
 the same as without them. They follow the host routines' rules:
 
-- the factor retries with growing jitter, K + j s I for j along `JITTER_LADDER`, s = mean(diag K)
-  (1 where that is not a positive number), until it is finite;
+- the factor reads K's lower triangle, as LAPACK does there, and retries with growing jitter,
+  K + j s I for j along `JITTER_LADDER`, s = mean(diag K) (1 where that is not a positive
+  number), until it is finite with a positive diagonal (CPUs and GPUs return NaN for a matrix
+  that is not positive definite; a TPU's result is not defined, hence the diagonal's test);
 - where nothing factorises (or diag K is not finite), the factor is that of K with its non-finite
   entries zeroed and its eigenvalues clipped at 1e-6 s, so the result is always finite;
 - the solve returns 1/2 log|K| = sum(log diag L) and a = K^-1 y; the inverse, K^-1 = L^-T L^-1,
@@ -52,8 +54,9 @@ def _factor(K: jax.Array) -> jax.Array:
     diag_finite = jnp.all(jnp.isfinite(jnp.diagonal(K, axis1=-2, axis2=-1)), axis=-1)
 
     def attempt(i):
-        L = jnp.linalg.cholesky(K + (ladder[i] * s)[..., None, None] * eye)
-        return L, diag_finite & jnp.all(jnp.isfinite(L), axis=(-2, -1))
+        L = jnp.linalg.cholesky(K + (ladder[i] * s)[..., None, None] * eye, symmetrize_input=False)
+        positive = jnp.all(jnp.diagonal(L, axis1=-2, axis2=-1) > 0.0, axis=-1)
+        return L, diag_finite & positive & jnp.all(jnp.isfinite(L), axis=(-2, -1))
 
     def more(state):
         i, _, good = state
