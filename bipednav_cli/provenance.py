@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import platform
 import subprocess
+import sys
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
@@ -64,8 +65,6 @@ def jax_device() -> str | None:
     """The device JAX runs the GP on ("cpu", or a GPU's platform and kind), None where this
     process has not imported JAX (a command that never fits a GP). A GPU's results differ from
     the CPU's by rounding (`gp/device_linalg.py`)."""
-    import sys
-
     jax = sys.modules.get("jax")
     if jax is None:
         return None

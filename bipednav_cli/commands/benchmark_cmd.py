@@ -56,10 +56,10 @@ def benchmark_command(
     done = open_sweep(sweep, out, resume=resume)
     pool = make_executor(executor, jobs, address)
     try:
-        logging = not sys.stderr.isatty()  # a log file (even one rich colours): one line a run, no bar
+        to_log = not sys.stderr.isatty()  # a log file (even one rich colours): one line a run, no bar
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TimeElapsedColumn(), TextColumn("{task.fields[last]}"), console=Console(stderr=True),
-                      disable=logging) as progress:
+                      disable=to_log) as progress:
             task = progress.add_task(f"{protocol} sweep", total=None, last="")
             started, ran_now, total = time.monotonic(), [0], [None]
 
@@ -75,7 +75,7 @@ def benchmark_command(
                     left = time_left(time.monotonic() - started, ran_now[0], total[0], event.done)
                     line = f"{left + '; ' if left else ''}{tag}{event.run_id}: {verdict}"
                     progress.update(task, completed=event.done, last=line[:100])
-                    if logging:
+                    if to_log:
                         typer.echo(f"[{event.done}/{total[0] if total[0] is not None else '?'}] {line}", err=True)
 
             summary = run_sweep(sweep, out, pool, done, on_event=on_event)

@@ -36,6 +36,8 @@ from typing import Any, Callable
 import jax
 import numpy as np
 
+from . import linalg
+
 STORE_FOLDER = "executables"
 """The store's folder inside JAX's compilation cache folder."""
 
@@ -115,8 +117,6 @@ _TRACE_SETTINGS = ("jax_enable_x64", "jax_default_device", "jax_default_matmul_p
 def _settings() -> tuple[str, ...]:
     """The values of `_TRACE_SETTINGS` now, and the platforms whose programs call LAPACK on the
     host (`linalg.HOST_PLATFORMS`: emptied, a CPU program takes the GPU's linear algebra)."""
-    from . import linalg
-
     return (*(str(getattr(jax.config, setting, None)) for setting in _TRACE_SETTINGS), repr(linalg.HOST_PLATFORMS))
 
 

@@ -65,10 +65,22 @@ def available() -> dict[str, Path]:
 
     Hidden files (a leading ".", such as a half-written ".x.npy.partial-...") are skipped.
     """
-    found: dict[str, Path] = {}
+    return {name: files[0] for name, files in _named().items()}
+
+
+def ambiguous() -> dict[str, list[Path]]:
+    """Names whose winning folder holds more than one terrain file of that name: name -> the
+    files, in sorted order."""
+    return {name: files for name, files in _named().items() if len(files) > 1}
+
+
+def _named() -> dict[str, list[Path]]:
+    """Every name on the search path -> the terrain files of that name in the first folder that
+    holds one (earlier folders win), sorted."""
+    found: dict[str, list[Path]] = {}
     for folder in search_path():
         for name, files in _by_name(folder).items():
-            found.setdefault(name, files[0])
+            found.setdefault(name, files)
     return found
 
 
@@ -83,19 +95,6 @@ def _by_name(folder: Path) -> dict[str, list[Path]]:
         if not path.name.startswith(".") and path.is_file() and terrain_suffix(path):
             groups.setdefault(terrain_stem(path), []).append(path)
     return groups
-
-
-def ambiguous() -> dict[str, list[Path]]:
-    """Names whose winning folder holds more than one terrain file of that name: name -> the
-    files, in sorted order."""
-    names_of: dict[Path, list[str]] = {}
-    for name, path in available().items():
-        names_of.setdefault(path.parent, []).append(name)
-    clashes: dict[str, list[Path]] = {}
-    for folder, names in names_of.items():
-        groups = _by_name(folder)
-        clashes.update({n: groups[n] for n in names if len(groups.get(n, ())) > 1})
-    return clashes
 
 
 def ambiguity_message(name: str, files: list[Path]) -> str:
@@ -113,14 +112,13 @@ def resolve(name_or_path: str | Path) -> Path:
     if candidate.is_file() and terrain_suffix(candidate) is not None:
         return candidate
     name = str(name_or_path)
-    names = available()
+    names = _named()
     folded = [n for n in names if n.lower() == name.lower()]
     chosen = name if name in names else folded[0] if len(folded) == 1 else None
     if chosen is not None:
-        same = _by_name(names[chosen].parent).get(chosen, [])
-        if len(same) > 1:
-            raise TerrainError(ambiguity_message(chosen, same))
-        return names[chosen]
+        if len(names[chosen]) > 1:
+            raise TerrainError(ambiguity_message(chosen, names[chosen]))
+        return names[chosen][0]
     if candidate.is_file():
         return candidate  # load_terrain names the file and the suffixes it supports
     if candidate.is_dir():
